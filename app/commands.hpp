@@ -1,0 +1,16 @@
+#pragma once
+// The subcommands of `billetmark`. Each registers its options on the CLI11 app and returns the
+// function to run when chosen; the function returns the process exit code or throws CliError.
+
+#include <CLI/CLI.hpp>
+#include <functional>
+
+namespace billetmark::app {
+
+using Command = std::function<int()>;
+
+Command addCalibrateCommand(CLI::App& app);
+Command addLocateCommand(CLI::App& app);
+Command addSynthCloudCommand(CLI::App& app);
+
+}  // namespace billetmark::app

@@ -1,0 +1,46 @@
+// billetmark: detection, relocalization and marking of surface flaws on moving steel billets.
+#include <CLI/CLI.hpp>
+#include <iostream>
+#include <map>
+
+#include "cli_error.hpp"
+#include "commands.hpp"
+#include "scenarios/config_error.hpp"
+
+int main(int argc, char** argv) {
+  using namespace billetmark::app;
+  CLI::App app{
+      "Billetmark: finds magnetic-particle flaw indications on moving steel billets, relocalizes\n"
+      "them with a 3D camera after cleaning and has a manipulator chalk-mark them."};
+  app.set_version_flag("--version", std::string("billetmark ") + BILLETMARK_VERSION);
+  app.require_subcommand(1);
+  std::map<CLI::App*, Command> commands;
+  auto add = [&](const char* name, const char* help, Command (*make)(CLI::App&)) {
+    CLI::App* sub = app.add_subcommand(name, help);
+    commands[sub] = make(*sub);
+  };
+  add("calibrate", "Solve the 3D camera -> manipulator transform from point pairs (Eqs. 7-10)",
+      addCalibrateCommand);
+  add("locate", "Relocalize a flaw start in a 3D camera frame (Fig. 6, Eqs. 4-5)", addLocateCommand);
+  add("synth-cloud", "Write a synthetic 3D camera frame of a billet at a chosen pose",
+      addSynthCloudCommand);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    for (auto& [sub, run] : commands)
+      if (sub->parsed()) return run();
+  } catch (const CliError& e) {
+    std::cerr << "billetmark: error: " << e.what() << "\n";
+    return 1;
+  } catch (const billetmark::scenarios::ConfigError& e) {
+    std::cerr << "billetmark: error: " << e.what() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "billetmark: internal error: " << e.what() << "\n";
+    return 70;
+  }
+  return 1;
+}

@@ -1,0 +1,114 @@
+// Rigid calibration between the 3D camera and the manipulator (paper Section 5.2, Algorithm 3,
+// Eqs. 7-10) plus the leave-one-out outlier check the paper's procedure lacks: the printed
+// Table 3 has one pair (k = 6) that does not fit, and a tool must catch that by itself.
+//
+// Everything is SI (metres, radians) in double precision. Nothing here throws on bad input:
+// degenerate data is reported through CalibrationStatus and a message.
+#pragma once
+
+#include <cstddef>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace billetmark::pipeline {
+
+/// A proper rigid motion: p_target = R * p_source + t (Eq. 7). R is assumed orthonormal with
+/// det = +1; inverse() relies on that (R^-1 = R^T).
+struct RigidTransform {
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();  ///< metres
+
+  Eigen::Vector3d apply(const Eigen::Vector3d& p) const;
+  RigidTransform inverse() const;
+  /// (A * B).apply(p) == A.apply(B.apply(p)).
+  RigidTransform operator*(const RigidTransform& rhs) const;
+};
+
+/// Geodesic angle (radians, in [0, pi]) of the relative rotation Ra^T Rb. Computed with atan2 so
+/// it stays accurate for tiny angles; for near-rotations (e.g. a matrix printed to four decimals)
+/// it returns the angle of their antisymmetric/trace parts, which is close to the geodesic.
+double rotationAngleBetween(const Eigen::Matrix3d& Ra, const Eigen::Matrix3d& Rb);
+
+/// One correspondence: the same physical point in the manipulator frame (p, target) and in the
+/// 3D camera frame (q, source).
+struct PointPair {
+  int id = 0;  ///< the "k" column of Table 3; used in messages and reports
+  Eigen::Vector3d p_manip_m = Eigen::Vector3d::Zero();
+  Eigen::Vector3d q_cam_m = Eigen::Vector3d::Zero();
+};
+
+struct CalibrationConfig {
+  /// Second/first singular value of the centred set below which the set is collinear.
+  double collinear_ratio = 1e-6;
+  /// All points within this of the centroid: coincident.
+  double min_spread_m = 1e-6;
+  /// A pair is never an outlier below this leave-one-out residual.
+  double outlier_min_residual_m = 0.030;
+  /// ... nor below outlier_factor x RMS of the fit without it.
+  double outlier_factor = 4.0;
+  /// Leave-one-out needs >= 3 pairs left, so at least 4.
+  int min_pairs_for_outlier_check = 4;
+
+  /// Empty when valid, else what is wrong.
+  std::string validate() const;
+};
+
+enum class CalibrationStatus {
+  kOk,
+  kTooFewPairs,   ///< fewer than 3 pairs
+  kNonFinite,     ///< a NaN/inf coordinate (or the fit overflowed)
+  kCollinear,     ///< collinear or coincident points in either set: rotation not determined
+  kInvalidConfig  ///< CalibrationConfig::validate() failed
+};
+
+const char* toString(CalibrationStatus status);
+
+struct RigidFit {
+  CalibrationStatus status = CalibrationStatus::kOk;
+  std::string message;  ///< why, when status != kOk (names the pair ids involved)
+  RigidTransform T_manip_cam3d;  ///< p_manip = R * q_cam + t
+  std::vector<double> residuals_m;  ///< |p - (R q + t)| per pair, input order (empty unless ok)
+  double rms_m = 0.0;
+
+  bool ok() const;
+};
+
+/// Least-squares rigid fit of p = R q + t (Algorithm 3 with the det(R) = +1 fix).
+RigidFit fitRigidTransform(const std::vector<PointPair>& pairs,
+                           const CalibrationConfig& config = {});
+
+/// A pair's leave-one-out result: its residual against the fit of the other pairs of that round.
+struct FlaggedPair {
+  std::size_t index = 0;  ///< index into the input vector
+  int id = 0;
+  double loo_residual_m = 0.0;  ///< |p - (R q + t)| with R, t fitted without this pair
+  double loo_rms_m = 0.0;       ///< RMS of that fit (without this pair)
+};
+
+struct CalibrationResult {
+  RigidFit all_pairs;  ///< fit on every pair
+  /// Pairs that do not fit, in the order flagged; each round flags the worst remaining pair.
+  std::vector<FlaggedPair> outliers;
+  /// Refit without the flagged pairs; set whenever drop_outliers is true and all_pairs is ok
+  /// (equal to all_pairs when nothing was flagged). Its residuals follow used_ids.
+  std::optional<RigidFit> without_outliers;
+  /// The ids the final fit used: all ids, or the kept ids when outliers were dropped; empty when
+  /// all_pairs failed.
+  std::vector<int> used_ids;
+  /// Diagnostics: first-round leave-one-out result of every pair on the full set, input order.
+  /// Entries whose leave-one-out fit was degenerate are omitted.
+  std::vector<FlaggedPair> loo_all_pairs;
+};
+
+/// Fit all pairs, then detect outliers by iterative leave-one-out: fit without each remaining
+/// pair; the worst is flagged when its residual exceeds
+/// max(outlier_min_residual_m, outlier_factor * RMS of the fit without it); drop it and repeat
+/// while at least min_pairs_for_outlier_check pairs remain. Outliers are always reported;
+/// drop_outliers only decides whether without_outliers is computed and used.
+CalibrationResult calibrate(const std::vector<PointPair>& pairs,
+                            const CalibrationConfig& config = {}, bool drop_outliers = false);
+
+}  // namespace billetmark::pipeline

@@ -1,0 +1,43 @@
+#pragma once
+// The projection method (Section 4.2.2, Fig. 5, Eqs. 4-5): a flaw seen at x_2d across a face by
+// the 2D camera is placed on the plane y_3d = 0 of the 3D camera between the face's edges.
+
+#include <Eigen/Core>
+#include <string>
+
+#include "pipeline/face_extraction.hpp"
+#include "pipeline/geometry.hpp"
+
+namespace billetmark::pipeline {
+
+/// The face edge from which a 2D camera counts x_2d, expressed in the 3D camera frame. The
+/// paper's Eq. 5 counts from x_max on both faces (reference/NOTES.md: on face A that is the
+/// ridge, on face B the outer lower edge).
+enum class ReferenceEdge { kXMax, kXMin };
+const char* toString(ReferenceEdge e);
+
+struct ProjectionConfig {
+  double face_width_m = 0.140;                ///< L of Eq. 4: the width the 2D camera measures
+  ReferenceEdge edge_a = ReferenceEdge::kXMax;///< where x_2d = 0 lies on face A
+  ReferenceEdge edge_b = ReferenceEdge::kXMax;///< where x_2d = 0 lies on face B
+  double x2d_tolerance_m = 0.002;             ///< x_2d may exceed [0, L] by this before refusal
+  std::string validate() const;
+  ReferenceEdge edge(Face f) const { return f == Face::kA ? edge_a : edge_b; }
+};
+
+struct ProjectionResult {
+  bool ok = false;
+  std::string message;                        ///< why not, when !ok
+  Eigen::Vector3d point_cam_m = Eigen::Vector3d::Zero();  ///< P_proj, camera frame, y = 0
+  double width_x_m = 0.0;                     ///< L' used
+};
+
+/// P_proj of a flaw start seen at x2d_m on `face`, from that face's fit (Eq. 5, z from its plane).
+ProjectionResult projectFlawStart(const FaceFit& face, Face which, double x2d_m,
+                                  const ProjectionConfig& config = {});
+
+/// Inverse of Eq. 5: the x_2d that projects to x'_3d on this face (for round trips and checks).
+double x2dFromProjected(const FaceFit& face, Face which, double x_cam_m,
+                        const ProjectionConfig& config = {});
+
+}  // namespace billetmark::pipeline

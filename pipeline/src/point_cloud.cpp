@@ -1,0 +1,126 @@
+#include "pipeline/point_cloud.hpp"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace billetmark::pipeline {
+
+namespace {
+const Eigen::Vector3f kInvalid = Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN());
+}  // namespace
+
+std::string PinholeIntrinsics::validate() const {
+  if (!(fx_px > 0.0) || !std::isfinite(fx_px)) return "fx_px must be a positive number";
+  if (!(fy_px > 0.0) || !std::isfinite(fy_px)) return "fy_px must be a positive number";
+  if (!std::isfinite(cx_px)) return "cx_px must be finite";
+  if (!std::isfinite(cy_px)) return "cy_px must be finite";
+  return {};
+}
+
+std::size_t countValid(const PointCloud& cloud) {
+  return static_cast<std::size_t>(
+      std::count_if(cloud.points.begin(), cloud.points.end(), isValidPoint));
+}
+
+PointCloud cloudFromDepth(const std::vector<float>& depth_m, int width, int height,
+                          const PinholeIntrinsics& k) {
+  PointCloud cloud;
+  cloud.width = width;
+  cloud.height = height;
+  cloud.intrinsics = k;
+  cloud.points.assign(depth_m.size(), kInvalid);
+  for (int v = 0; v < height; ++v) {
+    const double ry = (v - k.cy_px) / k.fy_px;
+    for (int u = 0; u < width; ++u) {
+      const std::size_t i = static_cast<std::size_t>(v) * width + u;
+      const double z = depth_m[i];
+      if (!(z > 0.0) || !std::isfinite(z)) continue;
+      cloud.points[i] = Eigen::Vector3f(static_cast<float>((u - k.cx_px) / k.fx_px * z),
+                                        static_cast<float>(ry * z), static_cast<float>(z));
+    }
+  }
+  return cloud;
+}
+
+PointCloud cloudFromZ16(const std::vector<std::uint16_t>& depth, int width, int height,
+                        double depth_scale_m, const PinholeIntrinsics& k) {
+  std::vector<float> depth_m(depth.size());
+  for (std::size_t i = 0; i < depth.size(); ++i) {
+    depth_m[i] = depth[i] == 0 ? std::numeric_limits<float>::quiet_NaN()
+                               : static_cast<float>(depth[i] * depth_scale_m);
+  }
+  return cloudFromDepth(depth_m, width, height, k);
+}
+
+std::optional<PinholeIntrinsics> fitIntrinsics(const PointCloud& cloud, double max_rms_px) {
+  if (!cloud.organized()) return std::nullopt;
+  // Least squares on a regular sample: u = cx + fx (x/z), v = cy + fy (y/z).
+  const int step = std::max(1, static_cast<int>(std::sqrt(cloud.size() / 4000.0)));
+  Eigen::Matrix2d Au = Eigen::Matrix2d::Zero(), Av = Eigen::Matrix2d::Zero();
+  Eigen::Vector2d bu = Eigen::Vector2d::Zero(), bv = Eigen::Vector2d::Zero();
+  std::vector<Eigen::Vector4d> samples;  // (x/z, u, y/z, v)
+  for (int v = 0; v < cloud.height; v += step) {
+    for (int u = 0; u < cloud.width; u += step) {
+      const Eigen::Vector3f& p = cloud.at(v, u);
+      if (!isValidPoint(p) || !(p.z() > 0.0f)) continue;
+      const double a = p.x() / p.z(), b = p.y() / p.z();
+      Au += Eigen::Vector2d(a, 1.0) * Eigen::Vector2d(a, 1.0).transpose();
+      bu += Eigen::Vector2d(a, 1.0) * u;
+      Av += Eigen::Vector2d(b, 1.0) * Eigen::Vector2d(b, 1.0).transpose();
+      bv += Eigen::Vector2d(b, 1.0) * v;
+      samples.emplace_back(a, u, b, v);
+    }
+  }
+  if (samples.size() < 50) return std::nullopt;
+  if (std::abs(Au.determinant()) < 1e-12 || std::abs(Av.determinant()) < 1e-12) return std::nullopt;
+  const Eigen::Vector2d su = Au.ldlt().solve(bu), sv = Av.ldlt().solve(bv);
+  double sq = 0.0;
+  for (const auto& s : samples) {
+    const double eu = su(0) * s(0) + su(1) - s(1), ev = sv(0) * s(2) + sv(1) - s(3);
+    sq += eu * eu + ev * ev;
+  }
+  const double rms = std::sqrt(sq / (2.0 * samples.size()));
+  if (!(rms <= max_rms_px)) return std::nullopt;
+  PinholeIntrinsics k{su(0), sv(0), su(1), sv(1)};
+  if (!k.validate().empty()) return std::nullopt;
+  return k;
+}
+
+PointCloud organize(const PointCloud& cloud) {
+  if (cloud.organized()) return cloud;
+  // Angular extent of the valid points as seen from the origin (the camera).
+  double amin = std::numeric_limits<double>::infinity(), amax = -amin, bmin = amin, bmax = -amin;
+  std::size_t n = 0;
+  for (const auto& p : cloud.points) {
+    if (!isValidPoint(p) || !(p.z() > 0.0f)) continue;
+    const double a = p.x() / p.z(), b = p.y() / p.z();
+    amin = std::min(amin, a), amax = std::max(amax, a);
+    bmin = std::min(bmin, b), bmax = std::max(bmax, b);
+    ++n;
+  }
+  PointCloud out;
+  if (n < 4 || !(amax > amin) || !(bmax > bmin)) return out;
+  // One pixel per point on average: the pitch that spreads n points over the angular area.
+  const double pitch = std::sqrt((amax - amin) * (bmax - bmin) / static_cast<double>(n));
+  const double f = 1.0 / pitch;
+  const int width = std::clamp(static_cast<int>(std::ceil((amax - amin) * f)) + 1, 2, 20000);
+  const int height = std::clamp(static_cast<int>(std::ceil((bmax - bmin) * f)) + 1, 2, 20000);
+  PinholeIntrinsics k{f, f, -amin * f, -bmin * f};
+  out.width = width;
+  out.height = height;
+  out.intrinsics = k;
+  out.points.assign(static_cast<std::size_t>(width) * height, kInvalid);
+  for (const auto& p : cloud.points) {
+    if (!isValidPoint(p) || !(p.z() > 0.0f)) continue;
+    const int u = static_cast<int>(std::lround(k.cx_px + f * p.x() / p.z()));
+    const int v = static_cast<int>(std::lround(k.cy_px + f * p.y() / p.z()));
+    if (u < 0 || v < 0 || u >= width || v >= height) continue;
+    Eigen::Vector3f& cell = out.points[static_cast<std::size_t>(v) * width + u];
+    if (!isValidPoint(cell) || p.z() < cell.z()) cell = p;  // the nearer surface wins
+  }
+  return out;
+}
+
+}  // namespace billetmark::pipeline

@@ -1,0 +1,147 @@
+#include "scenarios/pipeline_config.hpp"
+
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <vector>
+
+#include "yaml_util.hpp"
+
+namespace billetmark::scenarios {
+
+namespace {
+
+constexpr double kMm = 1e-3;
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+/// One YAML key bound to a config field; `scale` converts the file's unit to SI.
+struct Binding {
+  const char* key;
+  double* real = nullptr;
+  int* integer = nullptr;
+  double scale = 1.0;
+};
+
+std::vector<Binding> faceBindings(pipeline::FaceExtractionConfig& c) {
+  return {
+      {"crop_x_min_mm", &c.crop_x_min_m, nullptr, kMm},
+      {"crop_x_max_mm", &c.crop_x_max_m, nullptr, kMm},
+      {"crop_y_half_mm", &c.crop_y_half_m, nullptr, kMm},
+      {"crop_z_min_mm", &c.crop_z_min_m, nullptr, kMm},
+      {"crop_z_max_mm", &c.crop_z_max_m, nullptr, kMm},
+      {"billet_width_mm", &c.billet_width_m, nullptr, kMm},
+      {"nominal_ridge_x_mm", &c.nominal_ridge_x_m, nullptr, kMm},
+      {"nominal_ridge_z_mm", &c.nominal_ridge_z_m, nullptr, kMm},
+      {"nominal_roll_deg", &c.nominal_roll_rad, nullptr, kDeg},
+      {"normal_step_px", nullptr, &c.normal_step_px},
+      {"max_depth_jump_mm", &c.max_depth_jump_m, nullptr, kMm},
+      {"normal_neighbours", nullptr, &c.normal_neighbours},
+      {"region_angle_deg", &c.region_angle_deg},
+      {"paper_smoothness_deg", &c.paper_smoothness_deg},
+      {"curvature_threshold", &c.curvature_threshold},
+      {"region_neighbours", nullptr, &c.region_neighbours},
+      {"min_region_points", nullptr, &c.min_region_points},
+      {"ransac_distance_mm", &c.ransac_distance_m, nullptr, kMm},
+      {"ransac_iterations", nullptr, &c.ransac_iterations},
+      {"ransac_sample_points", nullptr, &c.ransac_sample_points},
+      {"max_face_tilt_deg", &c.max_face_tilt_deg},
+      {"max_face_angle_error_deg", &c.max_face_angle_error_deg},
+      {"min_face_inliers", nullptr, &c.min_face_inliers},
+      {"face_width_tolerance", &c.face_width_tolerance},
+      {"edge_band_mm", &c.edge_band_m, nullptr, kMm},
+      {"edge_max_gap_px", nullptr, &c.edge_max_gap_px},
+      {"min_edge_rows", nullptr, &c.min_edge_rows},
+      {"edge_quantile", &c.edge_quantile},
+  };
+}
+
+std::vector<Binding> projectionBindings(pipeline::ProjectionConfig& c) {
+  return {{"face_width_mm", &c.face_width_m, nullptr, kMm},
+          {"x2d_tolerance_mm", &c.x2d_tolerance_m, nullptr, kMm}};
+}
+
+void readBindings(const detail::Doc& doc, const YAML::Node& map, const std::string& path,
+                  const std::vector<Binding>& bindings, std::vector<std::string> extra_keys) {
+  std::vector<std::string> keys = std::move(extra_keys);
+  for (const auto& b : bindings) keys.emplace_back(b.key);
+  doc.onlyKeys(map, path, keys);
+  for (const auto& b : bindings) {
+    if (b.real) *b.real = doc.number(map, path, b.key, *b.real / b.scale) * b.scale;
+    if (b.integer) *b.integer = doc.integer(map, path, b.key, *b.integer);
+  }
+}
+
+pipeline::ReferenceEdge edgeOf(const detail::Doc& doc, const YAML::Node& map, const char* key,
+                               pipeline::ReferenceEdge fallback) {
+  const std::string v = doc.text(map, "projection", key, pipeline::toString(fallback));
+  if (v == "x_max") return pipeline::ReferenceEdge::kXMax;
+  if (v == "x_min") return pipeline::ReferenceEdge::kXMin;
+  doc.error(map[key], std::string("projection.") + key, "expected x_max or x_min, got '" + v + "'");
+}
+
+}  // namespace
+
+RelocalizationConfig parseRelocalizationConfig(const std::string& yaml, const std::string& origin) {
+  const detail::Doc doc = detail::Doc::parse(yaml, origin);
+  const YAML::Node& root = doc.root();
+  doc.onlyKeys(root, "", {"method", "face_extraction", "projection"});
+  RelocalizationConfig cfg;
+  const std::string method = doc.text(root, "", "method", "fast");
+  if (method == "fast") {
+    cfg.method = pipeline::FaceExtractionMethod::kFast;
+  } else if (method == "paper") {
+    cfg.method = pipeline::FaceExtractionMethod::kPaper;
+  } else {
+    doc.error(root["method"], "method", "expected fast or paper, got '" + method + "'");
+  }
+  if (const YAML::Node fe = root["face_extraction"]; fe.IsDefined()) {
+    doc.requireMap(fe, "face_extraction");
+    readBindings(doc, fe, "face_extraction", faceBindings(cfg.face_extraction), {"ransac_seed"});
+    cfg.face_extraction.ransac_seed = static_cast<unsigned>(
+        doc.integer(fe, "face_extraction", "ransac_seed", static_cast<int>(cfg.face_extraction.ransac_seed)));
+    if (const std::string why = cfg.face_extraction.validate(); !why.empty())
+      doc.error(fe, "face_extraction", why);
+  }
+  if (const YAML::Node pr = root["projection"]; pr.IsDefined()) {
+    doc.requireMap(pr, "projection");
+    readBindings(doc, pr, "projection", projectionBindings(cfg.projection), {"edge_a", "edge_b"});
+    cfg.projection.edge_a = edgeOf(doc, pr, "edge_a", cfg.projection.edge_a);
+    cfg.projection.edge_b = edgeOf(doc, pr, "edge_b", cfg.projection.edge_b);
+    if (const std::string why = cfg.projection.validate(); !why.empty())
+      doc.error(pr, "projection", why);
+  }
+  return cfg;
+}
+
+RelocalizationConfig loadRelocalizationConfig(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw ConfigError(path + ": cannot open the file");
+  std::stringstream text;
+  text << in.rdbuf();
+  return parseRelocalizationConfig(text.str(), path);
+}
+
+std::string defaultRelocalizationConfigYaml() {
+  RelocalizationConfig cfg;
+  YAML::Emitter out;
+  out.SetDoublePrecision(8);
+  out << YAML::BeginMap << YAML::Key << "method" << YAML::Value << "fast";
+  out << YAML::Key << "face_extraction" << YAML::Value << YAML::BeginMap;
+  for (const auto& b : faceBindings(cfg.face_extraction)) {
+    out << YAML::Key << b.key << YAML::Value;
+    if (b.real) out << *b.real / b.scale;
+    else out << *b.integer;
+  }
+  out << YAML::Key << "ransac_seed" << YAML::Value << cfg.face_extraction.ransac_seed;
+  out << YAML::EndMap << YAML::Key << "projection" << YAML::Value << YAML::BeginMap;
+  for (const auto& b : projectionBindings(cfg.projection))
+    out << YAML::Key << b.key << YAML::Value << *b.real / b.scale;
+  out << YAML::Key << "edge_a" << YAML::Value << pipeline::toString(cfg.projection.edge_a);
+  out << YAML::Key << "edge_b" << YAML::Value << pipeline::toString(cfg.projection.edge_b);
+  out << YAML::EndMap << YAML::EndMap;
+  return std::string(out.c_str()) + "\n";
+}
+
+}  // namespace billetmark::scenarios

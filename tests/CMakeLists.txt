@@ -1,0 +1,30 @@
+include(GoogleTest)
+
+function(billetmark_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE GTest::gtest_main GTest::gmock)
+  target_compile_definitions(${name} PRIVATE
+    BILLETMARK_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+billetmark_test(test_calibration pipeline/test_calibration.cpp)
+target_link_libraries(test_calibration PRIVATE billetmark::pipeline)
+
+billetmark_test(test_projection pipeline/test_projection.cpp)
+target_link_libraries(test_projection PRIVATE billetmark::pipeline)
+
+billetmark_test(test_face_extraction pipeline/test_face_extraction.cpp)
+target_link_libraries(test_face_extraction PRIVATE billetmark::pipeline billetmark::sim)
+
+billetmark_test(test_analytic_cloud sim/test_analytic_cloud.cpp)
+target_link_libraries(test_analytic_cloud PRIVATE billetmark::sim)
+
+billetmark_test(test_scenarios_files scenarios/test_config_files.cpp)
+target_link_libraries(test_scenarios_files PRIVATE billetmark::scenarios)
+
+# End to end: the CLI as a user runs it.
+add_test(NAME cli_end_to_end
+  COMMAND ${CMAKE_COMMAND} -E env BILLETMARK=$<TARGET_FILE:billetmark>
+          bash ${CMAKE_CURRENT_SOURCE_DIR}/app/cli_end_to_end.sh ${CMAKE_CURRENT_SOURCE_DIR}/data
+          ${CMAKE_CURRENT_BINARY_DIR}/cli_work)
