@@ -235,7 +235,10 @@ CalibrationResult calibrate(const std::vector<PointPair>& pairs, const Calibrati
                               (pp.p_manip_m - loo.T_manip_cam3d.apply(pp.q_cam_m)).norm(),
                               loo.rms_m};
       if (first_round) result.loo_all_pairs.push_back(entry);
-      if (!worst || entry.loo_residual_m > worst->loo_residual_m) {
+      // "Worst" = the pair whose removal leaves the best fit. Ranking by raw LOO residual instead
+      // picks a good pair about 5% of the time at 6 pairs (about half at 4): a bad pair left in
+      // a small fit drags it so far that a good pair left out misses it by more.
+      if (!worst || entry.loo_rms_m < worst->loo_rms_m) {
         worst = entry;
         worst_pos = j;
       }

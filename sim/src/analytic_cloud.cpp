@@ -1,7 +1,6 @@
 #include "sim/analytic_cloud.hpp"
 
 #include <Eigen/Geometry>
-
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -40,25 +39,31 @@ inline std::pair<double, double> uniform01Pair(std::mt19937_64& rng) {
           static_cast<double>(x & 0xFFFFFFFFull) * 0x1.0p-32};
 }
 
-/// Standard normal pairs by Box-Muller; one value per call, the pair's second value cached.
+/// Standard normals by Marsaglia's polar form of Box-Muller (no sin/cos): pairs, the second
+/// value cached.
 class GaussianStream {
-public:
+ public:
   explicit GaussianStream(std::uint64_t seed) : rng_(seed) {}
   double next() {
     if (has_spare_) {
       has_spare_ = false;
       return spare_;
     }
-    const double u1 = 1.0 - uniform01(rng_); // (0, 1]: log stays finite
-    const double u2 = uniform01(rng_);
-    const double r = std::sqrt(-2.0 * std::log(u1));
-    const double theta = 2.0 * kPi * u2;
-    spare_ = r * std::sin(theta);
+    double x = 0.0;
+    double y = 0.0;
+    double s = 0.0;
+    do {
+      x = 2.0 * uniform01(rng_) - 1.0;
+      y = 2.0 * uniform01(rng_) - 1.0;
+      s = x * x + y * y;
+    } while (s >= 1.0 || s == 0.0);
+    const double f = std::sqrt(-2.0 * std::log(s) / s);
+    spare_ = y * f;
     has_spare_ = true;
-    return r * std::cos(theta);
+    return x * f;
   }
 
-private:
+ private:
   std::mt19937_64 rng_;
   double spare_ = 0.0;
   bool has_spare_ = false;
@@ -78,9 +83,9 @@ struct ConvexSolid {
   static constexpr int kMaxPlanes = 8;
   std::array<HalfSpace, kMaxPlanes> planes;
   int count = 0;
-  double y_min = -kInf; ///< y_3d extent, for skipping whole rows
+  double y_min = -kInf;  ///< y_3d extent, for skipping whole rows
   double y_max = kInf;
-  double z_min = 0.0;   ///< z_3d extent
+  double z_min = 0.0;  ///< z_3d extent
   double z_max = kInf;
   void add(const Eigen::Vector3d& n, double offset, SurfaceLabel label) {
     planes[static_cast<std::size_t>(count++)] = HalfSpace{n, offset, label};
@@ -88,14 +93,14 @@ struct ConvexSolid {
 };
 
 struct Hit {
-  double t = kInf; // ray parameter; equals depth because the ray's z component is 1
+  double t = kInf;  // ray parameter; equals depth because the ray's z component is 1
   const HalfSpace* plane = nullptr;
 };
 
 /// First entry of the ray t * r (t > 0) into the solid; keeps `best` if that is nearer.
 inline void castConvex(const ConvexSolid& solid, const Eigen::Vector3d& r, Hit& best) {
   double t_in = -kInf;
-  double t_out = best.t; // nothing at or beyond the nearest hit so far can win
+  double t_out = best.t;  // nothing at or beyond the nearest hit so far can win
   const HalfSpace* entry = nullptr;
   for (int k = 0; k < solid.count; ++k) {
     const HalfSpace& h = solid.planes[static_cast<std::size_t>(k)];
@@ -109,14 +114,14 @@ inline void castConvex(const ConvexSolid& solid, const Eigen::Vector3d& r, Hit& 
     } else if (dn > 0.0) {
       t_out = std::min(t_out, -h.offset / dn);
     } else if (h.offset > 0.0) {
-      return; // parallel to the plane and outside it
+      return;  // parallel to the plane and outside it
     }
     if (t_in >= t_out || t_out <= 0.0) {
-      return; // empty interval, or the solid is behind the camera or behind `best`
+      return;  // empty interval, or the solid is behind the camera or behind `best`
     }
   }
   if (entry == nullptr || t_in <= 0.0) {
-    return; // the camera is inside the solid: no surface seen
+    return;  // the camera is inside the solid: no surface seen
   }
   best.t = t_in;
   best.plane = entry;
@@ -163,7 +168,7 @@ void addProblem(std::ostringstream& out, bool& any, const std::string& what) {
 
 bool finite(double x) { return std::isfinite(x); }
 
-} // namespace
+}  // namespace
 
 // ---- intrinsics helpers ----------------------------------------------------------------------
 
@@ -302,7 +307,7 @@ std::string poseProblems(const BilletPoseOffset& pose, const std::string& prefix
   return out.str();
 }
 
-} // namespace
+}  // namespace
 
 std::string validatePose(const BilletPoseOffset& pose) { return poseProblems(pose, ""); }
 
@@ -331,7 +336,7 @@ void renderAnalyticCloud(const AnalyticSceneConfig& config, const BilletPoseOffs
 
   const CameraIntrinsics& k = config.camera;
   const double L = config.billet_width_m;
-  const double h = L / std::sqrt(2.0); // half diagonal
+  const double h = L / std::sqrt(2.0);  // half diagonal
   const double d = config.ridge_depth_m;
   const double inv_sqrt2 = 1.0 / std::sqrt(2.0);
 
@@ -365,16 +370,16 @@ void renderAnalyticCloud(const AnalyticSceneConfig& config, const BilletPoseOffs
   out.ridge_direction = axis;
   out.centre_at_y0 = crossingAtY0(centre, axis);
   out.ridge_at_y0 = crossingAtY0(ridge_p, axis);
-  out.face_a = makeFaceTruth(plane_a.normal, plane_a.offset, crossingAtY0(corner_a, axis),
-                             out.ridge_at_y0);
-  out.face_b = makeFaceTruth(plane_b.normal, plane_b.offset, out.ridge_at_y0,
-                             crossingAtY0(corner_b, axis));
+  out.face_a =
+      makeFaceTruth(plane_a.normal, plane_a.offset, crossingAtY0(corner_a, axis), out.ridge_at_y0);
+  out.face_b =
+      makeFaceTruth(plane_b.normal, plane_b.offset, out.ridge_at_y0, crossingAtY0(corner_b, axis));
 
   // Rollers: each the union of two convex halves (x <= 0 and x >= 0), fixed to the nominal billet.
-  const double groove_bottom_z = d + 2.0 * h; // nominal bottom corner
+  const double groove_bottom_z = d + 2.0 * h;  // nominal bottom corner
   const double flange_z = d + h - config.flange_height_m;
   const double W = config.roller_half_width_m;
-  const double z_top = std::max(flange_z, groove_bottom_z - W); // shallowest roller point
+  const double z_top = std::max(flange_z, groove_bottom_z - W);  // shallowest roller point
   std::vector<ConvexSolid> roller_solids;
   roller_solids.reserve(2 * config.rollers.size());
   for (const RollerPlacement& roller : config.rollers) {
@@ -383,11 +388,11 @@ void renderAnalyticCloud(const AnalyticSceneConfig& config, const BilletPoseOffs
     for (const double side : {-1.0, 1.0}) {
       ConvexSolid s;
       // Planes that reject most rays come first (castConvex returns early).
-      s.add(Eigen::Vector3d(-side, 0.0, 0.0), 0.0, SurfaceLabel::kRoller);  // side * x >= 0
-      s.add(Eigen::Vector3d(0.0, -1.0, 0.0), y0, SurfaceLabel::kRoller);    // y >= y0
-      s.add(Eigen::Vector3d(0.0, 1.0, 0.0), -y1, SurfaceLabel::kRoller);    // y <= y1
-      s.add(Eigen::Vector3d(side, 0.0, 0.0), -W, SurfaceLabel::kRoller);    // side * x <= W
-      s.add(Eigen::Vector3d(0.0, 0.0, -1.0), flange_z, SurfaceLabel::kRoller); // below flange top
+      s.add(Eigen::Vector3d(-side, 0.0, 0.0), 0.0, SurfaceLabel::kRoller);      // side * x >= 0
+      s.add(Eigen::Vector3d(0.0, -1.0, 0.0), y0, SurfaceLabel::kRoller);        // y >= y0
+      s.add(Eigen::Vector3d(0.0, 1.0, 0.0), -y1, SurfaceLabel::kRoller);        // y <= y1
+      s.add(Eigen::Vector3d(side, 0.0, 0.0), -W, SurfaceLabel::kRoller);        // side * x <= W
+      s.add(Eigen::Vector3d(0.0, 0.0, -1.0), flange_z, SurfaceLabel::kRoller);  // below flange top
       // Groove wall, coplanar with the nominal lower face: z >= groove_bottom_z - side * x.
       s.add(Eigen::Vector3d(-side * inv_sqrt2, 0.0, -inv_sqrt2), groove_bottom_z * inv_sqrt2,
             SurfaceLabel::kRoller);
@@ -433,7 +438,7 @@ void renderAnalyticCloud(const AnalyticSceneConfig& config, const BilletPoseOffs
       const Eigen::Vector3d r((u - k.cx_px) / k.fx_px, b, 1.0);
       Hit hit;
       if (config.floor_enabled) {
-        hit.t = config.floor_depth_m; // r.z() == 1
+        hit.t = config.floor_depth_m;  // r.z() == 1
         hit.plane = &floor_plane;
       }
       castConvex(billet, r, hit);
@@ -466,9 +471,9 @@ void renderAnalyticCloud(const AnalyticSceneConfig& config, const BilletPoseOffs
   // Dropout when the selection draw falls in [0, dropout_fraction), outlier when in
   // [1 - outlier_fraction, 1): disjoint, and neither moves when the other is switched.
   const double drop_below = config.dropout_enabled ? config.dropout_fraction : -1.0;
-  const double outlier_from =
-      config.outliers_enabled && config.outlier_fraction > 0.0 ? 1.0 - config.outlier_fraction
-                                                               : 2.0;
+  const double outlier_from = config.outliers_enabled && config.outlier_fraction > 0.0
+                                  ? 1.0 - config.outlier_fraction
+                                  : 2.0;
   const double outlier_span = config.outlier_max_depth_m - config.outlier_min_depth_m;
   const double inv_ridge = 1.0 / d;
   const double step = config.quantization_step_m;
@@ -512,7 +517,7 @@ void renderAnalyticCloud(const AnalyticSceneConfig& config, const BilletPoseOffs
         }
       }
       if (effects[i] & kEffectGrazingDropout) {
-        effects[i] = kEffectGrazingDropout; // no return: nothing else applies
+        effects[i] = kEffectGrazingDropout;  // no return: nothing else applies
         depth_out[i] = kNoReturn;
         continue;
       }
@@ -541,7 +546,7 @@ void renderAnalyticCloud(const AnalyticSceneConfig& config, const BilletPoseOffs
   }
 
   if (!config.keep_ground_truth) {
-    ideal.clear(); // keeps the capacity for the next frame rendered into `out`
+    ideal.clear();  // keeps the capacity for the next frame rendered into `out`
     surface.clear();
     effects.clear();
   }
@@ -554,4 +559,4 @@ AnalyticCloud renderAnalyticCloud(const AnalyticSceneConfig& config, const Bille
   return out;
 }
 
-} // namespace billetmark::sim
+}  // namespace billetmark::sim

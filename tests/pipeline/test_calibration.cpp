@@ -158,6 +158,7 @@ struct NoiseBound {
   double angle_rad;
   double translation_m;
   double rms_true_m;  // RMS under the true transform: the fit must not be worse
+  Eigen::Vector3d rotvec_first_order;  // J^-1 sum a_i x e_i: the predicted rotation error
 };
 
 NoiseBound noiseBound(const Synthetic& s, const std::vector<std::size_t>& use) {
@@ -174,6 +175,7 @@ NoiseBound noiseBound(const Synthetic& s, const std::vector<std::size_t>& use) {
   mean_np /= n;
   mean_nq /= n;
   Eigen::Matrix3d J = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d torque = Eigen::Vector3d::Zero();
   double sum_a2 = 0.0;
   double sum_e2 = 0.0;
   double sum_true2 = 0.0;
@@ -181,6 +183,7 @@ NoiseBound noiseBound(const Synthetic& s, const std::vector<std::size_t>& use) {
     const Eigen::Vector3d a = s.truth.R * (s.pairs[i].q_cam_m - s.noise_q[i] - q_bar);
     const Eigen::Vector3d e = s.noise_p[i] - s.truth.R * s.noise_q[i];
     J += a.squaredNorm() * Eigen::Matrix3d::Identity() - a * a.transpose();
+    torque += a.cross(e);
     sum_a2 += a.squaredNorm();
     sum_e2 += e.squaredNorm();
     const PointPair& pp = s.pairs[i];
@@ -191,6 +194,7 @@ NoiseBound noiseBound(const Synthetic& s, const std::vector<std::size_t>& use) {
   b.angle_rad = 2.0 * std::sqrt(sum_a2) * std::sqrt(sum_e2) / lambda_min + 1e-12;
   b.translation_m = mean_np.norm() + mean_nq.norm() + b.angle_rad * q_bar.norm() + 1e-12;
   b.rms_true_m = std::sqrt(sum_true2 / n);
+  b.rotvec_first_order = J.ldlt().solve(torque);
   return b;
 }
 
@@ -340,6 +344,11 @@ TEST_P(RandomTransform, OneMillimetreNoiseWithinDerivedBound) {
   // Least squares: never worse than the true transform on the same noisy data.
   EXPECT_LE(fit.rms_m, b.rms_true_m + 1e-12);
   EXPECT_NEAR(fit.T_manip_cam3d.R.determinant(), 1.0, 1e-12);
+  // Sharper: the rotation error is the first-order prediction from this noise (the bound above
+  // is worst case and uses under 20% of itself on these draws).
+  const Eigen::AngleAxisd err(fit.T_manip_cam3d.R * s.truth.R.transpose());
+  const Eigen::Vector3d rotvec = err.angle() * err.axis();
+  EXPECT_LT((rotvec - b.rotvec_first_order).norm(), 0.25 * b.rotvec_first_order.norm() + 1e-5);
 }
 
 TEST_P(RandomTransform, InverseRoundTrips) {

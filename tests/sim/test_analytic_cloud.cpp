@@ -1,15 +1,14 @@
-#include "sim/analytic_cloud.hpp"
-
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <limits>
 #include <vector>
+
+#include "sim/analytic_cloud.hpp"
 
 namespace billetmark::sim {
 namespace {
@@ -208,7 +207,7 @@ TEST(AnalyticCloudGeometry, FullFrameCentreColumnsStraddleTheRidge) {
   const AnalyticCloud cloud = renderOk(c);
   const CameraIntrinsics& k = cloud.frame.intrinsics;
   const double a = 0.5 / k.fx_px;
-  const double expected = c.ridge_depth_m / (1.0 - a); // face z = d + |x|, ray |x| = a z
+  const double expected = c.ridge_depth_m / (1.0 - a);  // face z = d + |x|, ray |x| = a z
   for (int v = 0; v < 500; v += 7) {
     EXPECT_NEAR(cloud.ideal_depth_m[idx(k, 959, v)], expected, 1e-12);
     EXPECT_NEAR(cloud.ideal_depth_m[idx(k, 960, v)], expected, 1e-12);
@@ -312,7 +311,7 @@ std::size_t expectPixelsOnSurfaces(const AnalyticSceneConfig& c, const AnalyticC
 
 TEST(AnalyticCloudGeometry, NoiseFreePixelsLieOnTheirSurfacesNominal) {
   AnalyticSceneConfig c = idealOddConfig();
-  c.camera = croppedIntrinsics(CameraIntrinsics{}, 1201, 801); // wide enough to see the floor
+  c.camera = croppedIntrinsics(CameraIntrinsics{}, 1201, 801);  // wide enough to see the floor
   const AnalyticCloud cloud = renderOk(c);
   EXPECT_EQ(expectPixelsOnSurfaces(c, cloud), cloud.frame.depth_m.size());
 }
@@ -321,8 +320,12 @@ TEST(AnalyticCloudGeometry, NoiseFreePixelsLieOnTheirSurfacesPerturbed) {
   AnalyticSceneConfig c = idealOddConfig();
   c.camera = croppedIntrinsics(CameraIntrinsics{}, 1201, 801);
   const BilletPoseOffset poses[] = {
-      {deg(10), 0, 0, 0},          {0, deg(8), 0, 0},          {0, 0, 0.03, 0},
-      {0, 0, 0, 0.02},             {deg(-7), deg(-5), -0.015, 0.01}, {deg(30), deg(20), 0.0, 0.05},
+      {deg(10), 0, 0, 0},
+      {0, deg(8), 0, 0},
+      {0, 0, 0.03, 0},
+      {0, 0, 0, 0.02},
+      {deg(-7), deg(-5), -0.015, 0.01},
+      {deg(30), deg(20), 0.0, 0.05},
   };
   for (const BilletPoseOffset& pose : poses) {
     SCOPED_TRACE(testing::Message() << "roll " << pose.roll_rad << " yaw " << pose.yaw_rad);
@@ -335,8 +338,8 @@ TEST(AnalyticCloudGeometry, RenderedFaceExtentMatchesTruthEdgesAtY0) {
   // Row cy of the odd frame is y_3d = 0: its face-A pixels span [xmin_a.x, xmax_a.x] to within a
   // pixel, for several poses.
   const AnalyticSceneConfig c = idealOddConfig();
-  const BilletPoseOffset poses[] = {{0, 0, 0, 0}, {deg(12), 0, 0, 0}, {0, deg(15), 0.01, 0},
-                                    {deg(-9), deg(6), -0.02, 0.03}};
+  const BilletPoseOffset poses[] = {
+      {0, 0, 0, 0}, {deg(12), 0, 0, 0}, {0, deg(15), 0.01, 0}, {deg(-9), deg(6), -0.02, 0.03}};
   for (const BilletPoseOffset& pose : poses) {
     const AnalyticCloud cloud = renderOk(c, pose);
     const CameraIntrinsics& k = cloud.frame.intrinsics;
@@ -489,7 +492,7 @@ TEST(AnalyticCloudScene, RangeGateDropsTheFloor) {
 TEST(AnalyticCloudEffects, GrazingDropoutFollowsIncidence) {
   AnalyticSceneConfig c = idealOddConfig();
   c.grazing_dropout_enabled = true;
-  c.grazing_angle_rad = deg(47.0); // cuts through the faces' ~45 degree incidence
+  c.grazing_angle_rad = deg(47.0);  // cuts through the faces' ~45 degree incidence
   const AnalyticCloud cloud = renderOk(c);
   const CameraIntrinsics& k = cloud.frame.intrinsics;
   std::size_t dropped = 0;
@@ -625,25 +628,26 @@ TEST(AnalyticCloudEffects, NoiseStandardDeviationOnAFace) {
     within2 += std::abs(r) < 2e-4;
   }
   ASSERT_GT(n, 50000u);
-  const double mean = sum / n;
-  const double sd = std::sqrt(sum2 / n - mean * mean);
-  EXPECT_NEAR(sd, 1e-4, 1e-5);          // within 10 %
-  EXPECT_NEAR(mean, 0.0, 5 * 1e-4 / std::sqrt(static_cast<double>(n)));
+  const double count = static_cast<double>(n);
+  const double mean = sum / count;
+  const double sd = std::sqrt(sum2 / count - mean * mean);
+  EXPECT_NEAR(sd, 1e-4, 1e-5);  // within 10 %
+  EXPECT_NEAR(mean, 0.0, 5 * 1e-4 / std::sqrt(count));
   // Gaussian shape: 68.3 % within 1 sigma, 95.4 % within 2.
-  EXPECT_NEAR(static_cast<double>(within1) / n, 0.6827, 0.01);
-  EXPECT_NEAR(static_cast<double>(within2) / n, 0.9545, 0.005);
+  EXPECT_NEAR(static_cast<double>(within1) / count, 0.6827, 0.01);
+  EXPECT_NEAR(static_cast<double>(within2) / count, 0.9545, 0.005);
 }
 
 TEST(AnalyticCloudEffects, NoiseGrowsWithDepthSquared) {
   AnalyticSceneConfig c = idealOddConfig();
-  c.camera = croppedIntrinsics(CameraIntrinsics{}, 1201, 401); // sees the floor beside the billet
+  c.camera = croppedIntrinsics(CameraIntrinsics{}, 1201, 401);  // sees the floor beside the billet
   c.noise_enabled = true;
   c.noise_sigma_m = 1e-4;
   c.noise_grows_with_depth_squared = true;
   const AnalyticCloud cloud = renderOk(c, {}, 9);
   double sum2_floor = 0;
   std::size_t n_floor = 0;
-  double sum2_norm = 0; // residual / sigma(z) on the faces
+  double sum2_norm = 0;  // residual / sigma(z) on the faces
   std::size_t n_face = 0;
   for (std::size_t i = 0; i < cloud.frame.depth_m.size(); ++i) {
     const double z = cloud.ideal_depth_m[i];
@@ -661,8 +665,9 @@ TEST(AnalyticCloudEffects, NoiseGrowsWithDepthSquared) {
   ASSERT_GT(n_floor, 10000u);
   ASSERT_GT(n_face, 10000u);
   const double expected_floor = 1e-4 * (1.5 / 0.55) * (1.5 / 0.55);
-  EXPECT_NEAR(std::sqrt(sum2_floor / n_floor), expected_floor, 0.1 * expected_floor);
-  EXPECT_NEAR(std::sqrt(sum2_norm / n_face), 1.0, 0.1);
+  EXPECT_NEAR(std::sqrt(sum2_floor / static_cast<double>(n_floor)), expected_floor,
+              0.1 * expected_floor);
+  EXPECT_NEAR(std::sqrt(sum2_norm / static_cast<double>(n_face)), 1.0, 0.1);
 }
 
 TEST(AnalyticCloudEffects, QuantizationStep) {
@@ -679,7 +684,7 @@ TEST(AnalyticCloudEffects, QuantizationStep) {
     ++valid;
     const double steps = z / 1e-3;
     ASSERT_NEAR(steps, std::round(steps), 1e-3) << z;
-    ASSERT_NEAR(z, cloud.ideal_depth_m[i], 0.5e-3 + 6e-4); // half a step + 6 sigma
+    ASSERT_NEAR(z, cloud.ideal_depth_m[i], 0.5e-3 + 6e-4);  // half a step + 6 sigma
   }
   EXPECT_GT(valid, 100000u);
 }
@@ -752,7 +757,7 @@ TEST(AnalyticCloudEffects, DefaultEffectsStayNearTheTruth) {
       EXPECT_NE(cloud.effects[i] & (kEffectOutlier | kEffectFlying), 0);
     }
   }
-  EXPECT_GT(static_cast<double>(near) / valid, 0.97);
+  EXPECT_GT(static_cast<double>(near) / static_cast<double>(valid), 0.97);
 }
 
 // ---- determinism -----------------------------------------------------------------------------
@@ -763,7 +768,7 @@ bool identicalDepth(const DepthFrame& a, const DepthFrame& b) {
 }
 
 TEST(AnalyticCloudDeterminism, SameSeedSameBitsOtherSeedOtherBits) {
-  AnalyticSceneConfig c; // every default effect on
+  AnalyticSceneConfig c;  // every default effect on
   c.camera = croppedIntrinsics(CameraIntrinsics{}, 800, 400);
   const BilletPoseOffset pose{deg(4), deg(-2), 0.005, 0.003};
   const AnalyticCloud a = renderOk(c, pose, 42);
@@ -775,7 +780,7 @@ TEST(AnalyticCloudDeterminism, SameSeedSameBitsOtherSeedOtherBits) {
   for (std::size_t i = 0; i < a.frame.depth_m.size(); ++i) {
     differing += !sameBits(a.frame.depth_m[i], other.frame.depth_m[i]);
   }
-  EXPECT_GT(differing, a.frame.depth_m.size() / 2); // noise differs nearly everywhere
+  EXPECT_GT(differing, a.frame.depth_m.size() / 2);  // noise differs nearly everywhere
 }
 
 TEST(AnalyticCloudDeterminism, EffectsDrawFromSeparateStreams) {
@@ -808,5 +813,5 @@ TEST(AnalyticCloudDeterminism, GroundTruthCanBeLeftOut) {
   EXPECT_EQ(with.ideal_depth_m.size(), with.frame.depth_m.size());
 }
 
-} // namespace
-} // namespace billetmark::sim
+}  // namespace
+}  // namespace billetmark::sim

@@ -90,7 +90,7 @@ struct FlaggedPair {
 
 struct CalibrationResult {
   RigidFit all_pairs;  ///< fit on every pair
-  /// Pairs that do not fit, in the order flagged; each round flags the worst remaining pair.
+  /// Pairs that do not fit, in the order flagged (worst first: one per round).
   std::vector<FlaggedPair> outliers;
   /// Refit without the flagged pairs; set whenever drop_outliers is true and all_pairs is ok
   /// (equal to all_pairs when nothing was flagged). Its residuals follow used_ids.
@@ -104,10 +104,12 @@ struct CalibrationResult {
 };
 
 /// Fit all pairs, then detect outliers by iterative leave-one-out: fit without each remaining
-/// pair; the worst is flagged when its residual exceeds
-/// max(outlier_min_residual_m, outlier_factor * RMS of the fit without it); drop it and repeat
-/// while at least min_pairs_for_outlier_check pairs remain. Outliers are always reported;
-/// drop_outliers only decides whether without_outliers is computed and used.
+/// pair; the worst pair (the one whose removal leaves the lowest-RMS fit) is flagged when its
+/// residual against that fit exceeds max(outlier_min_residual_m, outlier_factor * RMS of that
+/// fit); drop it and repeat while at least min_pairs_for_outlier_check pairs remain. Outliers
+/// are always reported; drop_outliers only decides whether without_outliers is computed and used.
+/// Limitation: two bad pairs of similar size mask each other (each inflates the RMS the other
+/// is judged against), so only one gross error among few pairs is reliably caught.
 CalibrationResult calibrate(const std::vector<PointPair>& pairs,
                             const CalibrationConfig& config = {}, bool drop_outliers = false);
 

@@ -1,0 +1,117 @@
+#!/usr/bin/env bash
+# The CLI as a user runs it: every command, its JSON, its exit codes and its one-line errors.
+# Usage: cli_end_to_end.sh DATA_DIR WORK_DIR   (BILLETMARK = the executable)
+set -u
+data=$1
+work=$2
+bm=${BILLETMARK:?set BILLETMARK to the billetmark executable}
+rm -rf "$work" && mkdir -p "$work"
+failures=0
+passes=0
+check() {  # check NAME CONDITION...
+  local name=$1
+  shift
+  if "$@"; then
+    passes=$((passes + 1))
+  else
+    echo "FAIL: $name"
+    failures=$((failures + 1))
+  fi
+}
+json() { python3 -c "import json,sys; d=json.load(open('$1')); print($2)"; }
+fails_with() {  # fails_with PATTERN CMD...: non-zero exit, exactly one stderr line matching
+  local pattern=$1
+  shift
+  "$@" >"$work/out.txt" 2>"$work/err.txt"
+  local rc=$?
+  [ "$rc" -ne 0 ] || { echo "  expected failure, got exit 0: $*"; return 1; }
+  [ "$(wc -l <"$work/err.txt")" -eq 1 ] || { echo "  stderr not one line:"; cat "$work/err.txt"; return 1; }
+  grep -q -- "$pattern" "$work/err.txt" || { echo "  stderr lacks '$pattern':"; cat "$work/err.txt"; return 1; }
+}
+
+# --help and a subcommand per job
+check "help lists subcommands" bash -c "'$bm' --help | grep -q calibrate && '$bm' --help | grep -q locate"
+
+# calibrate: Table 3 as printed flags pair 6 and refuses to write without a decision
+fails_with "pair 6 does not fit" "$bm" calibrate --pairs "$data/table3_printed.csv" --out "$work/c.yaml"
+check "printed table refused" test $? -eq 0
+check "no file written on refusal" test ! -e "$work/c.yaml"
+"$bm" calibrate --pairs "$data/table3_printed.csv" --json >"$work/cal_printed.json" 2>/dev/null
+check "json printed even when refused" test "$(json "$work/cal_printed.json" "d['outliers']")" = "[6]"
+check "six residuals" test "$(json "$work/cal_printed.json" "len(d['residuals_mm'])")" = "6"
+"$bm" calibrate --pairs "$data/table3_printed.csv" --drop-outliers --out "$work/calib.yaml" --json >"$work/cal.json"
+check "drop-outliers exits 0" test $? -eq 0
+check "drop-outliers rms < 11" python3 -c "import json; d=json.load(open('$work/cal.json')); assert d['rms_mm'] < 11 and d['fits']['all_pairs']['rms_mm'] > 40, d"
+check "both fits reported" python3 -c "import json; d=json.load(open('$work/cal.json')); assert set(d['fits']) == {'all_pairs','without_outliers'}"
+check "calibration file written" grep -q "kind: billetmark.calibration.cam3d_to_manip" "$work/calib.yaml"
+# corrected pair 6
+sed 's/^6,-118.263,-703.891,-568.578,67.579/6,-118.263,-703.891,-568.578,-67.579/' "$data/table3_printed.csv" >"$work/table3_corrected.csv"
+"$bm" calibrate --pairs "$work/table3_corrected.csv" --json >"$work/cal_fixed.json"
+check "corrected: no outliers, rms <= 11.11" python3 -c "import json; d=json.load(open('$work/cal_fixed.json')); assert d['outliers'] == [] and d['rms_mm'] <= 11.11, d"
+# bad pairs files
+printf 'k,p_x_mm,p_y_mm,p_z_mm,q_x_mm,q_y_mm,q_z_mm\n1,0,0,0,0,0,0\n2,1,x,0,1,0,0\n' >"$work/bad.csv"
+fails_with "bad.csv:3: p_y: 'x' is not a number" "$bm" calibrate --pairs "$work/bad.csv"
+check "bad number" test $? -eq 0
+printf 'k,p_x_mm,p_y_mm,p_z_mm,q_x_mm,q_y_mm,q_z_mm\n1,0,0,0,0,0,0\n2,10,0,0,10,0,0\n3,20,0,0,20,0,0\n' >"$work/line.csv"
+fails_with "collinear" "$bm" calibrate --pairs "$work/line.csv"
+check "collinear refused" test $? -eq 0
+printf 'k,p_x_mm,p_y_mm,p_z_mm,q_x_mm,q_y_mm,q_z_mm\n1,0,0,0,0,0,0\n2,10,0,0,10,0,0\n' >"$work/two.csv"
+fails_with "3" "$bm" calibrate --pairs "$work/two.csv"
+check "two pairs refused" test $? -eq 0
+
+# synth-cloud + locate, organized PCD, both methods, with the calibration
+"$bm" synth-cloud --out "$work/cloud.pcd" --truth "$work/truth.json" --width 800 --height 320 --roll-deg 6 --lateral-mm 12 --height-mm -8 --seed 4 >/dev/null
+check "synth wrote" test -s "$work/cloud.pcd"
+for m in fast paper; do
+  "$bm" locate --cloud "$work/cloud.pcd" --face A --x2d 55 --calib "$work/calib.yaml" --method $m --json >"$work/loc_$m.json"
+  check "locate $m exits 0" test $? -eq 0
+  check "locate $m keys" python3 -c "
+import json; d=json.load(open('$work/loc_$m.json'))
+for k in ('point_cam_mm','point_manip_mm','faces','timings_ms'): assert k in d, k
+for f in 'AB':
+  for k in ('plane','inliers','x_min_mm','x_max_mm'): assert k in d['faces'][f], (f,k)
+assert abs(d['pose']['roll_deg'] - 6) < 0.2, d['pose']"
+  check "locate $m matches truth" python3 -c "
+import json; d=json.load(open('$work/loc_$m.json')); t=json.load(open('$work/truth.json'))['faces']['A']
+xmax, xmin = t['x_max_mm'], t['x_min_mm']; n=t['normal']; off=t['offset_mm']
+x = xmax - 55*(xmax-xmin)/140; z = -(off + n[0]*x)/n[2]
+p = d['point_cam_mm']; err = ((p[0]-x)**2 + p[1]**2 + (p[2]-z)**2)**0.5
+assert err < 0.3, (p, x, z, err)"
+done
+# the same frame as PLY (unorganized) and as a depth PNG
+"$bm" synth-cloud --out "$work/cloud.ply" --width 800 --height 320 --roll-deg 6 --seed 4 >/dev/null
+"$bm" locate --cloud "$work/cloud.ply" --face B --x2d 30 --json >"$work/loc_ply.json"
+check "locate ply" test $? -eq 0
+"$bm" synth-cloud --out "$work/depth.png" --width 800 --height 320 --roll-deg 6 --seed 4 >/dev/null
+check "png intrinsics written" test -s "$work/depth.yaml"
+"$bm" locate --cloud "$work/depth.png" --face B --x2d 30 --json >"$work/loc_png.json"
+check "locate png" test $? -eq 0
+
+# bad input: one clear line, non-zero exit
+fails_with "no such file" "$bm" locate --cloud "$work/missing.pcd" --face A --x2d 10
+check "missing file" test $? -eq 0
+head -c 3000 "$work/cloud.pcd" >"$work/truncated.pcd"
+fails_with "truncated.pcd" "$bm" locate --cloud "$work/truncated.pcd" --face A --x2d 10
+check "truncated pcd" test $? -eq 0
+head -c 2000 /dev/urandom >"$work/garbage.ply"
+fails_with "garbage.ply" "$bm" locate --cloud "$work/garbage.ply" --face A --x2d 10
+check "garbage ply" test $? -eq 0
+printf 'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n0.01 0.0 0.55\n0.02 0.01 0.56\n0.0 0.02 0.57\n' >"$work/metres.ply"
+fails_with "metres" "$bm" locate --cloud "$work/metres.ply" --face A --x2d 10
+check "metres refused" test $? -eq 0
+printf 'ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nend_header\nnan nan nan\nnan nan nan\n' >"$work/nan.ply"
+fails_with "no valid" "$bm" locate --cloud "$work/nan.ply" --face A --x2d 10
+check "all-NaN refused" test $? -eq 0
+"$bm" synth-cloud --out "$work/narrow.pcd" --width 300 --height 320 --seed 4 >/dev/null
+fails_with "face_occluded" "$bm" locate --cloud "$work/narrow.pcd" --face A --x2d 10
+check "face not fully visible" test $? -eq 0
+fails_with "outside face A" "$bm" locate --cloud "$work/cloud.pcd" --face A --x2d 200
+check "x2d beyond the face" test $? -eq 0
+"$bm" locate --cloud "$work/narrow.pcd" --face A --x2d 10 --json >"$work/fail.json" 2>/dev/null
+check "json on failure names status" test "$(json "$work/fail.json" "d['status']")" = "face_occluded"
+printf 'face_extraction:\n  ransac_distance_mm: -1\n' >"$work/bad_config.yaml"
+fails_with "bad_config.yaml" "$bm" locate --cloud "$work/cloud.pcd" --face A --x2d 10 --config "$work/bad_config.yaml"
+check "bad config" test $? -eq 0
+
+echo "$passes passed, $failures failed"
+[ "$failures" -eq 0 ]
