@@ -1,0 +1,6 @@
+# Google Benchmark executables, opt-in (BILLETMARK_BUILD_BENCH). Each prints parseable figures.
+add_executable(bench_face_extraction bench_face_extraction.cpp)
+target_include_directories(bench_face_extraction PRIVATE ${PROJECT_SOURCE_DIR}/tests/pipeline)
+target_link_libraries(bench_face_extraction PRIVATE
+  billetmark::pipeline billetmark::sim benchmark::benchmark)
+billetmark_warnings(bench_face_extraction)

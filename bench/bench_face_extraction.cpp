@@ -1,0 +1,101 @@
+// Face extraction + projection on one 1920 x 1200 organized frame: the fast path and the paper's
+// PCL path on the same cloud in the same run, and a one-pass read of the cloud as the floor.
+// Prints the medians, the ratios and the process's peak RSS.
+#include <benchmark/benchmark.h>
+#include <sys/resource.h>
+
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <string>
+#include <thread>
+
+#include "face_test_support.hpp"
+#include "pipeline/face_extraction.hpp"
+#include "pipeline/projection.hpp"
+
+namespace {
+
+using namespace billetmark;
+
+const pipeline::PointCloud& benchCloud() {
+  static const pipeline::PointCloud cloud = [] {
+    sim::AnalyticSceneConfig scene;  // 1920 x 1200, 0.1 mm noise, 1% outliers, 5% dropouts
+    const double deg = 3.14159265358979323846 / 180.0;
+    const sim::AnalyticCloud f = sim::renderAnalyticCloud(scene, {5 * deg, 1 * deg, 0.01, -0.005}, 1);
+    return testing::toCloud(f.frame);
+  }();
+  return cloud;
+}
+
+void BM_OnePassRead(benchmark::State& state) {
+  const pipeline::PointCloud& cloud = benchCloud();
+  for (auto _ : state) {
+    double sum = 0.0;
+    for (const auto& p : cloud.points)
+      if (pipeline::isValidPoint(p)) sum += p.z();
+    benchmark::DoNotOptimize(sum);
+  }
+}
+
+void extractAndProject(benchmark::State& state, pipeline::FaceExtractionMethod method) {
+  const pipeline::PointCloud& cloud = benchCloud();
+  const auto extractor = pipeline::makeFaceExtractor(method);
+  for (auto _ : state) {
+    const pipeline::FaceExtractionResult r = extractor->extract(cloud);
+    if (!r.ok()) {
+      state.SkipWithError(r.message.c_str());
+      return;
+    }
+    const auto p = pipeline::projectFlawStart(r.a, pipeline::Face::kA, 0.055);
+    benchmark::DoNotOptimize(p.point_cam_m);
+  }
+}
+
+void BM_Fast(benchmark::State& state) { extractAndProject(state, pipeline::FaceExtractionMethod::kFast); }
+void BM_Paper(benchmark::State& state) { extractAndProject(state, pipeline::FaceExtractionMethod::kPaper); }
+
+BENCHMARK(BM_OnePassRead)->Unit(benchmark::kMillisecond)->Repetitions(15)->ReportAggregatesOnly(true);
+BENCHMARK(BM_Fast)->Unit(benchmark::kMillisecond)->Repetitions(15)->ReportAggregatesOnly(true);
+BENCHMARK(BM_Paper)->Unit(benchmark::kMillisecond)->Iterations(1)->Repetitions(5)->ReportAggregatesOnly(true);
+
+/// Console output as usual, plus the medians kept for the ratios.
+class MedianReporter : public benchmark::ConsoleReporter {
+ public:
+  std::map<std::string, double> median_ms;
+  void ReportRuns(const std::vector<Run>& runs) override {
+    for (const auto& r : runs)
+      if (r.run_type == Run::RT_Aggregate && r.aggregate_name == "median")
+        median_ms[r.run_name.function_name] = r.GetAdjustedRealTime();
+    ConsoleReporter::ReportRuns(runs);
+  }
+};
+
+std::string cpuModel() {
+  std::ifstream in("/proc/cpuinfo");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
+  return "unknown";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  benchCloud();  // render once, outside the timings
+  MedianReporter reporter;
+  benchmark::RunSpecifiedBenchmarks(&reporter);
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  const double floor = reporter.median_ms["BM_OnePassRead"];
+  const double fast = reporter.median_ms["BM_Fast"], paper = reporter.median_ms["BM_Paper"];
+  std::printf("\nmachine: %s, %u hardware threads\n", cpuModel().c_str(),
+              std::thread::hardware_concurrency());
+  std::printf("cloud: 1920 x 1200 organized, %zu valid points\n", pipeline::countValid(benchCloud()));
+  std::printf("median_ms one_pass_read=%.3f fast=%.3f paper=%.3f\n", floor, fast, paper);
+  if (fast > 0.0) std::printf("ratio paper/fast=%.1f\n", paper / fast);
+  if (floor > 0.0) std::printf("ratio fast/one_pass_read=%.2f\n", fast / floor);
+  std::printf("peak_rss_mb=%.1f (whole process: frame render, both paths)\n", ru.ru_maxrss / 1024.0);
+  return 0;
+}
