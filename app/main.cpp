@@ -6,6 +6,7 @@
 #include "cli_error.hpp"
 #include "commands.hpp"
 #include "scenarios/config_error.hpp"
+#include "scenarios/pipeline_config.hpp"
 
 int main(int argc, char** argv) {
   using namespace billetmark::app;
@@ -24,6 +25,12 @@ int main(int argc, char** argv) {
   add("locate", "Relocalize a flaw start in a 3D camera frame (Fig. 6, Eqs. 4-5)", addLocateCommand);
   add("synth-cloud", "Write a synthetic 3D camera frame of a billet at a chosen pose",
       addSynthCloudCommand);
+  CLI::App* config = app.add_subcommand(
+      "config", "Print the relocalization parameters with their defaults (YAML for --config)");
+  commands[config] = [] {
+    std::cout << billetmark::scenarios::defaultRelocalizationConfigYaml();
+    return 0;
+  };
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -533,7 +533,7 @@ TEST(Degenerate, CollinearInEitherSet) {
   for (std::size_t i = 0; i < manip_line.size(); ++i) {
     // Nearly collinear: 1 nm off a 0.25 m line is still collinear at ratio 1e-6.
     manip_line[i].p_manip_m = 0.05 * static_cast<double>(i) * dir +
-                              Eigen::Vector3d(0.0, 0.0, (i % 2) * 1e-9);
+                              Eigen::Vector3d(0.0, 0.0, static_cast<double>(i % 2) * 1e-9);
   }
   const RigidFit f2 = fitRigidTransform(manip_line);
   EXPECT_EQ(f2.status, CalibrationStatus::kCollinear);
@@ -543,7 +543,7 @@ TEST(Degenerate, CollinearInEitherSet) {
   auto thin = wellSpread(6);
   for (std::size_t i = 0; i < thin.size(); ++i) {
     thin[i].q_cam_m = 0.05 * static_cast<double>(i) * dir +
-                      Eigen::Vector3d(0.0, 0.0, (i % 2) * 1e-3);
+                      Eigen::Vector3d(0.0, 0.0, static_cast<double>(i % 2) * 1e-3);
   }
   EXPECT_NE(fitRigidTransform(thin).status, CalibrationStatus::kCollinear);
 }
