@@ -22,6 +22,10 @@ include(cmake/Warnings.cmake)
 if(BILLETMARK_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+  # Eigen stops trusting malloc's alignment under ASan and switches to its own aligned
+  # allocator, while Debian's PCL (built without ASan) frees with plain free(): keep both on
+  # glibc's 16-byte aligned malloc, as PCL was built.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
 endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <numeric>
+#include <utility>
 
 #include <Eigen/LU>   // determinant()
 #include <Eigen/SVD>

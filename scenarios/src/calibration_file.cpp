@@ -43,6 +43,10 @@ CalibrationFile loadCalibrationFile(const std::string& path, double rotation_tol
   if (ortho > rotation_tolerance)
     doc.error(R, "R", "not a rotation: R^T R differs from I by " + std::to_string(ortho));
   if (Rm.determinant() < 0.0) doc.error(R, "R", "a reflection (det R < 0), not a rotation");
+  // A printed R (the paper's has four decimals) is orthonormal only to ~1e-4; the rest of the
+  // system inverts by transposing, so take the nearest rotation.
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(Rm, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  f.T_manip_cam3d.R = svd.matrixU() * svd.matrixV().transpose();
   const std::vector<double> t = doc.numbers(root, "", "t_mm", 3);
   f.T_manip_cam3d.t = Eigen::Vector3d(t[0], t[1], t[2]) * 1e-3;
   f.created_utc = doc.text(root, "", "created_utc", "");
