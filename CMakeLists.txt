@@ -29,16 +29,21 @@ if(BILLETMARK_SANITIZE)
 endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 # Debian's VTK (pulled in by PCL) names MPI::MPI_C in its link interface.
 find_package(MPI COMPONENTS C QUIET)
 find_package(PCL 1.10 REQUIRED COMPONENTS common io filters features search segmentation sample_consensus)
 find_package(CLI11 REQUIRED CONFIG)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(yaml-cpp REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d)
+find_package(PkgConfig REQUIRED)
+# Bullet in double precision (Debian's bullet-float64 defines BT_USE_DOUBLE_PRECISION).
+pkg_check_modules(BULLET REQUIRED IMPORTED_TARGET bullet-float64)
+pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
 
 add_subdirectory(pipeline)
 add_subdirectory(sim)
+add_subdirectory(render)
 add_subdirectory(scenarios)
 add_subdirectory(app)
 

@@ -7,6 +7,8 @@ packages=(
   build-essential cmake ninja-build ccache pkg-config git
   libeigen3-dev libopencv-dev libpcl-dev libopenmpi-dev
   libcli11-dev nlohmann-json3-dev libyaml-cpp-dev
+  libbullet-dev libosmesa6-dev libvtk9-dev gnuplot-nox
+  libaravis-dev libmodbus-dev
   libgtest-dev libgmock-dev libbenchmark-dev
 )
 

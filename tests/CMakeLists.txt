@@ -28,3 +28,7 @@ add_test(NAME cli_end_to_end
   COMMAND ${CMAKE_COMMAND} -E env BILLETMARK=$<TARGET_FILE:billetmark>
           bash ${CMAKE_CURRENT_SOURCE_DIR}/app/cli_end_to_end.sh ${CMAKE_CURRENT_SOURCE_DIR}/data
           ${CMAKE_CURRENT_BINARY_DIR}/cli_work)
+
+# Suites of the twin and of its sensors live beside their sources' folders.
+include(sim/tests.cmake OPTIONAL)
+include(render/tests.cmake OPTIONAL)
