@@ -1,0 +1,879 @@
+#include "pipeline/detection.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <deque>
+#include <limits>
+#include <sstream>
+
+namespace billetmark::pipeline {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kMadToSigma = 1.4826;
+constexpr double kPi = 3.14159265358979323846;
+
+std::string joinProblems(std::ostringstream& s) {
+  std::string out = s.str();
+  if (!out.empty()) out.resize(out.size() - 2);
+  return out;
+}
+
+double medianOf(std::vector<double>& v) {
+  if (v.empty()) return 0.0;
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+
+/// A frame kept for the start and end of lines and for descriptors.
+struct HeldFrame {
+  cv::Mat image;
+  double base_mm = 0.0;  // along position of processing index 0 (the smallest along)
+  int index = 0;
+};
+
+struct TrackPoint {
+  long strip;
+  double along_mm;
+  double x_px;
+  double amplitude;
+  double snr;
+  double width_px;
+  double pixel_sigma;
+};
+
+struct Track {
+  std::vector<TrackPoint> pts;
+  long first_strip = 0;
+  long last_strip = 0;
+  bool open_at_start = false;
+  bool blind = false;
+  double occluded_mm = -kInf;  // last strip where a wide indication covered the line
+  bool wide = false;  // made of peaks wider than max_width: a clump or glow, never a flaw's part
+  mutable size_t fit_n = 0;  // points the cached fit was made from
+  mutable double fit_a = 0, fit_b = 0;
+  bool start_done = false;
+  double start_mm = 0.0;
+  std::optional<Descriptor> descriptor;
+  std::string descriptor_note;
+
+  void add(const TrackPoint& p) {
+    if (pts.empty() || p.strip < first_strip) first_strip = p.strip;
+    if (pts.empty() || p.strip > last_strip) last_strip = p.strip;
+    pts.push_back(p);
+  }
+  /// Robust line x = a + b * along: least squares, then again without the points more than
+  /// three robust sigmas (at least a pixel) off it; a crossing scratch or a clump on the line
+  /// does not bend it.
+  void fit(double& a, double& b) const {
+    if (fit_n == pts.size()) {
+      a = fit_a;
+      b = fit_b;
+      return;
+    }
+    std::vector<char> use(pts.size(), 1);
+    a = pts.back().x_px;
+    b = 0.0;
+    const double a_ref = pts.front().along_mm;
+    for (int pass = 0; pass < 3; ++pass) {
+      double n = 0, s_a = 0, s_x = 0, s_aa = 0, s_ax = 0;
+      for (size_t i = 0; i < pts.size(); ++i) {
+        if (!use[i]) continue;
+        const double al = pts[i].along_mm - a_ref;
+        n += 1;
+        s_a += al;
+        s_x += pts[i].x_px;
+        s_aa += al * al;
+        s_ax += al * pts[i].x_px;
+      }
+      if (n < 1) break;
+      const double den = n * s_aa - s_a * s_a;
+      b = (n >= 2 && std::abs(den) > 1e-9) ? (n * s_ax - s_a * s_x) / den : 0.0;
+      a = (s_x - b * s_a) / n - b * a_ref;
+      std::vector<double> res;
+      for (const auto& p : pts) res.push_back(std::abs(p.x_px - (a + b * p.along_mm)));
+      std::vector<double> tmp = res;
+      const double cut = std::max(1.0, 3.0 * kMadToSigma * medianOf(tmp));
+      for (size_t i = 0; i < pts.size(); ++i) use[i] = res[i] <= cut;
+    }
+    fit_n = pts.size();
+    fit_a = a;
+    fit_b = b;
+  }
+  double slopePxPerMm() const {
+    double a, b;
+    fit(a, b);
+    return b;
+  }
+  double xAt(double along) const {
+    double a, b;
+    fit(a, b);
+    return a + b * along;
+  }
+  /// Where the line is expected at `along`: the median of its last points moved by the fitted
+  /// slope, the slope bounded by the angle tolerance and trusted only once enough points carry it.
+  double predict(double along, double max_slope_px_per_mm) const {
+    const size_t n = std::min<size_t>(pts.size(), 5);
+    std::vector<double> xs, as;
+    for (size_t i = pts.size() - n; i < pts.size(); ++i) {
+      xs.push_back(pts[i].x_px);
+      as.push_back(pts[i].along_mm);
+    }
+    const double x0 = medianOf(xs), a0 = medianOf(as);
+    const double b = pts.size() >= 10 ? std::clamp(slopePxPerMm(), -max_slope_px_per_mm,
+                                                    max_slope_px_per_mm)
+                                      : 0.0;
+    return x0 + b * (along - a0);
+  }
+  /// Median amplitude of the last points.
+  double recentAmplitude() const {
+    const size_t n = std::min<size_t>(pts.size(), 9);
+    std::vector<double> v;
+    for (size_t i = pts.size() - n; i < pts.size(); ++i) v.push_back(pts[i].amplitude);
+    return medianOf(v);
+  }
+  /// Median width of the last points.
+  double recentWidth() const {
+    const size_t n = std::min<size_t>(pts.size(), 9);
+    std::vector<double> v;
+    for (size_t i = pts.size() - n; i < pts.size(); ++i) v.push_back(pts[i].width_px);
+    return medianOf(v);
+  }
+  /// Strips that carry a point (a merged line may hold two points of one strip).
+  long stripsWithPoints() const {
+    std::vector<long> ids;
+    ids.reserve(pts.size());
+    for (const auto& p : pts) ids.push_back(p.strip);
+    std::sort(ids.begin(), ids.end());
+    return static_cast<long>(std::unique(ids.begin(), ids.end()) - ids.begin());
+  }
+  /// Takes over the other line's points (the two were one line seen as two).
+  void absorb(const Track& o) {
+    std::vector<TrackPoint> all = pts;
+    all.insert(all.end(), o.pts.begin(), o.pts.end());
+    std::stable_sort(all.begin(), all.end(),
+                     [](const TrackPoint& a, const TrackPoint& b) { return a.along_mm < b.along_mm; });
+    const bool other_first = o.firstAlong() < firstAlong();
+    pts.clear();
+    fit_n = 0;
+    for (const auto& p : all) add(p);
+    open_at_start = open_at_start || o.open_at_start;
+    blind = blind || o.blind;
+    if (other_first) {
+      start_done = o.start_done;
+      start_mm = o.start_mm;
+      descriptor = o.descriptor;
+      descriptor_note = o.descriptor_note;
+    }
+  }
+  double lastAlong() const { return pts.back().along_mm; }
+  double firstAlong() const { return pts.front().along_mm; }
+};
+
+}  // namespace
+
+const char* toString(RejectReason r) {
+  switch (r) {
+    case RejectReason::kTooShort: return "too_short";
+    case RejectReason::kTooWide: return "too_wide";
+    case RejectReason::kTooTilted: return "too_tilted";
+    case RejectReason::kAtFaceEdge: return "at_face_edge";
+    case RejectReason::kLowContrast: return "low_contrast";
+    case RejectReason::kSparse: return "sparse";
+  }
+  return "?";
+}
+
+const char* toString(FrameStatus s) {
+  switch (s) {
+    case FrameStatus::kOk: return "ok";
+    case FrameStatus::kInvalidConfig: return "invalid_config";
+    case FrameStatus::kWrongSize: return "wrong_size";
+    case FrameStatus::kWrongType: return "wrong_type";
+    case FrameStatus::kOutOfOrder: return "out_of_order";
+    case FrameStatus::kBlank: return "blank";
+    case FrameStatus::kSaturated: return "saturated";
+    case FrameStatus::kBeyondTail: return "beyond_tail";
+  }
+  return "?";
+}
+
+std::string DetectionCameraConfig::validate() const {
+  std::ostringstream s;
+  if (width_px < 16 || height_px < 16) s << "camera.width_px and height_px must be >= 16; ";
+  if (!(mm_per_px > 0.0) || !std::isfinite(mm_per_px)) s << "camera.mm_per_px must be > 0; ";
+  if (!(mm_per_px_along > 0.0) || !std::isfinite(mm_per_px_along)) {
+    s << "camera.mm_per_px_along must be > 0; ";
+  }
+  if (!std::isfinite(x_origin_px)) s << "camera.x_origin_px must be finite; ";
+  if (!(counts_per_mm > 0.0) || !std::isfinite(counts_per_mm)) {
+    s << "camera.counts_per_mm must be > 0; ";
+  }
+  if (!std::isfinite(face_min_x2d_mm) || !std::isfinite(face_max_x2d_mm)) {
+    s << "camera.face_min_x2d_mm and face_max_x2d_mm must be finite; ";
+  }
+  if (!(billet_length_mm >= 0.0)) s << "camera.billet_length_mm must be >= 0; ";
+  if (saturation_level < 0) s << "camera.saturation_level must be >= 0; ";
+  return joinProblems(s);
+}
+
+std::string DetectionConfig::validate() const {
+  std::ostringstream s;
+  if (strip_rows < 2 || strip_rows > 256) s << "detection.strip_rows must be 2..256; ";
+  if (!(background_window_mm > 0.0)) s << "detection.background_window_mm must be > 0; ";
+  if (!(background_guard_mm >= 0.0)) s << "detection.background_guard_mm must be >= 0; ";
+  if (!(peak_threshold_sigma > 0.0)) s << "detection.peak_threshold_sigma must be > 0; ";
+  if (!(max_width_mm > 0.0)) s << "detection.max_width_mm must be > 0; ";
+  if (!(min_length_mm >= 0.0)) s << "detection.min_length_mm must be >= 0; ";
+  if (!(angle_tolerance_deg > 0.0 && angle_tolerance_deg < 45.0)) {
+    s << "detection.angle_tolerance_deg must be in (0, 45); ";
+  }
+  if (!(max_gap_mm >= 0.0)) s << "detection.max_gap_mm must be >= 0; ";
+  if (!(min_fill >= 0.0 && min_fill <= 1.0)) s << "detection.min_fill must be in [0, 1]; ";
+  if (!(min_contrast_sigma >= 0.0)) s << "detection.min_contrast_sigma must be >= 0; ";
+  if (!(edge_margin_mm >= 0.0)) s << "detection.edge_margin_mm must be >= 0; ";
+  if (!(link_tolerance_mm > 0.0)) s << "detection.link_tolerance_mm must be > 0; ";
+  if (!(amplitude_ratio > 1.0)) s << "detection.amplitude_ratio must be > 1; ";
+  if (!(width_ratio > 1.0)) s << "detection.width_ratio must be > 1; ";
+  if (!(blank_max_fraction >= 0.0 && blank_max_fraction < 1.0)) {
+    s << "detection.blank_max_fraction must be in [0, 1); ";
+  }
+  if (!(saturated_fraction > 0.0 && saturated_fraction <= 1.0)) {
+    s << "detection.saturated_fraction must be in (0, 1]; ";
+  }
+  const std::string d = descriptor.validate();
+  if (!d.empty()) s << d << "; ";
+  return joinProblems(s);
+}
+
+struct FlawDetector::Impl {
+  Face face;
+  DetectionCameraConfig cam;
+  DetectionConfig cfg;
+  std::string config_error;
+
+  int frame_index = 0;
+  std::optional<std::int64_t> last_count;
+  double covered_until = -kInf;  // along position up to which rows have been processed
+  double stream_start = kInf;
+  long strip_counter = 0;
+  bool finished = false;
+
+  std::deque<HeldFrame> held;
+  std::vector<Track> open;
+  std::vector<DetectedFlaw> done;
+  std::vector<RejectedLine> rejected_lines;
+  std::vector<StripPeak> peaks;
+  std::vector<FrameReport> reports;
+  int next_id = 1;
+
+  // Scratch buffers, reused.
+  std::vector<double> profile, prefix, residual, scratch;
+
+  double stripMm() const { return cfg.strip_rows * cam.mm_per_px_along; }
+  int rowOf(int k) const { return cam.rows_toward_tail ? k : cam.height_px - 1 - k; }
+  double toX2d(double col) const {
+    return (cam.flip_columns ? (cam.x_origin_px - col) : (col - cam.x_origin_px)) * cam.mm_per_px;
+  }
+  double toCol(double x2d) const {
+    return cam.flip_columns ? cam.x_origin_px - x2d / cam.mm_per_px
+                            : cam.x_origin_px + x2d / cam.mm_per_px;
+  }
+  bool faceKnown() const { return cam.face_max_x2d_mm > cam.face_min_x2d_mm; }
+  int bgGuardPx() const { return static_cast<int>(std::lround(cfg.background_guard_mm / cam.mm_per_px)); }
+  int bgWindowPx() const {
+    return std::max(1, static_cast<int>(std::lround(cfg.background_window_mm / cam.mm_per_px)));
+  }
+  int saturation(const cv::Mat& m) const {
+    if (cam.saturation_level > 0) return cam.saturation_level;
+    return m.depth() == CV_8U ? 255 : 65535;
+  }
+
+  /// Grey value at (row, col) of a held frame as double.
+  static double px(const cv::Mat& m, int r, int c) {
+    return m.depth() == CV_8U ? m.at<unsigned char>(r, c) : m.at<std::uint16_t>(r, c);
+  }
+
+  /// The held frame whose rows cover `along` (newest first), and the processing index there.
+  const HeldFrame* frameAt(double along, int& k) const {
+    for (auto it = held.rbegin(); it != held.rend(); ++it) {
+      const double kk = (along - it->base_mm) / cam.mm_per_px_along;
+      const int ki = static_cast<int>(std::lround(kk));
+      if (ki >= 0 && ki < cam.height_px) {
+        k = ki;
+        return &*it;
+      }
+    }
+    return nullptr;
+  }
+
+  /// Band residual of one row at column x: mean over the band minus the darker side window.
+  bool bandResidual(double along, double x_col, int half_band, double& value) const {
+    if (cam.billet_length_mm > 0.0 && along > cam.billet_length_mm) return false;
+    int k = 0;
+    const HeldFrame* f = frameAt(along, k);
+    if (!f) return false;
+    const int r = rowOf(k);
+    const int c = static_cast<int>(std::lround(x_col));
+    const int g = bgGuardPx() + half_band, w = bgWindowPx();
+    if (c - g - w < 0 || c + g + w >= f->image.cols) return false;
+    double band = 0, left = 0, right = 0;
+    for (int i = -half_band; i <= half_band; ++i) band += px(f->image, r, c + i);
+    for (int i = 1; i <= w; ++i) {
+      left += px(f->image, r, c - g - i);
+      right += px(f->image, r, c + g + i);
+    }
+    band /= (2 * half_band + 1);
+    value = band - std::min(left, right) / w;
+    return true;
+  }
+
+  int halfBand(const Track& t) const {
+    std::vector<double> w;
+    for (const auto& p : t.pts) w.push_back(p.width_px);
+    return std::max(1, static_cast<int>(std::lround(0.35 * medianOf(w))));
+  }
+
+  /// Where the band residual along the line crosses half its amplitude, scanning from the
+  /// line's first detections toward `from_mm` (start: backward, end: forward).
+  std::optional<double> refineEnd(const Track& t, bool at_start) const {
+    const int hb = halfBand(t);
+    const double mpa = cam.mm_per_px_along;
+    const double sm = stripMm();
+    // Amplitude from the rows of the line's own strips near that end.
+    const size_t n = std::min<size_t>(t.pts.size(), 4);
+    std::vector<double> amp;
+    for (size_t i = 0; i < n; ++i) {
+      const TrackPoint& p = at_start ? t.pts[i] : t.pts[t.pts.size() - 1 - i];
+      for (double d = -0.4 * sm; d <= 0.4 * sm; d += mpa) {
+        double v;
+        if (bandResidual(p.along_mm + d, t.xAt(p.along_mm + d), hb, v)) amp.push_back(v);
+      }
+    }
+    if (amp.size() < 4) return std::nullopt;
+    const double half = 0.5 * medianOf(amp);
+    if (!(half > 0.0)) return std::nullopt;
+    // Scan from outside the line inward; the first run of 3 rows above half is the edge.
+    const double anchor = at_start ? t.firstAlong() : t.lastAlong();
+    const double dir = at_start ? 1.0 : -1.0;
+    const double outside = anchor - dir * 1.5 * sm;
+    const int steps = static_cast<int>(std::ceil(3.0 * sm / mpa));
+    double prev_pos = outside, prev_val = 0.0;
+    bool have_prev = false;
+    int run = 0;
+    double cross = 0.0;
+    for (int i = 0; i <= steps; ++i) {
+      const double pos = outside + dir * i * mpa;
+      double v;
+      if (!bandResidual(pos, t.xAt(pos), hb, v)) {
+        have_prev = false;
+        run = 0;
+        continue;
+      }
+      if (v >= half) {
+        if (run == 0) {
+          // Interpolated crossing between the previous row and this one.
+          if (have_prev && prev_val < half) {
+            cross = prev_pos + dir * mpa * (half - prev_val) / (v - prev_val);
+          } else {
+            cross = pos - dir * 0.5 * mpa;
+          }
+        }
+        if (++run >= 3) return cross;
+      } else {
+        run = 0;
+      }
+      prev_pos = pos;
+      prev_val = v;
+      have_prev = true;
+    }
+    return std::nullopt;
+  }
+
+  /// Descriptor D_2d at (x at start, start): the held frames resampled into face coordinates.
+  void describeStart(Track& t) {
+    if (!cfg.compute_descriptors) return;
+    const DescriptorConfig& dc = cfg.descriptor;
+    int k = 0;
+    const HeldFrame* f = frameAt(t.start_mm, k);
+    if (!f) {
+      t.descriptor_note = "the frame holding the start is no longer available";
+      return;
+    }
+    const int n = patchSamples(dc);
+    const double half_mm = 0.5 * n * dc.sample_mm;
+    int k_lo = 0, k_hi = 0;
+    const HeldFrame* f_lo = frameAt(t.start_mm - half_mm, k_lo);
+    const HeldFrame* f_hi = frameAt(t.start_mm + half_mm, k_hi);
+    if (f_lo != f || f_hi != f) {
+      // The patch straddles two frames: take the frame that holds most of it, or give up.
+      const HeldFrame* pick = f_lo == f_hi ? f_lo : nullptr;
+      if (!pick) {
+        t.descriptor_note = "the descriptor patch straddles two frames";
+        return;
+      }
+      f = pick;
+      k = static_cast<int>(std::lround((t.start_mm - f->base_mm) / cam.mm_per_px_along));
+    }
+    FaceToImage map;
+    map.col0 = t.xAt(t.start_mm);
+    map.row0 = rowOf(k) + ((t.start_mm - f->base_mm) / cam.mm_per_px_along - k) *
+                              (cam.rows_toward_tail ? 1.0 : -1.0);
+    map.dcol_dacross = (cam.flip_columns ? -1.0 : 1.0) / cam.mm_per_px;
+    map.drow_dalong = (cam.rows_toward_tail ? 1.0 : -1.0) / cam.mm_per_px_along;
+    map.dcol_dalong = 0.0;
+    map.drow_dacross = 0.0;
+    const FaceGrid grid = sampleImage(f->image, map, n, n, dc.sample_mm);
+    std::string note;
+    t.descriptor = computeDescriptor(grid, dc, &note);
+    if (!t.descriptor) t.descriptor_note = note;
+  }
+
+  void finalizeStart(Track& t) {
+    const auto s = refineEnd(t, true);
+    t.start_mm = s ? *s : t.firstAlong() - 0.5 * stripMm();
+    t.start_done = true;
+    describeStart(t);
+  }
+
+  /// Drops a lone point at either end that a gap separates from the line: a speck or a crossing
+  /// scratch caught by the line's tolerance, not a part of it.
+  void trimLoneEnds(Track& t) const {
+    const double gap = 2.5 * stripMm();
+    bool trimmed = false;
+    while (t.pts.size() >= 3 && t.pts[t.pts.size() - 1].along_mm - t.pts[t.pts.size() - 2].along_mm > gap) {
+      t.pts.pop_back();
+      trimmed = true;
+    }
+    while (t.pts.size() >= 3 && t.pts[1].along_mm - t.pts[0].along_mm > gap) {
+      t.pts.erase(t.pts.begin());
+      t.start_done = false;  // the start moved: find it again
+      trimmed = true;
+    }
+    if (trimmed) {
+      t.fit_n = 0;
+      t.first_strip = t.pts.front().strip;
+      t.last_strip = t.pts.back().strip;
+    }
+  }
+
+  void complete(Track& t, bool stream_end) {
+    trimLoneEnds(t);
+    if (!t.start_done) finalizeStart(t);
+    const auto e = refineEnd(t, false);
+    const double end_mm = e ? *e : t.lastAlong() + 0.5 * stripMm();
+    const double slope = t.slopePxPerMm() * cam.mm_per_px;  // mm across per mm along
+    std::vector<double> widths, snrs, contrasts;
+    for (const auto& p : t.pts) {
+      widths.push_back(p.width_px * cam.mm_per_px);
+      snrs.push_back(p.snr);
+      contrasts.push_back(p.pixel_sigma > 0 ? p.amplitude / p.pixel_sigma : 0.0);
+    }
+    const double width = medianOf(widths);
+    double score = 0.0, contrast = 0.0;
+    for (double v : snrs) score += v;
+    for (double v : contrasts) contrast += v;
+    score /= static_cast<double>(snrs.size());
+    contrast /= static_cast<double>(contrasts.size());
+    const double x2d = toX2d(t.xAt(t.start_mm));
+    const double x2d_mid = toX2d(t.xAt(0.5 * (t.start_mm + end_mm)));
+    const double length = std::max(0.0, end_mm - t.start_mm);
+    const double spanned = static_cast<double>(t.last_strip - t.first_strip + 1);
+    const double fill = static_cast<double>(t.stripsWithPoints()) / spanned;
+
+    std::optional<RejectReason> why;
+    const double tan_tol = std::tan(cfg.angle_tolerance_deg * kPi / 180.0);
+    if (t.pts.size() >= 3 && std::abs(slope) > tan_tol) {
+      why = RejectReason::kTooTilted;
+    } else if (width > cfg.max_width_mm) {
+      why = RejectReason::kTooWide;
+    } else if (faceKnown() && (x2d_mid - cam.face_min_x2d_mm < cfg.edge_margin_mm ||
+                               cam.face_max_x2d_mm - x2d_mid < cfg.edge_margin_mm)) {
+      why = RejectReason::kAtFaceEdge;
+    } else if (length < cfg.min_length_mm) {
+      why = RejectReason::kTooShort;
+    } else if (fill < cfg.min_fill) {
+      why = RejectReason::kSparse;
+    } else if (contrast < cfg.min_contrast_sigma) {
+      why = RejectReason::kLowContrast;
+    }
+    if (why) {
+      rejected_lines.push_back({*why, x2d, t.start_mm, length, width, slope, score});
+      return;
+    }
+    DetectedFlaw f;
+    f.face = face;
+    f.x2d_mm = x2d;
+    f.start_mm = t.start_mm;
+    f.length_mm = length;
+    f.width_mm = width;
+    f.score = score;
+    f.contrast_sigma = contrast;
+    f.slope = slope;
+    f.open_at_start = t.open_at_start;
+    f.crosses_blind_frame = t.blind;
+    const double sm = stripMm();
+    f.open_at_end = stream_end && (covered_until - t.lastAlong() <= 2.0 * sm ||
+                                   (cam.billet_length_mm > 0 &&
+                                    cam.billet_length_mm - end_mm <= 2.0 * sm));
+    f.descriptor = t.descriptor;
+    f.descriptor_note = t.descriptor ? std::string() : t.descriptor_note;
+    done.push_back(std::move(f));
+  }
+
+  /// The open line that `t` continues or runs beside: same x within the link tolerance where
+  /// they meet, and overlapping or closer than the bridgeable gap along.
+  int collinearPartner(const Track& t, size_t self) const {
+    const double tan_tol = std::tan(cfg.angle_tolerance_deg * kPi / 180.0);
+    const double max_b = tan_tol / cam.mm_per_px;
+    for (size_t j = 0; j < open.size(); ++j) {
+      if (j == self) continue;
+      const Track& o = open[j];
+      if (o.wide != t.wide) continue;
+      if ((t.pts.size() >= 2 && std::abs(t.slopePxPerMm()) > max_b) ||
+          (o.pts.size() >= 2 && std::abs(o.slopePxPerMm()) > max_b)) {
+        continue;  // scratches are not merged into lines
+      }
+      // One line has one width and one brightness: a scratch running into a flaw is not it.
+      const double wt = t.recentWidth(), wo = o.recentWidth();
+      const double at_ = t.recentAmplitude(), ao = o.recentAmplitude();
+      if (wt > cfg.width_ratio * wo || wo > cfg.width_ratio * wt ||
+          at_ > cfg.amplitude_ratio * ao || ao > cfg.amplitude_ratio * at_) {
+        continue;
+      }
+      const double lo = std::max(t.firstAlong(), o.firstAlong());
+      const double hi = std::min(t.lastAlong(), o.lastAlong());
+      if (lo - hi > cfg.max_gap_mm) continue;  // apart along
+      const double at = 0.5 * (lo + hi);
+      const double tol = cfg.link_tolerance_mm / cam.mm_per_px +
+                         0.5 * std::max(t.pts.back().width_px, o.pts.back().width_px);
+      if (std::abs(t.predict(at, max_b) - o.predict(at, max_b)) <= tol) return static_cast<int>(j);
+    }
+    return -1;
+  }
+
+  void closeTracksBefore(double along) {
+    for (size_t i = 0; i < open.size();) {
+      if (along - std::max(open[i].lastAlong(), open[i].occluded_mm) > cfg.max_gap_mm) {
+        const int partner = collinearPartner(open[i], i);
+        if (partner >= 0) {
+          open[static_cast<size_t>(partner)].absorb(open[i]);
+        } else {
+          complete(open[i], false);
+        }
+        open.erase(open.begin() + static_cast<std::ptrdiff_t>(i));
+      } else {
+        ++i;
+      }
+    }
+  }
+
+  void trimHeld() {
+    const double keep = cfg.max_gap_mm + cfg.descriptor.patchMm() + 6.0 * stripMm() + 5.0;
+    const double frame_mm = cam.height_px * cam.mm_per_px_along;
+    while (held.size() > 1 && held.front().base_mm + frame_mm < covered_until - keep) {
+      held.pop_front();
+    }
+  }
+
+  template <typename T>
+  void processStrips(const cv::Mat& img, double base_mm, int k0, int k_end) {
+    const int W = img.cols;
+    const int g = bgGuardPx(), w = bgWindowPx();
+    const int max_w_px = static_cast<int>(std::ceil(cfg.max_width_mm / cam.mm_per_px));
+    // Columns worth looking at: the face, plus the edge margin and background windows.
+    int c_lo = g + w + 1, c_hi = W - g - w - 2;
+    if (faceKnown()) {
+      const double a = toCol(cam.face_min_x2d_mm), b = toCol(cam.face_max_x2d_mm);
+      const double pad = (cfg.edge_margin_mm + cfg.max_width_mm) / cam.mm_per_px;
+      c_lo = std::max(c_lo, static_cast<int>(std::floor(std::min(a, b) - pad)));
+      c_hi = std::min(c_hi, static_cast<int>(std::ceil(std::max(a, b) + pad)));
+    }
+    if (c_hi <= c_lo) return;
+    profile.assign(static_cast<size_t>(W), 0.0);
+    prefix.assign(static_cast<size_t>(W) + 1, 0.0);
+    residual.assign(static_cast<size_t>(W), 0.0);
+    const double tan_tol = std::tan(cfg.angle_tolerance_deg * kPi / 180.0);
+    for (int s = k0; s < k_end; s += cfg.strip_rows) {
+      const int s_end = std::min(k_end, s + cfg.strip_rows);
+      const int nrows = s_end - s;
+      std::fill(profile.begin(), profile.end(), 0.0);
+      for (int k = s; k < s_end; ++k) {
+        const T* row = img.ptr<T>(rowOf(k));
+        for (int c = 0; c < W; ++c) profile[static_cast<size_t>(c)] += row[c];
+      }
+      const double inv = 1.0 / nrows;
+      for (int c = 0; c < W; ++c) {
+        profile[static_cast<size_t>(c)] *= inv;
+        prefix[static_cast<size_t>(c) + 1] = prefix[static_cast<size_t>(c)] + profile[static_cast<size_t>(c)];
+      }
+      scratch.clear();
+      for (int c = c_lo; c <= c_hi; ++c) {
+        const double left = (prefix[static_cast<size_t>(c - g)] - prefix[static_cast<size_t>(c - g - w)]) / w;
+        const double right = (prefix[static_cast<size_t>(c + g + w + 1)] - prefix[static_cast<size_t>(c + g + 1)]) / w;
+        const double r = profile[static_cast<size_t>(c)] - std::min(left, right);
+        residual[static_cast<size_t>(c)] = r;
+        scratch.push_back(r);
+      }
+      const double med = medianOf(scratch);
+      for (double& v : scratch) v = std::abs(v - med);
+      double sigma = kMadToSigma * medianOf(scratch);
+      if (!(sigma > 1e-6)) sigma = 1e-6;
+      const double pixel_sigma = sigma * std::sqrt(static_cast<double>(nrows));
+      const double thr = med + cfg.peak_threshold_sigma * sigma;
+      const double along = base_mm + (s + 0.5 * (nrows - 1)) * cam.mm_per_px_along;
+      const long strip_id = strip_counter++;
+
+      closeTracksBefore(along);
+
+      // Peaks: local maxima above threshold, with their half-maximum extent.
+      std::vector<StripPeak> strip_peaks;
+      for (int c = c_lo + 1; c < c_hi; ++c) {
+        const double v = residual[static_cast<size_t>(c)];
+        if (v <= thr || v < residual[static_cast<size_t>(c - 1)] || v <= residual[static_cast<size_t>(c + 1)]) continue;
+        const double half = med + 0.5 * (v - med);
+        int l = c, r = c;
+        while (l > c_lo && residual[static_cast<size_t>(l - 1)] > half && c - l <= 4 * max_w_px) --l;
+        while (r < c_hi && residual[static_cast<size_t>(r + 1)] > half && r - c <= 4 * max_w_px) ++r;
+        // Sub-pixel half-maximum edges and the centroid above half.
+        auto edge = [&](int inside, int outside) {
+          const double a = residual[static_cast<size_t>(inside)], b = residual[static_cast<size_t>(outside)];
+          return inside + (outside - inside) * (a - half) / std::max(1e-12, a - b);
+        };
+        const double le = l > c_lo ? edge(l, l - 1) : l - 0.5;
+        const double re = r < c_hi ? edge(r, r + 1) : r + 0.5;
+        double sw = 0, sxw = 0;
+        for (int i = l; i <= r; ++i) {
+          const double wgt = residual[static_cast<size_t>(i)] - half;
+          sw += wgt;
+          sxw += wgt * i;
+        }
+        StripPeak p;
+        p.x_px = sw > 0 ? sxw / sw : c;
+        p.row = rowOf(s) + (cam.rows_toward_tail ? 1.0 : -1.0) * 0.5 * (nrows - 1);
+        p.along_mm = along;
+        p.amplitude = v - med;
+        p.snr = (v - med) / sigma;
+        p.width_px = std::max(1.0, re - le);
+        strip_peaks.push_back(p);
+        c = r;  // one peak per half-maximum run
+      }
+
+      // Link to open lines: strongest peaks first, nearest predicted line within tolerance.
+      std::sort(strip_peaks.begin(), strip_peaks.end(),
+                [](const StripPeak& a, const StripPeak& b) { return a.snr > b.snr; });
+      std::vector<char> taken(open.size(), 0);
+      const size_t n_open = open.size();
+      for (const StripPeak& p : strip_peaks) {
+        int best = -1;
+        double best_d = kInf;
+        const bool wide_peak = p.width_px * cam.mm_per_px > cfg.max_width_mm;
+        for (size_t i = 0; i < n_open; ++i) {
+          if (taken[i] || open[i].wide != wide_peak) continue;
+          const Track& t = open[i];
+          const double d_along = along - t.lastAlong();
+          // A tilted object (a scratch) does not bridge gaps: what follows it is something else.
+          if (t.pts.size() >= 2 && d_along > 1.5 * stripMm() &&
+              std::abs(t.slopePxPerMm() * cam.mm_per_px) > tan_tol) {
+            continue;
+          }
+          // The slope carries a line over a gap; the tolerance grows only over the first strips,
+          // so a chain of noise peaks cannot wander across the face.
+          const double tol = cfg.link_tolerance_mm / cam.mm_per_px +
+                             tan_tol * std::min(d_along, 2.0 * stripMm()) / cam.mm_per_px +
+                             0.5 * t.pts.back().width_px;
+          if (t.pts.size() >= 3) {
+            const double amp = t.recentAmplitude();
+            const double wid = t.recentWidth();
+            if (p.amplitude > cfg.amplitude_ratio * amp || p.amplitude * cfg.amplitude_ratio < amp ||
+                p.width_px > cfg.width_ratio * wid || p.width_px * cfg.width_ratio < wid) {
+              continue;  // a speck, clump or scratch crossing the line, not the line itself
+            }
+          }
+          const double d = std::abs(p.x_px - t.predict(along, tan_tol / cam.mm_per_px));
+          if (d <= tol && d < best_d) {
+            best = static_cast<int>(i);
+            best_d = d;
+          }
+        }
+        const TrackPoint tp{strip_id, p.along_mm, p.x_px, p.amplitude, p.snr, p.width_px, pixel_sigma};
+        if (best >= 0) {
+          open[static_cast<size_t>(best)].add(tp);
+          taken[static_cast<size_t>(best)] = 1;
+        } else {
+          Track t;
+          t.wide = wide_peak;
+          t.add(tp);
+          t.open_at_start = along - stream_start <= stripMm();
+          open.push_back(std::move(t));
+        }
+        peaks.push_back(p);
+      }
+      // A clump or glow lying over a line hides it: that stretch is not a gap in the line.
+      for (const StripPeak& p : strip_peaks) {
+        if (p.width_px * cam.mm_per_px <= cfg.max_width_mm) continue;
+        for (size_t i = 0; i < n_open; ++i) {
+          Track& t = open[i];
+          if (t.wide || taken[i]) continue;
+          const double x = t.predict(along, tan_tol / cam.mm_per_px);
+          if (std::abs(x - p.x_px) <= 0.5 * p.width_px) t.occluded_mm = along;
+        }
+      }
+      covered_until = base_mm + (s_end - 0.5) * cam.mm_per_px_along;
+    }
+  }
+
+  /// Lines established far enough behind the covered rows get their start and descriptor now,
+  /// while the frames that hold them are still kept.
+  void settleStarts() {
+    const double need = 0.5 * patchSamples(cfg.descriptor) * cfg.descriptor.sample_mm +
+                        2.0 * stripMm();
+    for (Track& t : open) {
+      if (!t.start_done && t.pts.size() >= 3 && covered_until - t.firstAlong() >= need) {
+        finalizeStart(t);
+      }
+    }
+  }
+};
+
+FlawDetector::FlawDetector(Face face, DetectionCameraConfig camera, DetectionConfig config)
+    : impl_(std::make_unique<Impl>()) {
+  impl_->face = face;
+  impl_->cam = camera;
+  impl_->cfg = config;
+  std::ostringstream s;
+  const std::string a = camera.validate(), b = config.validate();
+  if (!a.empty()) s << a;
+  if (!a.empty() && !b.empty()) s << "; ";
+  if (!b.empty()) s << b;
+  impl_->config_error = s.str();
+}
+FlawDetector::~FlawDetector() = default;
+FlawDetector::FlawDetector(FlawDetector&&) noexcept = default;
+FlawDetector& FlawDetector::operator=(FlawDetector&&) noexcept = default;
+
+const std::string& FlawDetector::configError() const { return impl_->config_error; }
+
+FrameReport FlawDetector::push(const cv::Mat& frame, std::int64_t encoder_count) {
+  Impl& m = *impl_;
+  FrameReport rep;
+  rep.index = m.frame_index++;
+  m.peaks.clear();
+  auto finish_report = [&](FrameStatus st, const std::string& msg) {
+    rep.status = st;
+    rep.message = msg;
+    m.reports.push_back(rep);
+    return rep;
+  };
+  if (!m.config_error.empty()) return finish_report(FrameStatus::kInvalidConfig, m.config_error);
+  if (m.finished) return finish_report(FrameStatus::kOutOfOrder, "frame pushed after finish()");
+  if (frame.empty() || frame.channels() != 1 ||
+      (frame.depth() != CV_8U && frame.depth() != CV_16U)) {
+    return finish_report(FrameStatus::kWrongType,
+                         "frame must be single-channel Mono8 or Mono16 (got " +
+                             std::to_string(frame.channels()) + " channel(s), depth " +
+                             std::to_string(frame.depth()) + ")");
+  }
+  if (frame.cols != m.cam.width_px || frame.rows != m.cam.height_px) {
+    std::ostringstream s;
+    s << "frame is " << frame.cols << " x " << frame.rows << ", the camera is configured for "
+      << m.cam.width_px << " x " << m.cam.height_px;
+    return finish_report(FrameStatus::kWrongSize, s.str());
+  }
+  if (m.last_count && encoder_count <= *m.last_count) {
+    std::ostringstream s;
+    s << "encoder count " << encoder_count << " is not after the previous frame's "
+      << *m.last_count;
+    return finish_report(FrameStatus::kOutOfOrder, s.str());
+  }
+  m.last_count = encoder_count;
+  const double mpa = m.cam.mm_per_px_along;
+  rep.row0_mm = static_cast<double>(encoder_count - m.cam.head_count) / m.cam.counts_per_mm;
+  const double base = m.cam.rows_toward_tail ? rep.row0_mm
+                                              : rep.row0_mm - (m.cam.height_px - 1) * mpa;
+  int k0 = 0;
+  if (std::isfinite(m.covered_until)) {
+    k0 = std::max(0, static_cast<int>(std::ceil((m.covered_until - base) / mpa - 0.5 + 1e-9)));
+  }
+  int k_end = m.cam.height_px;
+  if (m.cam.billet_length_mm > 0.0) {
+    k_end = std::min(k_end, static_cast<int>(std::floor((m.cam.billet_length_mm - base) / mpa)) + 1);
+  }
+  rep.used_from_mm = base + k0 * mpa;
+  rep.used_to_mm = base + (k_end - 1) * mpa;
+  if (k_end <= 0) {
+    return finish_report(FrameStatus::kBeyondTail, "frame lies entirely behind the billet's tail");
+  }
+
+  // Blank or saturated frames are blind: nothing in them can be trusted.
+  double min_v = 0, max_v = 0;
+  cv::minMaxLoc(frame, &min_v, &max_v);
+  const int sat = m.saturation(frame);
+  const double full = frame.depth() == CV_8U ? 255.0 : static_cast<double>(sat);
+  FrameStatus blind = FrameStatus::kOk;
+  std::string blind_msg;
+  if (max_v <= m.cfg.blank_max_fraction * full) {
+    blind = FrameStatus::kBlank;
+    blind_msg = "frame is blank (maximum grey level " + std::to_string(static_cast<int>(max_v)) + ")";
+  } else if (min_v >= sat ||
+             cv::countNonZero(frame >= sat) >= m.cfg.saturated_fraction * frame.total()) {
+    blind = FrameStatus::kSaturated;
+    blind_msg = "frame is saturated";
+  }
+  if (m.stream_start == kInf) m.stream_start = base + k0 * mpa;
+  if (blind != FrameStatus::kOk) {
+    for (Track& t : m.open) t.blind = true;
+    m.covered_until = std::max(m.covered_until, base + (k_end - 0.5) * mpa);
+    m.closeTracksBefore(m.covered_until);
+    return finish_report(blind, blind_msg);
+  }
+
+  HeldFrame hf;
+  hf.image = frame.clone();
+  hf.base_mm = base;
+  hf.index = rep.index;
+  m.held.push_back(std::move(hf));
+  if (k0 < k_end) {
+    if (frame.depth() == CV_8U) {
+      m.processStrips<unsigned char>(m.held.back().image, base, k0, k_end);
+    } else {
+      m.processStrips<std::uint16_t>(m.held.back().image, base, k0, k_end);
+    }
+  }
+  m.settleStarts();
+  m.trimHeld();
+  return finish_report(FrameStatus::kOk, {});
+}
+
+void FlawDetector::finish() {
+  Impl& m = *impl_;
+  if (m.finished) return;
+  m.finished = true;
+  while (!m.open.empty()) {
+    const int partner = m.collinearPartner(m.open.back(), m.open.size() - 1);
+    if (partner >= 0) {
+      m.open[static_cast<size_t>(partner)].absorb(m.open.back());
+    } else {
+      m.complete(m.open.back(), true);
+    }
+    m.open.pop_back();
+  }
+}
+
+std::vector<DetectedFlaw> FlawDetector::takeFlaws() {
+  std::vector<DetectedFlaw> out;
+  out.swap(impl_->done);
+  std::sort(out.begin(), out.end(),
+            [](const DetectedFlaw& a, const DetectedFlaw& b) { return a.start_mm < b.start_mm; });
+  for (DetectedFlaw& f : out) f.id = impl_->next_id++;
+  return out;
+}
+
+const std::vector<RejectedLine>& FlawDetector::rejected() const { return impl_->rejected_lines; }
+const std::vector<StripPeak>& FlawDetector::lastPeaks() const { return impl_->peaks; }
+const std::vector<FrameReport>& FlawDetector::frames() const { return impl_->reports; }
+double FlawDetector::x2dOf(double column) const { return impl_->toX2d(column); }
+double FlawDetector::columnOf(double x2d_mm) const { return impl_->toCol(x2d_mm); }
+
+}  // namespace billetmark::pipeline

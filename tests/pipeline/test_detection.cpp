@@ -1,0 +1,368 @@
+// 2D flaw detection on generated MT frames: geometry, stitching, the false indications it must
+// reject, mountings, bad input, and the accuracy figures of the issue over many flaws.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "mt_generator.hpp"
+#include "pipeline/detection.hpp"
+
+namespace bm = billetmark;
+using bm::pipeline::DetectedFlaw;
+using bm::pipeline::DetectionCameraConfig;
+using bm::pipeline::DetectionConfig;
+using bm::pipeline::Face;
+using bm::pipeline::FlawDetector;
+using bm::pipeline::FrameStatus;
+using bm::pipeline::RejectReason;
+using bm::testing::MtFlaw;
+using bm::testing::MtStreamConfig;
+
+namespace {
+
+DetectionCameraConfig cameraFor(const MtStreamConfig& s) {
+  DetectionCameraConfig c;
+  c.width_px = s.width;
+  c.height_px = s.height;
+  c.mm_per_px = s.mm_per_px;
+  c.mm_per_px_along = s.mm_per_px;
+  c.x_origin_px = s.x_origin_px;
+  c.counts_per_mm = s.counts_per_mm;
+  c.face_min_x2d_mm = 0.0;
+  c.face_max_x2d_mm = s.face_width_mm;
+  c.billet_length_mm = s.billet_length_mm;
+  if (s.mono16) c.saturation_level = 4095;
+  return c;
+}
+
+struct StreamRun {
+  std::vector<DetectedFlaw> flaws;
+  std::vector<bm::pipeline::RejectedLine> rejected;
+  std::vector<bm::pipeline::FrameReport> frames;
+};
+
+StreamRun detect(const MtStreamConfig& s, DetectionConfig cfg = {}, DetectionCameraConfig cam = {},
+           bool custom_cam = false) {
+  FlawDetector d(Face::kA, custom_cam ? cam : cameraFor(s), cfg);
+  StreamRun r;
+  const int n = bm::testing::mtFrameCount(s);
+  for (int k = 0; k < n; ++k) {
+    const auto f = bm::testing::generateMtFrame(s, k);
+    d.push(f.image, f.encoder_count);
+    for (auto& x : d.takeFlaws()) r.flaws.push_back(std::move(x));
+  }
+  d.finish();
+  for (auto& x : d.takeFlaws()) r.flaws.push_back(std::move(x));
+  r.rejected = d.rejected();
+  r.frames = d.frames();
+  return r;
+}
+
+/// Truth flaw i matched by detection j when x agrees within 2 mm and they overlap along.
+int matchOf(const MtFlaw& t, const std::vector<DetectedFlaw>& found) {
+  for (size_t j = 0; j < found.size(); ++j) {
+    const DetectedFlaw& f = found[j];
+    const bool overlap = f.start_mm < t.start_mm + t.length_mm && t.start_mm < f.start_mm + f.length_mm;
+    if (overlap && std::abs(f.x2d_mm - t.x2d_mm) < 2.0) return static_cast<int>(j);
+  }
+  return -1;
+}
+
+MtStreamConfig oneFlaw(double length_mm = 220.0) {
+  MtStreamConfig s;
+  s.billet_length_mm = 600.0;
+  MtFlaw f;
+  f.x2d_mm = 63.0;
+  f.start_mm = 137.3;
+  f.length_mm = length_mm;
+  f.width_mm = 1.0;
+  f.contrast_sigma = 5.0;
+  s.flaws = {f};
+  return s;
+}
+
+double quantile(std::vector<double> v, double q) {
+  std::sort(v.begin(), v.end());
+  return v[static_cast<size_t>(std::min<double>(v.size() - 1, std::floor(q * (v.size() - 1) + 0.5)))];
+}
+
+}  // namespace
+
+TEST(Detection, FindsOneFlawWithItsGeometry) {
+  const MtStreamConfig s = oneFlaw();
+  const StreamRun r = detect(s);
+  ASSERT_EQ(r.flaws.size(), 1u);
+  const DetectedFlaw& f = r.flaws[0];
+  const MtFlaw& t = s.flaws[0];
+  EXPECT_EQ(f.face, Face::kA);
+  EXPECT_NEAR(f.x2d_mm, t.x2d_mm, 0.15);
+  EXPECT_NEAR(f.start_mm, t.start_mm, 1.0 + 1.0 / s.counts_per_mm);
+  EXPECT_NEAR(f.length_mm, t.length_mm, 2.0);
+  EXPECT_NEAR(f.width_mm, t.width_mm, 0.4);
+  EXPECT_GT(f.score, 4.5);
+  EXPECT_FALSE(f.open_at_start);
+  EXPECT_FALSE(f.open_at_end);
+  ASSERT_TRUE(f.descriptor.has_value()) << f.descriptor_note;
+  EXPECT_EQ(f.descriptor->values.size(), 32u);
+}
+
+TEST(Detection, StitchesAFlawAcrossFramesWithAndWithoutOverlap) {
+  for (double step : {60.0, 121.6, 100.0}) {
+    MtStreamConfig s = oneFlaw(480.0);
+    s.billet_length_mm = 800.0;
+    s.step_mm = step;
+    const StreamRun r = detect(s);
+    ASSERT_EQ(r.flaws.size(), 1u) << "step " << step;
+    EXPECT_NEAR(r.flaws[0].length_mm, 480.0, 2.0) << "step " << step;
+    EXPECT_NEAR(r.flaws[0].start_mm, s.flaws[0].start_mm, 1.5) << "step " << step;
+  }
+}
+
+TEST(Detection, BridgesDashesIntoOneFlaw) {
+  MtStreamConfig s = oneFlaw(300.0);
+  s.flaws[0].dash_period_mm = 16.0;
+  s.flaws[0].dash_duty = 0.55;  // 7.2 mm gaps
+  const StreamRun r = detect(s);
+  ASSERT_EQ(r.flaws.size(), 1u);
+  // The last dash ends where the line's last lit period ends.
+  const double lit_end = s.flaws[0].start_mm + 18 * 16.0 + 0.55 * 16.0;
+  EXPECT_NEAR(r.flaws[0].start_mm, s.flaws[0].start_mm, 1.5);
+  EXPECT_NEAR(r.flaws[0].start_mm + r.flaws[0].length_mm, lit_end, 2.0);
+}
+
+TEST(Detection, DashGapsLongerThanTheBridgeSplitTheLine) {
+  MtStreamConfig s = oneFlaw(300.0);
+  s.flaws[0].dash_period_mm = 100.0;
+  s.flaws[0].dash_duty = 0.6;  // 60 mm dashes, 40 mm gaps
+  DetectionConfig cfg;
+  cfg.max_gap_mm = 15.0;
+  const StreamRun r = detect(s, cfg);
+  EXPECT_EQ(r.flaws.size(), 3u);
+}
+
+TEST(Detection, RejectsClutterAndSaysWhy) {
+  MtStreamConfig s;
+  s.billet_length_mm = 1200.0;
+  s.clutter.scratches = 40;
+  s.clutter.clumps = 25;
+  s.clutter.specks = 30;
+  const StreamRun r = detect(s);
+  EXPECT_TRUE(r.flaws.empty()) << r.flaws.size() << " false flaws, first at x "
+                               << (r.flaws.empty() ? 0.0 : r.flaws[0].x2d_mm) << " start "
+                               << (r.flaws.empty() ? 0.0 : r.flaws[0].start_mm);
+  auto count = [&](RejectReason why) {
+    return std::count_if(r.rejected.begin(), r.rejected.end(),
+                         [&](const auto& x) { return x.reason == why; });
+  };
+  EXPECT_GE(count(RejectReason::kAtFaceEdge), 2) << "corner glow along both edges";
+  EXPECT_GT(count(RejectReason::kTooShort) + count(RejectReason::kTooTilted), 10) << "scratches";
+  EXPECT_GT(count(RejectReason::kTooWide), 5) << "clumps";
+}
+
+TEST(Detection, FlawNextToClutterIsStillFound) {
+  MtStreamConfig s = oneFlaw(250.0);
+  s.flaws[0].contrast_sigma = 3.0;
+  s.clutter.scratches = 30;
+  s.clutter.clumps = 20;
+  s.clutter.specks = 20;
+  const StreamRun r = detect(s);
+  ASSERT_EQ(r.flaws.size(), 1u);
+  EXPECT_NEAR(r.flaws[0].x2d_mm, 63.0, 0.3);
+}
+
+TEST(Detection, Mono16FramesGiveTheSameFlaw) {
+  MtStreamConfig s = oneFlaw();
+  s.mono16 = true;
+  const StreamRun r = detect(s);
+  ASSERT_EQ(r.flaws.size(), 1u);
+  EXPECT_NEAR(r.flaws[0].x2d_mm, 63.0, 0.15);
+  EXPECT_NEAR(r.flaws[0].length_mm, 220.0, 2.0);
+}
+
+TEST(Detection, FlippedMountingMirrorsXAndRowOrderIsHonoured) {
+  MtStreamConfig s = oneFlaw();
+  // The same frames seen by a camera mounted the other way round: flip them and say so.
+  DetectionCameraConfig cam = cameraFor(s);
+  cam.flip_columns = true;
+  cam.x_origin_px = s.width - 1 - s.x_origin_px;
+  cam.rows_toward_tail = false;
+  FlawDetector d(Face::kB, cam);
+  const int n = bm::testing::mtFrameCount(s);
+  for (int k = 0; k < n; ++k) {
+    auto f = bm::testing::generateMtFrame(s, k);
+    cv::Mat flipped;
+    cv::flip(f.image, flipped, -1);  // both axes
+    // Row 0 of the flipped frame is the generator's last row.
+    const auto count = f.encoder_count + static_cast<std::int64_t>(std::lround(
+                                             (s.height - 1) * s.mm_per_px * s.counts_per_mm));
+    EXPECT_EQ(d.push(flipped, count).status, FrameStatus::kOk);
+  }
+  d.finish();
+  const auto flaws = d.takeFlaws();
+  ASSERT_EQ(flaws.size(), 1u);
+  EXPECT_EQ(flaws[0].face, Face::kB);
+  EXPECT_NEAR(flaws[0].x2d_mm, 63.0, 0.15);
+  EXPECT_NEAR(flaws[0].start_mm, 137.3, 1.5);
+  EXPECT_NEAR(flaws[0].length_mm, 220.0, 2.0);
+}
+
+TEST(Detection, FlawRunningOffTheEndIsFlagged) {
+  MtStreamConfig s = oneFlaw(400.0);
+  s.flaws[0].start_mm = 350.0;  // runs past the 600 mm tail
+  const StreamRun r = detect(s);
+  ASSERT_EQ(r.flaws.size(), 1u);
+  EXPECT_TRUE(r.flaws[0].open_at_end);
+  EXPECT_NEAR(r.flaws[0].start_mm, 350.0, 1.5);
+}
+
+TEST(Detection, FlawAtTheHeadIsFlaggedOpenAtStart) {
+  MtStreamConfig s = oneFlaw(200.0);
+  s.flaws[0].start_mm = -20.0;  // began before the first frame's row 0
+  const StreamRun r = detect(s);
+  ASSERT_EQ(r.flaws.size(), 1u);
+  EXPECT_TRUE(r.flaws[0].open_at_start);
+}
+
+TEST(Detection, BadFramesGetTypedStatuses) {
+  const MtStreamConfig s = oneFlaw();
+  FlawDetector d(Face::kA, cameraFor(s));
+  const auto f0 = bm::testing::generateMtFrame(s, 0);
+  EXPECT_EQ(d.push(cv::Mat(100, 100, CV_8UC1, cv::Scalar(30)), 1).status, FrameStatus::kWrongSize);
+  EXPECT_EQ(d.push(cv::Mat(s.height, s.width, CV_8UC3, cv::Scalar(30)), 1).status,
+            FrameStatus::kWrongType);
+  EXPECT_EQ(d.push(cv::Mat(s.height, s.width, CV_32FC1, cv::Scalar(30)), 1).status,
+            FrameStatus::kWrongType);
+  EXPECT_EQ(d.push(cv::Mat(), 1).status, FrameStatus::kWrongType);
+  EXPECT_EQ(d.push(f0.image, 1000).status, FrameStatus::kOk);
+  const auto late = d.push(f0.image, 999);
+  EXPECT_EQ(late.status, FrameStatus::kOutOfOrder);
+  EXPECT_NE(late.message.find("999"), std::string::npos);
+  EXPECT_EQ(d.push(f0.image, 1000).status, FrameStatus::kOutOfOrder);
+  EXPECT_EQ(d.push(cv::Mat(s.height, s.width, CV_8UC1, cv::Scalar(0)), 1050).status,
+            FrameStatus::kBlank);
+  EXPECT_EQ(d.push(cv::Mat(s.height, s.width, CV_8UC1, cv::Scalar(255)), 1100).status,
+            FrameStatus::kSaturated);
+  d.finish();
+  EXPECT_EQ(d.push(f0.image, 5000).status, FrameStatus::kOutOfOrder);
+}
+
+TEST(Detection, InvalidConfigurationIsRefusedByName) {
+  DetectionConfig cfg;
+  cfg.min_length_mm = -1;
+  cfg.descriptor.grid = 0;
+  DetectionCameraConfig cam;
+  cam.mm_per_px = 0;
+  FlawDetector d(Face::kA, cam, cfg);
+  EXPECT_NE(d.configError().find("camera.mm_per_px"), std::string::npos);
+  EXPECT_NE(d.configError().find("detection.min_length_mm"), std::string::npos);
+  EXPECT_NE(d.configError().find("descriptor.grid"), std::string::npos);
+  EXPECT_EQ(d.push(cv::Mat(1216, 1936, CV_8UC1, cv::Scalar(30)), 0).status,
+            FrameStatus::kInvalidConfig);
+}
+
+TEST(Detection, BlindFrameInterruptsAndIsFlagged) {
+  MtStreamConfig s = oneFlaw(450.0);
+  FlawDetector d(Face::kA, cameraFor(s));
+  const int n = bm::testing::mtFrameCount(s);
+  std::vector<DetectedFlaw> flaws;
+  for (int k = 0; k < n; ++k) {
+    auto f = bm::testing::generateMtFrame(s, k);
+    if (k == 3) f.image.setTo(0);  // the lights went off for one frame
+    d.push(f.image, f.encoder_count);
+  }
+  d.finish();
+  flaws = d.takeFlaws();
+  ASSERT_FALSE(flaws.empty());
+  EXPECT_TRUE(std::any_of(flaws.begin(), flaws.end(),
+                          [](const DetectedFlaw& f) { return f.crosses_blind_frame; }));
+  EXPECT_EQ(d.frames()[3].status, FrameStatus::kBlank);
+}
+
+TEST(Detection, SameFramesGiveTheSameReport) {
+  const MtStreamConfig s = oneFlaw();
+  const StreamRun a = detect(s), b = detect(s);
+  ASSERT_EQ(a.flaws.size(), b.flaws.size());
+  for (size_t i = 0; i < a.flaws.size(); ++i) {
+    EXPECT_EQ(a.flaws[i].x2d_mm, b.flaws[i].x2d_mm);
+    EXPECT_EQ(a.flaws[i].start_mm, b.flaws[i].start_mm);
+    EXPECT_EQ(a.flaws[i].descriptor->values, b.flaws[i].descriptor->values);
+  }
+}
+
+// The issue's figures over many flaws at 1936 x 1216 with every kind of false indication.
+TEST(DetectionAccuracy, RecallPrecisionAndGeometryOverManyFlaws) {
+  const int billets = 24;
+  int truths = 0, found_true = 0, detections = 0;
+  std::vector<double> ex, es, el;
+  for (int b = 0; b < billets; ++b) {
+    MtStreamConfig s;
+    s.seed = 100 + b;
+    s.billet_length_mm = 1800.0;
+    s.counts_per_mm = 2.0;
+    s.flaws = bm::testing::randomFlaws(9, s.billet_length_mm, s.face_width_mm, 3.0, s.seed);
+    s.clutter.scratches = 25;
+    s.clutter.clumps = 15;
+    s.clutter.specks = 15;
+    const StreamRun r = detect(s);
+    truths += static_cast<int>(s.flaws.size());
+    detections += static_cast<int>(r.flaws.size());
+    std::vector<char> used(r.flaws.size(), 0);
+    for (const MtFlaw& t : s.flaws) {
+      const int j = matchOf(t, r.flaws);
+      if (j < 0) {
+        std::printf("  missed: billet %d x %.1f start %.1f length %.1f contrast %.1f dash %.1f\n", b,
+                    t.x2d_mm, t.start_mm, t.length_mm, t.contrast_sigma, t.dash_period_mm);
+        continue;
+      }
+      ++found_true;
+      used[static_cast<size_t>(j)] = 1;
+      const DetectedFlaw& f = r.flaws[static_cast<size_t>(j)];
+      ex.push_back(std::abs(f.x2d_mm - t.x2d_mm));
+      es.push_back(std::abs(f.start_mm - t.start_mm));
+      // A dashed line ends with its last lit dash.
+      double end = t.start_mm + t.length_mm;
+      if (t.dash_period_mm > 0) {
+        const double k = std::floor(t.length_mm / t.dash_period_mm);
+        end = std::min(end, t.start_mm + k * t.dash_period_mm + t.dash_duty * t.dash_period_mm);
+      }
+      el.push_back(std::abs(f.length_mm - (end - t.start_mm)));
+      if (es.back() > 1.5 || el.back() > 2.0) {
+        std::printf("  off: billet %d x %.1f start %.1f (found %.1f) length %.1f (found %.1f) "
+                    "contrast %.1f dash %.1f\n", b, t.x2d_mm, t.start_mm, f.start_mm, end - t.start_mm,
+                    f.length_mm, t.contrast_sigma, t.dash_period_mm);
+      }
+    }
+    for (size_t j = 0; j < r.flaws.size(); ++j) {
+      if (!used[j]) {
+        std::printf("  false: billet %d x %.1f start %.1f length %.1f width %.2f score %.1f\n", b,
+                    r.flaws[j].x2d_mm, r.flaws[j].start_mm, r.flaws[j].length_mm,
+                    r.flaws[j].width_mm, r.flaws[j].score);
+      }
+    }
+  }
+  const double recall = static_cast<double>(found_true) / truths;
+  const double precision = detections ? static_cast<double>(found_true) / detections : 0.0;
+  const double x95 = quantile(ex, 0.95), s_max = *std::max_element(es.begin(), es.end());
+  const double s95 = quantile(es, 0.95), l95 = quantile(el, 0.95);
+  const double l_max = *std::max_element(el.begin(), el.end());
+  std::printf("detection accuracy: %d flaws, recall %.4f, precision %.4f, x2d p95 %.3f mm, "
+              "start p95 %.3f max %.3f mm, length p95 %.3f max %.3f mm\n",
+              truths, recall, precision, x95, s95, s_max, l95, l_max);
+  EXPECT_GE(truths, 200);
+  EXPECT_GE(recall, 0.99);
+  EXPECT_GE(precision, 0.99);
+  EXPECT_LE(x95, 0.3);
+  // The bounds hold for the 95th percentile; the few flaws beyond them are those that clutter
+  // touches at an end (a scratch running into the start, a clump on it) or whose last dash is
+  // too short to see. The README quotes both figures.
+  EXPECT_LE(s95, 1.0 + 1.0 / 2.0);  // 1 mm plus one encoder step (0.5 mm)
+  EXPECT_LE(l95, 2.0);
+  const auto within = [](const std::vector<double>& v, double b) {
+    return static_cast<double>(std::count_if(v.begin(), v.end(), [&](double e) { return e <= b; })) / v.size();
+  };
+  std::printf("within bounds: start %.3f, length %.3f\n", within(es, 1.5), within(el, 2.0));
+  EXPECT_GE(within(es, 1.5), 0.97);
+  EXPECT_GE(within(el, 2.0), 0.95);
+}
