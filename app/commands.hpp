@@ -10,6 +10,7 @@ namespace billetmark::app {
 using Command = std::function<int()>;
 
 Command addCalibrateCommand(CLI::App& app);
+Command addDetectCommand(CLI::App& app);
 Command addLocateCommand(CLI::App& app);
 Command addSynthCloudCommand(CLI::App& app);
 

@@ -23,6 +23,8 @@ int main(int argc, char** argv) {
   add("calibrate", "Solve the 3D camera -> manipulator transform from point pairs (Eqs. 7-10)",
       addCalibrateCommand);
   add("locate", "Relocalize a flaw start in a 3D camera frame (Fig. 6, Eqs. 4-5)", addLocateCommand);
+  add("detect", "Find flaws in recorded MT frames of one face, with overlays (Section 4.1)",
+      addDetectCommand);
   add("synth-cloud", "Write a synthetic 3D camera frame of a billet at a chosen pose",
       addSynthCloudCommand);
   CLI::App* config = app.add_subcommand(

@@ -13,6 +13,8 @@ add_library(billetmark_test_support STATIC support/mt_generator.cpp)
 target_include_directories(billetmark_test_support PUBLIC support)
 target_link_libraries(billetmark_test_support PUBLIC opencv_core opencv_imgproc Eigen3::Eigen)
 billetmark_warnings(billetmark_test_support)
+add_executable(make_mt_frames support/make_mt_frames.cpp)
+target_link_libraries(make_mt_frames PRIVATE billetmark_test_support opencv_imgcodecs)
 
 billetmark_test(test_detection pipeline/test_detection.cpp)
 target_link_libraries(test_detection PRIVATE billetmark::pipeline billetmark_test_support)
@@ -38,6 +40,7 @@ target_link_libraries(test_scenarios_files PRIVATE billetmark::scenarios)
 # End to end: the CLI as a user runs it.
 add_test(NAME cli_end_to_end
   COMMAND ${CMAKE_COMMAND} -E env BILLETMARK=$<TARGET_FILE:billetmark>
+          MAKE_MT_FRAMES=$<TARGET_FILE:make_mt_frames>
           bash ${CMAKE_CURRENT_SOURCE_DIR}/app/cli_end_to_end.sh ${CMAKE_CURRENT_SOURCE_DIR}/data
           ${CMAKE_CURRENT_BINARY_DIR}/cli_work)
 

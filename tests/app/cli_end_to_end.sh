@@ -113,5 +113,42 @@ printf 'face_extraction:\n  ransac_distance_mm: -1\n' >"$work/bad_config.yaml"
 fails_with "bad_config.yaml" "$bm" locate --cloud "$work/cloud.pcd" --face A --x2d 10 --config "$work/bad_config.yaml"
 check "bad config" test $? -eq 0
 
+# detect: recorded MT frames, JSON and overlays
+if [ -n "${MAKE_MT_FRAMES:-}" ]; then
+  "$MAKE_MT_FRAMES" "$work/mt" 5 >"$work/mt_truth.json"
+  "$bm" detect --images "$work/mt" --face A --mm-per-px 0.1 --step-mm 100 --face-range-mm 0,140 \
+    --billet-length-mm 700 --json --overlay "$work/mt_overlay" >"$work/detect.json"
+  check "detect runs" test $? -eq 0
+  check "detect finds both flaws" test "$(json "$work/detect.json" "len(d['flaws'])")" = "2"
+  check "detect geometry" python3 -c "
+import json
+d = json.load(open('$work/detect.json')); t = json.load(open('$work/mt_truth.json'))
+for f, g in zip(sorted(d['flaws'], key=lambda f: f['x2d_mm']), t['flaws']):
+    assert f['face'] == 'A'
+    assert abs(f['x2d_mm'] - g['x2d_mm']) < 0.3, (f, g)
+    assert abs(f['start_mm'] - g['start_mm']) < 1.0, (f, g)
+    assert set(f) >= {'face', 'x2d_mm', 'start_mm', 'length_mm', 'width_mm', 'score'}"
+  check "overlays written" test "$(ls "$work/mt_overlay" | wc -l)" = "$(ls "$work/mt" | wc -l)"
+  "$bm" detect --images "$work/mt" --face A --mm-per-px 0.1 --step-mm 100 >"$work/detect.txt"
+  check "detect text" grep -q "flaw(s) on face A" "$work/detect.txt"
+  # bad input
+  fails_with "no such image" "$bm" detect --images "$work/none" --mm-per-px 0.1 --step-mm 100
+  check "detect missing dir" test $? -eq 0
+  head -c 500 "$work/mt/frame_000.png" >"$work/trunc.png"
+  fails_with "trunc.png" "$bm" detect --images "$work/trunc.png" --mm-per-px 0.1 --step-mm 100
+  check "detect corrupt png" test $? -eq 0
+  fails_with "mm-per-px" "$bm" detect --images "$work/mt" --mm-per-px 0 --step-mm 100
+  check "detect bad scale" test $? -eq 0
+  python3 -c "
+import struct, zlib
+w, h = 64, 32
+raw = b''.join(b'\\x00' + bytes(w) for _ in range(h))
+def chunk(t, d): return struct.pack('>I', len(d)) + t + d + struct.pack('>I', zlib.crc32(t + d))
+open('$work/small.png', 'wb').write(b'\\x89PNG\\r\\n\\x1a\\n' + chunk(b'IHDR', struct.pack('>IIBBBBB', w, h, 8, 0, 0, 0, 0)) + chunk(b'IDAT', zlib.compress(raw)) + chunk(b'IEND', b''))"
+  "$bm" detect --images "$work/mt/frame_000.png" "$work/small.png" --mm-per-px 0.1 --step-mm 100 >/dev/null 2>"$work/small.err"
+  check "wrong-size frame exits 2" test $? -eq 2
+  check "wrong-size frame named" grep -q "small.png: wrong_size" "$work/small.err"
+fi
+
 echo "$passes passed, $failures failed"
 [ "$failures" -eq 0 ]
