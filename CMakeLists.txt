@@ -47,6 +47,10 @@ add_subdirectory(render)
 add_subdirectory(scenarios)
 add_subdirectory(app)
 
+if(BILLETMARK_BUILD_TESTS OR BILLETMARK_BUILD_BENCH)
+  # Procedural MT frames and descriptor pairs, shared by tests and benchmarks.
+  add_subdirectory(tests/support)
+endif()
 if(BILLETMARK_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)

@@ -4,3 +4,9 @@ target_include_directories(bench_face_extraction PRIVATE ${PROJECT_SOURCE_DIR}/t
 target_link_libraries(bench_face_extraction PRIVATE
   billetmark::pipeline billetmark::sim benchmark::benchmark)
 billetmark_warnings(bench_face_extraction)
+
+# 2D detection per frame and the descriptor match in its window, beside their baselines.
+add_executable(bench_detection bench_detection.cpp)
+target_link_libraries(bench_detection PRIVATE
+  billetmark::pipeline billetmark_test_support benchmark::benchmark)
+billetmark_warnings(bench_detection)

@@ -8,14 +8,6 @@ function(billetmark_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
-# Procedural MT frames and descriptor pairs, shared by tests and benchmarks.
-add_library(billetmark_test_support STATIC support/mt_generator.cpp)
-target_include_directories(billetmark_test_support PUBLIC support)
-target_link_libraries(billetmark_test_support PUBLIC opencv_core opencv_imgproc Eigen3::Eigen)
-billetmark_warnings(billetmark_test_support)
-add_executable(make_mt_frames support/make_mt_frames.cpp)
-target_link_libraries(make_mt_frames PRIVATE billetmark_test_support opencv_imgcodecs)
-
 billetmark_test(test_detection pipeline/test_detection.cpp)
 target_link_libraries(test_detection PRIVATE billetmark::pipeline billetmark_test_support)
 

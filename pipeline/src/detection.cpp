@@ -171,6 +171,23 @@ struct Track {
   double firstAlong() const { return pts.front().along_mm; }
 };
 
+/// Maximum grey level and number of saturated pixels, in one pass.
+template <typename T>
+void blindStats(const cv::Mat& frame, int sat, int& max_v, std::size_t& saturated) {
+  T mx = 0;
+  std::size_t n = 0;
+  const T s = static_cast<T>(std::min<int>(sat, std::numeric_limits<T>::max()));
+  for (int r = 0; r < frame.rows; ++r) {
+    const T* p = frame.ptr<T>(r);
+    for (int c = 0; c < frame.cols; ++c) {
+      mx = std::max(mx, p[c]);
+      n += p[c] >= s;
+    }
+  }
+  max_v = mx;
+  saturated = n;
+}
+
 }  // namespace
 
 const char* toString(RejectReason r) {
@@ -270,6 +287,7 @@ struct FlawDetector::Impl {
 
   // Scratch buffers, reused.
   std::vector<double> profile, prefix, residual, scratch;
+  std::vector<std::uint32_t> sums;
 
   double stripMm() const { return cfg.strip_rows * cam.mm_per_px_along; }
   int rowOf(int k) const { return cam.rows_toward_tail ? k : cam.height_px - 1 - k; }
@@ -592,20 +610,23 @@ struct FlawDetector::Impl {
     }
     if (c_hi <= c_lo) return;
     profile.assign(static_cast<size_t>(W), 0.0);
+    sums.assign(static_cast<size_t>(W), 0u);
     prefix.assign(static_cast<size_t>(W) + 1, 0.0);
     residual.assign(static_cast<size_t>(W), 0.0);
     const double tan_tol = std::tan(cfg.angle_tolerance_deg * kPi / 180.0);
     for (int s = k0; s < k_end; s += cfg.strip_rows) {
       const int s_end = std::min(k_end, s + cfg.strip_rows);
       const int nrows = s_end - s;
-      std::fill(profile.begin(), profile.end(), 0.0);
+      // Integer column sums (vectorised; 256 rows of 16-bit data still fit in 32 bits).
+      std::fill(sums.begin(), sums.end(), 0u);
       for (int k = s; k < s_end; ++k) {
         const T* row = img.ptr<T>(rowOf(k));
-        for (int c = 0; c < W; ++c) profile[static_cast<size_t>(c)] += row[c];
+        std::uint32_t* acc = sums.data();
+        for (int c = 0; c < W; ++c) acc[c] += row[c];
       }
       const double inv = 1.0 / nrows;
       for (int c = 0; c < W; ++c) {
-        profile[static_cast<size_t>(c)] *= inv;
+        profile[static_cast<size_t>(c)] = sums[static_cast<size_t>(c)] * inv;
         prefix[static_cast<size_t>(c) + 1] = prefix[static_cast<size_t>(c)] + profile[static_cast<size_t>(c)];
       }
       scratch.clear();
@@ -614,7 +635,7 @@ struct FlawDetector::Impl {
         const double right = (prefix[static_cast<size_t>(c + g + w + 1)] - prefix[static_cast<size_t>(c + g + 1)]) / w;
         const double r = profile[static_cast<size_t>(c)] - std::min(left, right);
         residual[static_cast<size_t>(c)] = r;
-        scratch.push_back(r);
+        if ((c & 1) == 0) scratch.push_back(r);  // every second column is plenty for the noise
       }
       const double med = medianOf(scratch);
       for (double& v : scratch) v = std::abs(v - med);
@@ -807,17 +828,21 @@ FrameReport FlawDetector::push(const cv::Mat& frame, std::int64_t encoder_count)
   }
 
   // Blank or saturated frames are blind: nothing in them can be trusted.
-  double min_v = 0, max_v = 0;
-  cv::minMaxLoc(frame, &min_v, &max_v);
   const int sat = m.saturation(frame);
+  int max_v = 0;
+  std::size_t saturated = 0;
+  if (frame.depth() == CV_8U) {
+    blindStats<unsigned char>(frame, sat, max_v, saturated);
+  } else {
+    blindStats<std::uint16_t>(frame, sat, max_v, saturated);
+  }
   const double full = frame.depth() == CV_8U ? 255.0 : static_cast<double>(sat);
   FrameStatus blind = FrameStatus::kOk;
   std::string blind_msg;
   if (max_v <= m.cfg.blank_max_fraction * full) {
     blind = FrameStatus::kBlank;
     blind_msg = "frame is blank (maximum grey level " + std::to_string(static_cast<int>(max_v)) + ")";
-  } else if (min_v >= sat ||
-             cv::countNonZero(frame >= sat) >= m.cfg.saturated_fraction * frame.total()) {
+  } else if (static_cast<double>(saturated) >= m.cfg.saturated_fraction * frame.total()) {
     blind = FrameStatus::kSaturated;
     blind_msg = "frame is saturated";
   }
