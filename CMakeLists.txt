@@ -44,6 +44,7 @@ pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
 add_subdirectory(pipeline)
 add_subdirectory(sim)
 add_subdirectory(render)
+add_subdirectory(hal)
 add_subdirectory(scenarios)
 add_subdirectory(app)
 

@@ -1,14 +1,29 @@
+# The line controller and its metrics, apart from the executable so that tests link them.
+add_library(billetmark_line line/controller.cpp line/metrics.cpp)
+add_library(billetmark::line ALIAS billetmark_line)
+target_include_directories(billetmark_line PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(billetmark_line PUBLIC billetmark::hal billetmark::pipeline billetmark::sim)
+billetmark_warnings(billetmark_line)
+
+# A trial of the line in the twin, and the calibration procedures run in the twin.
+add_library(billetmark_trial trial.cpp)
+target_include_directories(billetmark_trial PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(billetmark_trial PUBLIC billetmark::line billetmark::hal_sim)
+billetmark_warnings(billetmark_trial)
+
 add_executable(billetmark
   main.cpp
   cloud_io.cpp
   cmd_calibrate.cpp
   cmd_detect.cpp
+  cmd_run.cpp
   cmd_locate.cpp
   cmd_synth_cloud.cpp
   pairs_csv.cpp)
-target_compile_definitions(billetmark PRIVATE BILLETMARK_VERSION="${PROJECT_VERSION}")
+target_compile_definitions(billetmark PRIVATE BILLETMARK_VERSION="${PROJECT_VERSION}"
+  BILLETMARK_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/scenarios")
 target_link_libraries(billetmark PRIVATE
-  billetmark::pipeline billetmark::scenarios billetmark::sim
+  billetmark::pipeline billetmark::scenarios billetmark::sim billetmark_trial
   CLI11::CLI11 nlohmann_json::nlohmann_json
   opencv_core opencv_imgcodecs opencv_imgproc
   ${PCL_LIBRARIES})

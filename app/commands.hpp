@@ -11,6 +11,8 @@ using Command = std::function<int()>;
 
 Command addCalibrateCommand(CLI::App& app);
 Command addDetectCommand(CLI::App& app);
+Command addRunCommand(CLI::App& app);
+Command addFig9Command(CLI::App& app);
 Command addLocateCommand(CLI::App& app);
 Command addSynthCloudCommand(CLI::App& app);
 

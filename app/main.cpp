@@ -25,6 +25,9 @@ int main(int argc, char** argv) {
   add("locate", "Relocalize a flaw start in a 3D camera frame (Fig. 6, Eqs. 4-5)", addLocateCommand);
   add("detect", "Find flaws in recorded MT frames of one face, with overlays (Section 4.1)",
       addDetectCommand);
+  add("run", "Run the line in the twin on a scenario: report.json, flaws.csv, plots", addRunCommand);
+  add("fig9", "The paper's Fig. 9: deviation with and without 3D relocalization, same seeds",
+      addFig9Command);
   add("synth-cloud", "Write a synthetic 3D camera frame of a billet at a chosen pose",
       addSynthCloudCommand);
   CLI::App* config = app.add_subcommand(

@@ -5,8 +5,19 @@ target_link_libraries(bench_face_extraction PRIVATE
   billetmark::pipeline billetmark::sim benchmark::benchmark)
 billetmark_warnings(bench_face_extraction)
 
+# The twin's physics: Bullet step time on the roller table and a 14 m billet's whole pass.
+add_executable(bench_twin bench_twin.cpp)
+target_link_libraries(bench_twin PRIVATE billetmark::sim benchmark::benchmark)
+billetmark_warnings(bench_twin)
+
 # 2D detection per frame and the descriptor match in its window, beside their baselines.
 add_executable(bench_detection bench_detection.cpp)
 target_link_libraries(bench_detection PRIVATE
   billetmark::pipeline billetmark_test_support benchmark::benchmark)
 billetmark_warnings(bench_detection)
+
+# The twin's sensors (render/): a full-resolution 2D MT frame and 3D frame, wall time.
+add_executable(bench_render bench_render.cpp)
+target_include_directories(bench_render PRIVATE ${PROJECT_SOURCE_DIR}/tests/render)
+target_link_libraries(bench_render PRIVATE billetmark::render benchmark::benchmark)
+billetmark_warnings(bench_render)

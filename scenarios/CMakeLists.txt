@@ -4,6 +4,7 @@ add_library(billetmark_scenarios
   src/calibration_file.cpp
   src/intrinsics_file.cpp
   src/pipeline_config.cpp
+  src/scenario.cpp
   src/yaml_util.cpp)
 add_library(billetmark::scenarios ALIAS billetmark_scenarios)
 target_include_directories(billetmark_scenarios PUBLIC include)

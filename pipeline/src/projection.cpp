@@ -5,10 +5,22 @@
 
 namespace billetmark::pipeline {
 
+namespace {
+/// Whether x_2d counts from the face's outer corner (not the ridge): on face A the ridge is
+/// x_max, on face B it is x_min.
+bool outerIsReference(Face which, const ProjectionConfig& config) {
+  const bool xmax = config.edge(which) == ReferenceEdge::kXMax;
+  return which == Face::kA ? !xmax : xmax;
+}
+}  // namespace
+
 const char* toString(ReferenceEdge e) { return e == ReferenceEdge::kXMax ? "x_max" : "x_min"; }
 
 std::string ProjectionConfig::validate() const {
   if (!(face_width_m > 0.0) || !std::isfinite(face_width_m)) return "face_width_m must be > 0";
+  if (!(outer_edge_inset_m >= 0.0) || !(outer_edge_inset_m < 0.25 * face_width_m)) {
+    return "outer_edge_inset_m must be in [0, face_width_m / 4)";
+  }
   if (!(x2d_tolerance_m >= 0.0)) return "x2d_tolerance_m must be >= 0";
   return {};
 }
@@ -33,8 +45,13 @@ ProjectionResult projectFlawStart(const FaceFit& face, Face which, double x2d_m,
     return r;
   }
   // Eq. (4): x_2d / L = (x_max - x'_3d) / L'  =>  Eq. (5): x'_3d = x_max - x_2d L' / L.
+  // With rounded corners, face extraction puts the ridge where the two planes meet (the sharp
+  // edge x_2d counts from) but the outer edge where the camera last sees the corner's arc,
+  // outer_edge_inset_m short of the sharp corner: Eq. 4 then holds from the ridge to there.
   const double l_prime = face.x_max_m - face.x_min_m;
-  const double along = x2d_m * l_prime / config.face_width_m;
+  const double r_c = config.outer_edge_inset_m;
+  const double offset = outerIsReference(which, config) ? r_c : 0.0;
+  const double along = (x2d_m - offset) * l_prime / (config.face_width_m - r_c);
   const double x = config.edge(which) == ReferenceEdge::kXMax ? face.x_max_m - along
                                                                : face.x_min_m + along;
   // y_3d = 0 by construction (the paper: "we directly consider the y-coordinate as zero");
@@ -55,7 +72,9 @@ double x2dFromProjected(const FaceFit& face, Face which, double x_cam_m,
   const double l_prime = face.x_max_m - face.x_min_m;
   const double along = config.edge(which) == ReferenceEdge::kXMax ? face.x_max_m - x_cam_m
                                                                   : x_cam_m - face.x_min_m;
-  return along * config.face_width_m / l_prime;  // Eq. (4) solved for x_2d
+  const double r_c = config.outer_edge_inset_m;
+  const double offset = outerIsReference(which, config) ? r_c : 0.0;
+  return offset + along * (config.face_width_m - r_c) / l_prime;  // Eq. (4) solved for x_2d
 }
 
 }  // namespace billetmark::pipeline

@@ -59,6 +59,7 @@ std::vector<Binding> faceBindings(pipeline::FaceExtractionConfig& c) {
 
 std::vector<Binding> projectionBindings(pipeline::ProjectionConfig& c) {
   return {{"face_width_mm", &c.face_width_m, nullptr, kMm},
+          {"outer_edge_inset_mm", &c.outer_edge_inset_m, nullptr, kMm},
           {"x2d_tolerance_mm", &c.x2d_tolerance_m, nullptr, kMm}};
 }
 

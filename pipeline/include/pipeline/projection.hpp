@@ -18,6 +18,10 @@ const char* toString(ReferenceEdge e);
 
 struct ProjectionConfig {
   double face_width_m = 0.140;                ///< L of Eq. 4: the width the 2D camera measures
+  /// Rounded corners: the outer edge the 3D camera finds lies this far (along the face) inside
+  /// the sharp corner x_2d counts from. For a corner of radius r seen from above, where the arc
+  /// turns away from the camera: (2 - sqrt 2) r. 0 for sharp corners.
+  double outer_edge_inset_m = 0.0;
   ReferenceEdge edge_a = ReferenceEdge::kXMax;///< where x_2d = 0 lies on face A
   ReferenceEdge edge_b = ReferenceEdge::kXMax;///< where x_2d = 0 lies on face B
   double x2d_tolerance_m = 0.002;             ///< x_2d may exceed [0, L] by this before refusal

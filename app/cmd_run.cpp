@@ -1,0 +1,571 @@
+// billetmark run / fig9: the line end to end in the twin, through the HAL's sim backend, with
+// the calibration found by the procedure of Section 6.1 in the twin.
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <map>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <limits>
+#include <sstream>
+
+#include "cli_error.hpp"
+#include "commands.hpp"
+#include "json_out.hpp"
+#include "scenarios/config_error.hpp"
+#include "scenarios/scenario.hpp"
+#include "trial.hpp"
+
+namespace billetmark::app {
+namespace {
+
+namespace fs = std::filesystem;
+
+TrialSpec specFrom(const scenarios::Scenario& s) {
+  TrialSpec t;
+  t.line.twin.line.roller_surface_speed_m_s = s.speed_m_s;
+  auto& p = t.line.twin.perturbations;
+  p.roller_height_sigma_m = s.roller_height_sigma_mm * 1e-3;
+  p.roller_lateral_sigma_m = s.roller_lateral_sigma_mm * 1e-3;
+  p.roller_eccentricity_sigma_m = s.roller_eccentricity_sigma_mm * 1e-3;
+  p.groove_asymmetry_sigma_rad = s.groove_asymmetry_sigma_deg * 3.14159265358979323846 / 180.0;
+  p.push_force_sigma_n = Eigen::Vector3d(s.push_force_sigma_n[0], s.push_force_sigma_n[1], s.push_force_sigma_n[2]);
+  p.push_torque_sigma_nm = Eigen::Vector3d(s.push_torque_sigma_nm[0], s.push_torque_sigma_nm[1], s.push_torque_sigma_nm[2]);
+  t.line.twin.max_run_time_s = 1e6;
+  t.line.trigger_every_mm = s.trigger_every_mm;
+  t.line.acquisition_s = s.acquisition_ms * 1e-3;
+  t.line.camera3d_fail_probability = s.camera3d_fail_probability;
+  t.line.camera2d_drop_probability = s.camera2d_drop_probability;
+  t.line.camera3d.noise_sigma_m = s.depth_noise_mm * 1e-3;
+  t.line.camera3d.intensity_gain = s.intensity_gain;
+  t.line.camera_a.gain_db = t.line.camera_b.gain_db = s.mt_gain_db;
+  t.billet.length_m = s.billet_length_m;
+  t.billet.width_m = s.billet_width_mm * 1e-3;
+  t.billet.bow_m = s.bow_mm * 1e-3;
+  t.billet.twist_rad_per_m = s.twist_deg_per_m * 3.14159265358979323846 / 180.0;
+  t.billet.corner_radius_m = s.corner_radius_mm * 1e-3;
+  t.billets = s.billets;
+  t.gap_m = s.gap_m;
+  t.random_flaws = s.flaws_per_billet;
+  t.face_mode = s.faces == "A" ? 1 : s.faces == "B" ? 2 : 0;
+  t.flaw_min_length_m = s.flaw_min_length_mm * 1e-3;
+  t.flaw_max_length_m = s.flaw_max_length_mm * 1e-3;
+  t.flaw_min_width_m = s.flaw_min_width_mm * 1e-3;
+  t.flaw_max_width_m = s.flaw_max_width_mm * 1e-3;
+  t.flaw_min_contrast = s.flaw_min_contrast;
+  t.flaw_max_contrast = s.flaw_max_contrast;
+  line::parseRelocMode(s.mode, t.controller.mode);
+  t.controller.latency = s.latency == "zero" ? line::LatencyModel::kZero
+                         : s.latency == "fixed_ms" ? line::LatencyModel::kFixed
+                                                    : line::LatencyModel::kMeasured;
+  t.controller.fixed_latency_s = s.fixed_latency_ms * 1e-3;
+  t.controller.chalk_offset_m = s.chalk_offset_m;
+  t.line.twin.line.chalk_y_m = t.line.camera3d.T_world_camera.translation().y() + s.chalk_offset_m;
+  t.controller.pen_lead_s = t.line.twin.manipulator.pen_time_s;
+  t.controller.tool_axis_m = t.line.twin.manipulator.tool_axis_in_m;
+  // Glow along the rounded corners reaches onto the face: the edge margin covers the radius.
+  t.controller.detection.edge_margin_mm = s.corner_radius_mm + 2.5;
+  t.controller.projection.outer_edge_inset_m = (2.0 - std::sqrt(2.0)) * s.corner_radius_mm * 1e-3;
+  t.controller.projection.face_width_m = s.billet_width_mm * 1e-3;
+  return t;
+}
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+  std::sort(v.begin(), v.end());
+  const double pos = q * (v.size() - 1);
+  const size_t i = static_cast<size_t>(std::floor(pos));
+  const size_t j = std::min(v.size() - 1, i + 1);
+  return v[i] + (pos - i) * (v[j] - v[i]);
+}
+
+struct Summary {
+  int flaws = 0, detected = 0, marked = 0, fallback = 0, unmarked = 0, fully = 0, false_det = 0;
+  double mean_dev_mm = 0, p95_dev_mm = 0, max_dev_mm = 0;
+  std::map<std::string, int> branches;
+  std::map<std::string, std::vector<double>> latency_ms;
+};
+
+Summary summarize(const std::vector<TrialResult>& trials) {
+  Summary s;
+  std::vector<double> devs;
+  for (const auto& t : trials) {
+    s.false_det += static_cast<int>(t.false_detections.size());
+    for (const auto& f : t.flaws) {
+      ++s.flaws;
+      if (f.record) {
+        ++s.detected;
+        if (!f.record->fusion_branch.empty()) ++s.branches[f.record->fusion_branch];
+        for (const auto& l : f.record->latencies) s.latency_ms[l.step].push_back(l.ms);
+      }
+      if (f.outcome == "marked") ++s.marked;
+      if (f.outcome == "marked_fallback") ++s.fallback;
+      if (f.outcome == "unmarked") ++s.unmarked;
+      if (f.deviation.fully_covered) ++s.fully;
+      if (std::isfinite(f.deviation.mean_abs_dev_m)) devs.push_back(f.deviation.mean_abs_dev_m * 1e3);
+      s.max_dev_mm = std::max(s.max_dev_mm, f.deviation.max_abs_dev_m * 1e3);
+    }
+  }
+  double sum = 0;
+  for (double d : devs) sum += d;
+  s.mean_dev_mm = devs.empty() ? std::numeric_limits<double>::quiet_NaN() : sum / devs.size();
+  s.p95_dev_mm = quantile(devs, 0.95);
+  return s;
+}
+
+Json vecMm(const std::optional<Eigen::Vector3d>& v) {
+  if (!v) return nullptr;
+  return vec(*v, 1e3, 1e-3);
+}
+
+Json flawJson(const FlawResult& f, int trial) {
+  Json j;
+  j["trial"] = trial;
+  j["billet"] = f.billet;
+  j["truth"] = {{"id", f.truth.id},
+                {"face", sim::toString(f.truth.face)},
+                {"across_mm", rounded(f.truth.across_m * 1e3, 1e-3)},
+                {"start_mm", rounded(f.truth.start_m * 1e3, 1e-3)},
+                {"length_mm", rounded(f.truth.length_m * 1e3, 1e-3)},
+                {"width_mm", rounded(f.truth.width_m * 1e3, 1e-3)}};
+  if (f.record) {
+    const auto& r = *f.record;
+    j["estimate"] = {{"x2d_mm", rounded(r.detection.x2d_mm, 1e-3)},
+                     {"start_mm", rounded(r.detection.start_mm, 1e-3)},
+                     {"length_mm", rounded(r.detection.length_mm, 1e-3)},
+                     {"width_mm", rounded(r.detection.width_mm, 1e-3)},
+                     {"p_proj_cam_mm", vecMm(r.p_proj_cam)},
+                     {"p_sif_cam_mm", vecMm(r.p_sif_cam)},
+                     {"p_cam_mm", vecMm(r.p_cam)}};
+    j["method"] = r.method;
+    j["fusion_branch"] = r.fusion_branch;
+    j["late"] = r.late;
+    Json lat = Json::object();
+    for (const auto& l : r.latencies) lat[l.step + "_ms"] = rounded(l.ms, 1e-3);
+    j["latencies"] = lat;
+  } else {
+    j["estimate"] = nullptr;
+    j["method"] = nullptr;
+  }
+  j["outcome"] = f.outcome;
+  j["reason"] = f.reason;
+  j["chalk"] = {{"points", f.chalk_points}, {"missed_steps", f.chalk_missed_steps},
+                {"bottomed_out_steps", f.chalk_bottomed_steps}};
+  if (f.record) {
+    Json t = Json::array();
+    for (const auto& p : f.record->targets_m) t.push_back(vec(p, 1e3, 1e-3));
+    j["targets_manip_mm"] = t;
+    j["t_press_s"] = rounded(f.record->t_press_s, 1e-3);
+    j["t_lift_s"] = rounded(f.record->t_lift_s, 1e-3);
+  }
+  const auto& d = f.deviation;
+  auto num = [](double v) { return std::isfinite(v) ? Json(rounded(v * 1e3, 1e-4)) : Json(nullptr); };
+  j["mean_abs_dev_mm"] = num(d.mean_abs_dev_m);
+  j["max_abs_dev_mm"] = num(d.samples_with_chalk ? d.max_abs_dev_m : std::numeric_limits<double>::quiet_NaN());
+  j["covered_fraction"] = rounded(d.covered_fraction, 1e-4);
+  j["fully_covered"] = d.fully_covered;
+  j["start_offset_mm"] = num(d.start_offset_m);
+  j["end_offset_mm"] = num(d.end_offset_m);
+  return j;
+}
+
+Json summaryJson(const Summary& s, int trials) {
+  auto num = [](double v) { return std::isfinite(v) ? Json(rounded(v, 1e-4)) : Json(nullptr); };
+  Json j;
+  j["trials"] = trials;
+  j["flaws"] = s.flaws;
+  j["detected"] = s.detected;
+  j["false_detections"] = s.false_det;
+  j["marked"] = s.marked;
+  j["marked_fallback"] = s.fallback;
+  j["unmarked"] = s.unmarked;
+  j["fully_covered"] = s.fully;
+  j["mean_dev_mm"] = num(s.mean_dev_mm);
+  j["p95_dev_mm"] = num(s.p95_dev_mm);
+  j["max_dev_mm"] = num(s.max_dev_mm);
+  Json br = Json::object();
+  for (const auto& [k, v] : s.branches) br[k] = v;
+  j["fusion_branches"] = br;
+  Json lat = Json::object();
+  for (const auto& [k, v] : s.latency_ms) {
+    lat[k] = {{"median_ms", num(quantile(v, 0.5))}, {"p95_ms", num(quantile(v, 0.95))}, {"max_ms", num(*std::max_element(v.begin(), v.end()))}};
+  }
+  j["latency"] = lat;
+  return j;
+}
+
+/// The deadline at the default gap: highest line speed at which the measured worst-case time
+/// from the start at y_3d = 0 to the press still fits in the chalk offset.
+double highestSpeed(const Summary& s, double acquisition_s, double chalk_offset_m, double pen_lead_s) {
+  double worst_ms = 0.0;
+  for (const auto& [k, v] : s.latency_ms) {
+    if (k == "acquisition" || k.find('_') != std::string::npos) continue;  // per-step, first frame
+  }
+  // Sum of the steps' worst cases of the first 3D frame.
+  for (const char* k : {"cloud", "face_extraction", "projection", "descriptor", "fusion"}) {
+    auto it = s.latency_ms.find(k);
+    if (it != s.latency_ms.end()) worst_ms += *std::max_element(it->second.begin(), it->second.end());
+  }
+  const double t = acquisition_s + worst_ms * 1e-3 + pen_lead_s;
+  return t > 0 ? chalk_offset_m / t : std::numeric_limits<double>::infinity();
+}
+
+std::vector<std::string> checkExpect(const scenarios::ScenarioExpect& e, const Summary& s) {
+  std::vector<std::string> broken;
+  auto frac = [&](int n) { return s.flaws ? static_cast<double>(n) / s.flaws : 0.0; };
+  std::ostringstream m;
+  auto fail = [&](const std::string& what) { broken.push_back(what); };
+  if (e.p95_dev_mm_max && !(s.p95_dev_mm <= *e.p95_dev_mm_max)) {
+    fail("p95_dev_mm " + std::to_string(s.p95_dev_mm) + " > " + std::to_string(*e.p95_dev_mm_max));
+  }
+  if (e.mean_dev_mm_max && !(s.mean_dev_mm <= *e.mean_dev_mm_max)) {
+    fail("mean_dev_mm " + std::to_string(s.mean_dev_mm) + " > " + std::to_string(*e.mean_dev_mm_max));
+  }
+  if (e.fully_covered_min && frac(s.fully) < *e.fully_covered_min) {
+    fail("fully_covered " + std::to_string(frac(s.fully)) + " < " + std::to_string(*e.fully_covered_min));
+  }
+  if (e.fully_covered_max && frac(s.fully) > *e.fully_covered_max) {
+    fail("fully_covered " + std::to_string(frac(s.fully)) + " > " + std::to_string(*e.fully_covered_max));
+  }
+  if (e.marked_min && frac(s.marked + s.fallback) < *e.marked_min) {
+    fail("marked " + std::to_string(frac(s.marked + s.fallback)) + " < " + std::to_string(*e.marked_min));
+  }
+  if (e.detected_min && frac(s.detected) < *e.detected_min) {
+    fail("detected " + std::to_string(frac(s.detected)) + " < " + std::to_string(*e.detected_min));
+  }
+  if (e.unmarked_max && s.unmarked > *e.unmarked_max) {
+    fail("unmarked " + std::to_string(s.unmarked) + " > " + std::to_string(*e.unmarked_max));
+  }
+  if (e.false_detections_max && s.false_det > *e.false_detections_max) {
+    fail("false_detections " + std::to_string(s.false_det) + " > " + std::to_string(*e.false_detections_max));
+  }
+  return broken;
+}
+
+void writeFlawsCsv(const fs::path& path, const std::vector<TrialResult>& trials, const std::string& mode) {
+  std::ofstream out(path);
+  out << "trial,mode,billet,flaw_id,face,truth_across_mm,truth_start_mm,truth_length_mm,truth_width_mm,"
+         "x2d_mm,est_start_mm,method,fusion_branch,outcome,reason,mean_abs_dev_mm,max_abs_dev_mm,"
+         "covered_fraction,fully_covered\n";
+  out << std::fixed << std::setprecision(4);
+  for (size_t t = 0; t < trials.size(); ++t) {
+    for (const auto& f : trials[t].flaws) {
+      std::string reason = f.reason;
+      std::replace(reason.begin(), reason.end(), ',', ';');
+      std::replace(reason.begin(), reason.end(), '"', '\'');
+      out << t << "," << mode << "," << f.billet << "," << f.truth.id << "," << sim::toString(f.truth.face) << ","
+          << f.truth.across_m * 1e3 << "," << f.truth.start_m * 1e3 << "," << f.truth.length_m * 1e3 << ","
+          << f.truth.width_m * 1e3 << ",";
+      if (f.record) {
+        out << f.record->detection.x2d_mm << "," << f.record->detection.start_mm << "," << f.record->method << ","
+            << f.record->fusion_branch;
+      } else {
+        out << ",,,";
+      }
+      out << "," << f.outcome << ",\"" << reason << "\",";
+      if (std::isfinite(f.deviation.mean_abs_dev_m)) out << f.deviation.mean_abs_dev_m * 1e3;
+      out << ",";
+      if (f.deviation.samples_with_chalk) out << f.deviation.max_abs_dev_m * 1e3;
+      out << "," << f.deviation.covered_fraction << "," << (f.deviation.fully_covered ? 1 : 0) << "\n";
+    }
+  }
+}
+
+/// Runs gnuplot on a script; a missing gnuplot is a clear error, not a crash.
+void gnuplot(const fs::path& script) {
+  const std::string cmd = "gnuplot " + script.string() + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) throw CliError("cannot run gnuplot (install gnuplot-nox)");
+  std::string out;
+  char buf[256];
+  while (fgets(buf, sizeof buf, p)) out += buf;
+  const int rc = pclose(p);
+  if (rc != 0) throw CliError("gnuplot failed on " + script.string() + ": " + out);
+}
+
+struct Progress {
+  bool on;
+  int total;
+  std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
+  void update(int done, const std::string& what) const {
+    if (!on) return;
+    const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double eta = done > 0 ? el / done * (total - done) : 0.0;
+    const int w = 30, fill = total ? w * done / total : w;
+    std::cerr << "\r[" << std::string(static_cast<size_t>(fill), '#') << std::string(static_cast<size_t>(w - fill), '.')
+              << "] " << done << "/" << total << " " << what << "  ETA " << static_cast<int>(eta) << " s   " << std::flush;
+    if (done == total) std::cerr << "\n";
+  }
+};
+
+bool progressWanted() {
+  const char* ci = std::getenv("CI");
+  return isatty(STDERR_FILENO) && !(ci && std::string(ci) == "true");
+}
+
+std::vector<TrialResult> runTrials(const TrialSpec& spec, const CalibrationOutcome& cal, std::uint64_t seed,
+                                   int trials, const std::string& label, Progress& progress, int& done) {
+  std::vector<TrialResult> out;
+  for (int i = 0; i < trials; ++i) {
+    TrialResult r = runTrial(spec, cal, seed * 1000 + static_cast<std::uint64_t>(i));
+    if (!r.error.empty()) throw CliError("trial " + std::to_string(i) + ": " + r.error);
+    out.push_back(std::move(r));
+    progress.update(++done, label);
+  }
+  return out;
+}
+
+struct RunOptions {
+  std::string scenario;
+  std::vector<std::string> sets;
+  int trials = 0;
+  std::string out_dir;
+  std::string mode;
+};
+
+Json calibrationJson(const CalibrationOutcome& c) {
+  return {{"points", c.points},
+          {"flagged", c.flagged},
+          {"rms_mm", rounded(c.rms_mm, 1e-4)},
+          {"R", mat(c.cam3d_to_manip.R)},
+          {"t_mm", vec(c.cam3d_to_manip.t, 1e3, 1e-3)},
+          {"audit_angle_to_truth_deg", rounded(c.angle_to_truth_deg, 1e-4)},
+          {"audit_translation_to_truth_mm", rounded(c.translation_to_truth_mm, 1e-3)}};
+}
+
+int runCommand(const RunOptions& o) {
+  scenarios::Scenario sc = scenarios::loadScenario(o.scenario, o.sets);
+  if (!o.mode.empty()) {
+    line::RelocMode m;
+    if (!line::parseRelocMode(o.mode, m)) throw CliError("--mode: unknown mode " + o.mode);
+    sc.mode = o.mode;
+  }
+  const int trials = o.trials > 0 ? o.trials : sc.trials;
+  const fs::path dir(o.out_dir);
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw CliError("cannot create " + dir.string() + ": " + ec.message());
+  TrialSpec spec = specFrom(sc);
+  const std::string err = spec.validate();
+  if (!err.empty()) throw CliError(sc.origin + ": " + err);
+  Progress progress{progressWanted(), trials};
+  const CalibrationOutcome cal = calibrateInTwin(spec.line, spec.controller.chalk_offset_m, sc.seed,
+                                                 sc.calibration_points, sc.picking_error_mm * 1e-3);
+  if (!cal.error.empty()) throw CliError(cal.error);
+  int done = 0;
+  const auto results = runTrials(spec, cal, sc.seed, trials, sc.mode, progress, done);
+  const Summary s = summarize(results);
+  Json report;
+  report["scenario"] = sc.name;
+  report["scenario_file"] = sc.origin;
+  report["seed"] = sc.seed;
+  report["mode"] = sc.mode;
+  report["line_speed_m_s"] = sc.speed_m_s;
+  report["calibration"] = calibrationJson(cal);
+  report["flaws"] = Json::array();
+  for (size_t t = 0; t < results.size(); ++t)
+    for (const auto& f : results[t].flaws) report["flaws"].push_back(flawJson(f, static_cast<int>(t)));
+  report["false_detections"] = Json::array();
+  for (size_t t = 0; t < results.size(); ++t)
+    for (const auto& r : results[t].false_detections)
+      report["false_detections"].push_back({{"trial", t}, {"face", pipeline::toString(r.detection.face)},
+                                            {"x2d_mm", rounded(r.detection.x2d_mm, 1e-3)},
+                                            {"start_mm", rounded(r.detection.start_mm, 1e-3)},
+                                            {"outcome", line::toString(r.outcome)}});
+  Json sum = summaryJson(s, trials);
+  sum["highest_line_speed_m_s"] =
+      rounded(highestSpeed(s, spec.line.acquisition_s, spec.controller.chalk_offset_m, spec.controller.pen_lead_s), 1e-3);
+  double wall = 0, rss = 0, sim_t = 0, render_s = 0;
+  for (const auto& r : results) {
+    wall += r.wall_s;
+    rss = std::max(rss, r.peak_rss_mb);
+    sim_t += r.sim_time_s;
+    render_s += r.render_s;
+  }
+  sum["trial_wall_s_mean"] = rounded(wall / trials, 1e-3);
+  sum["render_s_mean"] = rounded(render_s / trials, 1e-3);
+  sum["sim_time_s_mean"] = rounded(sim_t / trials, 1e-3);
+  sum["peak_rss_mb"] = rounded(rss, 0.1);
+  const auto broken = checkExpect(sc.expect, s);
+  sum["expect_broken"] = broken;
+  report["summary"] = sum;
+  Json alarms = Json::array();
+  for (const auto& r : results)
+    for (const auto& a : r.alarms) alarms.push_back(a);
+  report["alarms"] = alarms;
+  Json strokes = Json::array();
+  for (size_t t = 0; t < results.size(); ++t)
+    for (const auto& st : results[t].strokes)
+      strokes.push_back({{"trial", t}, {"billet", st.billet}, {"start_s", rounded(st.start_s, 1e-3)},
+                         {"end_s", rounded(st.end_s, 1e-3)}, {"points", st.points},
+                         {"touching_steps", st.touching_steps}, {"missed_steps", st.missed_steps},
+                         {"bottomed_out_steps", st.bottomed_out_steps}});
+  report["chalk_strokes"] = strokes;
+  std::ofstream(dir / "report.json") << report.dump(2) << "\n";
+  writeFlawsCsv(dir / "flaws.csv", results, sc.mode);
+  // The deviation of each flaw, as a plot.
+  {
+    std::ofstream dat(dir / "deviation.dat");
+    int i = 0;
+    for (const auto& r : results)
+      for (const auto& f : r.flaws) {
+        dat << i++ << " " << (std::isfinite(f.deviation.mean_abs_dev_m) ? f.deviation.mean_abs_dev_m * 1e3 : -1)
+            << " " << (f.deviation.samples_with_chalk ? f.deviation.max_abs_dev_m * 1e3 : -1) << " "
+            << f.deviation.covered_fraction << "\n";
+      }
+    std::ofstream gp(dir / "deviation.gp");
+    gp << "set terminal pngcairo size 1000,500 font 'Sans,11'\nset output '" << (dir / "deviation.png").string()
+       << "'\nset title 'Scenario " << sc.name << " (" << sc.mode << "): centre-line deviation per flaw'\n"
+       << "set xlabel 'flaw'\nset ylabel '|d| (mm)'\nset grid\nset yrange [0:*]\n"
+       << "plot '" << (dir / "deviation.dat").string() << "' using 1:($2<0?NaN:$2) with points pt 7 ps 1.2 title 'mean |d|', "
+       << "'' using 1:($3<0?NaN:$3) with points pt 2 ps 1.2 title 'max |d|'\n";
+  }
+  if (s.detected > 0 && std::isfinite(s.mean_dev_mm)) gnuplot(dir / "deviation.gp");
+  std::cout << "scenario " << sc.name << " (" << sc.mode << "), " << trials << " trial(s), " << s.flaws << " flaw(s): "
+            << s.marked << " marked, " << s.fallback << " marked_fallback, " << s.unmarked << " unmarked; "
+            << s.fully << " fully covered; mean |d| " << std::fixed << std::setprecision(3) << s.mean_dev_mm
+            << " mm, p95 " << s.p95_dev_mm << " mm, max " << s.max_dev_mm << " mm\n";
+  std::cout << "calibration in the twin: " << cal.points << " dots, RMS " << cal.rms_mm << " mm\n";
+  std::cout << "report: " << (dir / "report.json").string() << "\n";
+  if (!broken.empty()) {
+    for (const auto& b : broken) std::cerr << "billetmark: expect broken: " << sc.name << ": " << b << "\n";
+    return 3;
+  }
+  return 0;
+}
+
+struct Fig9Options {
+  std::string scenario;
+  std::vector<std::string> sets;
+  int trials = 10;
+  std::string out_dir;
+};
+
+int fig9Command(const Fig9Options& o) {
+  scenarios::Scenario sc = scenarios::loadScenario(o.scenario, o.sets);
+  const fs::path dir(o.out_dir);
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw CliError("cannot create " + dir.string() + ": " + ec.message());
+  TrialSpec base = specFrom(sc);
+  base.random_flaws = 1;
+  const std::string err = base.validate();
+  if (!err.empty()) throw CliError(sc.origin + ": " + err);
+  Progress progress{progressWanted(), 2 * o.trials};
+  const CalibrationOutcome cal = calibrateInTwin(base.line, base.controller.chalk_offset_m, sc.seed,
+                                                 sc.calibration_points, sc.picking_error_mm * 1e-3);
+  if (!cal.error.empty()) throw CliError(cal.error);
+  std::vector<TrialResult> with, without;
+  int done = 0;
+  for (int i = 0; i < o.trials; ++i) {
+    // One flaw per trial, faces alternating A, B; the same seed with and without relocalization.
+    TrialSpec t = base;
+    t.face_mode = i % 2 == 0 ? 1 : 2;
+    const std::uint64_t seed = sc.seed * 1000 + static_cast<std::uint64_t>(i);
+    t.controller.mode = line::RelocMode::kFused;
+    TrialResult a = runTrial(t, cal, seed);
+    if (!a.error.empty()) throw CliError("trial " + std::to_string(i) + ": " + a.error);
+    progress.update(++done, "with relocalization");
+    t.controller.mode = line::RelocMode::kNone;
+    TrialResult b = runTrial(t, cal, seed);
+    if (!b.error.empty()) throw CliError("trial " + std::to_string(i) + ": " + b.error);
+    progress.update(++done, "without relocalization");
+    with.push_back(std::move(a));
+    without.push_back(std::move(b));
+  }
+  {
+    std::ofstream csv(dir / "fig9.csv");
+    csv << "trial,face,length_mm,with_reloc_mean_dev_mm,with_reloc_max_dev_mm,with_reloc_covered_fraction,"
+           "with_reloc_fully_covered,without_reloc_mean_dev_mm,without_reloc_max_dev_mm,"
+           "without_reloc_covered_fraction,without_reloc_fully_covered\n";
+    csv << std::fixed << std::setprecision(4);
+    for (int i = 0; i < o.trials; ++i) {
+      const auto& fa = with[static_cast<size_t>(i)].flaws.at(0);
+      const auto& fb = without[static_cast<size_t>(i)].flaws.at(0);
+      auto dev = [](const FlawResult& f, bool max) {
+        const double v = max ? (f.deviation.samples_with_chalk ? f.deviation.max_abs_dev_m : NAN) : f.deviation.mean_abs_dev_m;
+        return std::isfinite(v) ? v * 1e3 : NAN;
+      };
+      csv << i + 1 << "," << sim::toString(fa.truth.face) << "," << fa.truth.length_m * 1e3 << "," << dev(fa, false) << ","
+          << dev(fa, true) << "," << fa.deviation.covered_fraction << "," << (fa.deviation.fully_covered ? 1 : 0) << ","
+          << dev(fb, false) << "," << dev(fb, true) << "," << fb.deviation.covered_fraction << ","
+          << (fb.deviation.fully_covered ? 1 : 0) << "\n";
+    }
+  }
+  const double chalk_half = base.line.twin.manipulator.chalk_width_m * 0.5e3;
+  for (const char* term : {"png", "svg"}) {
+    std::ofstream gp(dir / (std::string("fig9_") + term + ".gp"));
+    if (std::string(term) == "png") {
+      gp << "set terminal pngcairo size 1400,600 font 'Sans,12'\n";
+    } else {
+      gp << "set terminal svg size 1400,600 font 'Sans,12'\n";
+    }
+    gp << "set output '" << (dir / (std::string("fig9.") + term)).string() << "'\n"
+       << "set datafile separator ','\nset key top left\nset grid ytics\n"
+       << "set multiplot layout 1,2 title 'Centre-line deviation between flaw and chalk line, " << o.trials
+       << " trials (faces alternating A, B), same seeds'\n"
+       << "set xlabel 'trial'\nset ylabel 'deviation |d| (mm)'\nset xrange [0.3:" << o.trials + 0.7 << "]\nset xtics 1\n"
+       << "set yrange [0:*]\nset style fill solid 0.6\nset boxwidth 0.35\n"
+       << "set title '(a) without relocalization: static 2D-camera calibration + encoder'\n"
+       << "plot '" << (dir / "fig9.csv").string() << "' every ::1 using 1:9 with points pt 2 ps 1.5 lc rgb '#aa0000' title 'max |d|', "
+       << "'' every ::1 using 1:8 with boxes lc rgb '#dd6655' title 'mean |d|', "
+       << chalk_half << " - 0.5 with lines dt 2 lc rgb 'black' title 'chalk half-width - flaw half-width (1 mm flaw)'\n"
+       << "set title '(b) with the 3D camera relocalization (Eq. 6)'\n"
+       << "plot '" << (dir / "fig9.csv").string() << "' every ::1 using 1:5 with points pt 2 ps 1.5 lc rgb '#003399' title 'max |d|', "
+       << "'' every ::1 using 1:4 with boxes lc rgb '#5588dd' title 'mean |d|', "
+       << chalk_half << " - 0.5 with lines dt 2 lc rgb 'black' title 'chalk half-width - flaw half-width (1 mm flaw)'\n"
+       << "unset multiplot\n";
+  }
+  gnuplot(dir / "fig9_png.gp");
+  gnuplot(dir / "fig9_svg.gp");
+  const Summary sw = summarize(with), sn = summarize(without);
+  auto block = [&](const Summary& s) {
+    auto num = [](double v) { return std::isfinite(v) ? Json(rounded(v, 1e-4)) : Json(nullptr); };
+    return Json{{"mean_dev_mm", num(s.mean_dev_mm)}, {"p95_dev_mm", num(s.p95_dev_mm)},
+                {"max_dev_mm", num(s.max_dev_mm)}, {"fully_covered", s.fully}, {"trials", o.trials},
+                {"marked", s.marked}, {"marked_fallback", s.fallback}, {"unmarked", s.unmarked}};
+  };
+  Json summary;
+  summary["scenario"] = sc.name;
+  summary["seed"] = sc.seed;
+  summary["calibration"] = calibrationJson(cal);
+  summary["summary"] = {{"with_reloc", block(sw)}, {"without_reloc", block(sn)}};
+  std::ofstream(dir / "summary.json") << summary.dump(2) << "\n";
+  std::cout << std::fixed << std::setprecision(2) << "Fig. 9, " << o.trials << " trials:\n"
+            << "  with relocalization:    mean |d| " << sw.mean_dev_mm << " mm, p95 " << sw.p95_dev_mm << " mm, max "
+            << sw.max_dev_mm << " mm, fully covered " << sw.fully << "/" << o.trials << "\n"
+            << "  without relocalization: mean |d| " << sn.mean_dev_mm << " mm, p95 " << sn.p95_dev_mm << " mm, max "
+            << sn.max_dev_mm << " mm, fully covered " << sn.fully << "/" << o.trials << "\n"
+            << "figure: " << (dir / "fig9.png").string() << " (and .svg), data: " << (dir / "fig9.csv").string() << "\n";
+  return 0;
+}
+
+}  // namespace
+
+Command addRunCommand(CLI::App& app) {
+  auto o = std::make_shared<RunOptions>();
+  app.add_option("--scenario", o->scenario, "Scenario YAML file")->required()->check(CLI::ExistingFile);
+  app.add_option("--set", o->sets, "Override a scenario key: key.path=value (repeatable)");
+  app.add_option("--trials", o->trials, "Number of trials (default: the scenario's)");
+  app.add_option("--mode", o->mode, "Relocalization mode: none, projection, descriptor, fused, line");
+  app.add_option("--out", o->out_dir, "Output directory")->required();
+  return [o] { return runCommand(*o); };
+}
+
+Command addFig9Command(CLI::App& app) {
+  auto o = std::make_shared<Fig9Options>();
+  app.add_option("--scenario", o->scenario, "Scenario YAML file")
+      ->default_val(std::string(BILLETMARK_SCENARIO_DIR) + "/fig9.yaml")
+      ->check(CLI::ExistingFile);
+  app.add_option("--set", o->sets, "Override a scenario key: key.path=value (repeatable)");
+  app.add_option("--trials", o->trials, "Number of trials")->capture_default_str();
+  app.add_option("--out", o->out_dir, "Output directory")->required();
+  return [o] { return fig9Command(*o); };
+}
+
+}  // namespace billetmark::app

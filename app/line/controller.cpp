@@ -1,0 +1,640 @@
+#include "line/controller.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <deque>
+#include <future>
+#include <memory>
+#include <sstream>
+
+#include "pipeline/point_cloud.hpp"
+
+namespace billetmark::line {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double msSince(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+/// What the worker computes from one 3D frame for one flaw.
+struct RelocOutput {
+  bool ok = false;
+  std::string message;
+  std::optional<Eigen::Vector3d> p_proj, p_sif;
+  pipeline::FusionResult fused;
+  double descriptor_distance = 0.0;
+  std::vector<StepLatency> latencies;
+  double cpu_ms = 0.0;
+};
+
+RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2d_m,
+                       const std::optional<pipeline::Descriptor>& d2d, bool want_descriptor,
+                       const ControllerConfig& cfg) {
+  RelocOutput out;
+  const auto t0 = Clock::now();
+  const pipeline::PinholeIntrinsics k{frame.intrinsics.fx_px, frame.intrinsics.fy_px,
+                                      frame.intrinsics.cx_px, frame.intrinsics.cy_px};
+  const pipeline::PointCloud cloud =
+      pipeline::cloudFromZ16(frame.depth, frame.width, frame.height, frame.depth_scale_m, k);
+  out.latencies.push_back({"cloud", msSince(t0)});
+  auto t1 = Clock::now();
+  const auto extractor = pipeline::makeFaceExtractor(cfg.face_method, cfg.face_extraction);
+  const pipeline::FaceExtractionResult faces = extractor->extract(cloud);
+  out.latencies.push_back({"face_extraction", msSince(t1)});
+  if (!faces.ok()) {
+    out.message = std::string("face extraction: ") + pipeline::toString(faces.status) + ": " +
+                  faces.message;
+    out.cpu_ms = msSince(t0);
+    return out;
+  }
+  t1 = Clock::now();
+  const pipeline::FaceFit& fit = faces.face(face);
+  const pipeline::ProjectionResult proj = pipeline::projectFlawStart(fit, face, x2d_m, cfg.projection);
+  out.latencies.push_back({"projection", msSince(t1)});
+  if (!proj.ok) {
+    out.message = "projection: " + proj.message;
+    out.cpu_ms = msSince(t0);
+    return out;
+  }
+  out.p_proj = proj.point_cam_m;
+  if (want_descriptor && d2d) {
+    t1 = Clock::now();
+    // Face axes on the fitted plane: across from the reference edge toward the other (x_2d grows
+    // toward -x_3d), along toward the billet's tail (-y_3d).
+    pipeline::FacePlaneView view;
+    view.origin = proj.point_cam_m;
+    const Eigen::Vector3d n = fit.plane.normal;
+    Eigen::Vector3d across = cfg.projection.edge(face) == pipeline::ReferenceEdge::kXMax
+                                 ? fit.edge_min_at_y0 - fit.edge_max_at_y0
+                                 : fit.edge_max_at_y0 - fit.edge_min_at_y0;
+    across = (across - across.dot(n) * n).normalized();
+    Eigen::Vector3d along = -faces.pose.ridge_direction;
+    along = (along - along.dot(n) * n - along.dot(across) * across).normalized();
+    view.axis_across = across;
+    view.axis_along = along;
+    const pipeline::DescriptorLocation loc =
+        pipeline::locateByDescriptor(*d2d, view, frame.intensity, cloud, cfg.descriptor);
+    out.latencies.push_back({"descriptor", msSince(t1)});
+    out.descriptor_distance = loc.match.distance;
+    if (loc.ok) out.p_sif = loc.point_cam_m;
+  }
+  t1 = Clock::now();
+  out.fused = pipeline::fuse(out.p_proj, out.p_sif, cfg.fusion);
+  out.latencies.push_back({"fusion", msSince(t1)});
+  out.ok = true;
+  out.cpu_ms = msSince(t0);
+  return out;
+}
+
+enum class Stage { kWaitCapture, kCapturing, kComputing, kScheduled, kPressing, kDone };
+
+struct BilletTrack {
+  int index = 0;
+  std::int64_t e1_head = 0;
+  std::optional<std::int64_t> e1_tail;
+  std::optional<std::int64_t> e2_head;
+  std::unique_ptr<pipeline::FlawDetector> det_a, det_b;
+  bool detection_finished = false;
+};
+
+struct Work {
+  size_t record = 0;
+  Stage stage = Stage::kWaitCapture;
+  std::vector<double> capture_along_m;  ///< positions behind the head to capture at
+  size_t next_capture = 0;
+  std::vector<Eigen::Vector3d> points_cam;  ///< relocalized points (line mode: several)
+  std::vector<double> points_along_m;
+  double ready_s = 0.0;
+  double capture_started_s = 0.0;
+  bool fallback_none = false;
+  bool pen_down = false;
+};
+
+}  // namespace
+
+const char* toString(RelocMode m) {
+  switch (m) {
+    case RelocMode::kNone: return "none";
+    case RelocMode::kProjection: return "projection";
+    case RelocMode::kDescriptor: return "descriptor";
+    case RelocMode::kFused: return "fused";
+    case RelocMode::kLine: return "line";
+  }
+  return "?";
+}
+
+bool parseRelocMode(const std::string& s, RelocMode& out) {
+  for (RelocMode m : {RelocMode::kNone, RelocMode::kProjection, RelocMode::kDescriptor,
+                      RelocMode::kFused, RelocMode::kLine}) {
+    if (s == toString(m)) {
+      out = m;
+      return true;
+    }
+  }
+  return false;
+}
+
+const char* toString(LatencyModel m) {
+  switch (m) {
+    case LatencyModel::kMeasured: return "measured";
+    case LatencyModel::kZero: return "zero";
+    case LatencyModel::kFixed: return "fixed_ms";
+  }
+  return "?";
+}
+
+const char* toString(Outcome o) {
+  switch (o) {
+    case Outcome::kMarked: return "marked";
+    case Outcome::kMarkedFallback: return "marked_fallback";
+    case Outcome::kUnmarked: return "unmarked";
+    case Outcome::kPending: return "pending";
+  }
+  return "?";
+}
+
+std::string ControllerConfig::validate() const {
+  std::ostringstream s;
+  const std::string a = camera_a.validate(), b = camera_b.validate(), d = detection.validate();
+  if (!a.empty()) s << "camera_a: " << a << "; ";
+  if (!b.empty()) s << "camera_b: " << b << "; ";
+  if (!d.empty()) s << d << "; ";
+  const std::string f = face_extraction.validate(), p = projection.validate();
+  if (!f.empty()) s << f << "; ";
+  if (!p.empty()) s << p << "; ";
+  const std::string ds = descriptor.validate(), fu = fusion.validate();
+  if (!ds.empty()) s << ds << "; ";
+  if (!fu.empty()) s << fu << "; ";
+  if (!(chalk_offset_m > 0.0)) s << "line.chalk_offset_m must be > 0; ";
+  if (!(acquisition_timeout_s > 0.0)) s << "line.acquisition_timeout_s must be > 0; ";
+  if (!(overdraw_m >= 0.0)) s << "line.overdraw_m must be >= 0; ";
+  if (!(pen_lead_s >= 0.0)) s << "line.pen_lead_s must be >= 0; ";
+  if (!(move_speed_m_s > 0.0)) s << "line.move_speed_m_s must be > 0; ";
+  if (!(tick_s > 0.0 && tick_s <= 0.1)) s << "line.tick_s must be in (0, 0.1]; ";
+  if (!(line_samples >= 2)) s << "line.line_samples must be >= 2; ";
+  if (!(fixed_latency_s >= 0.0)) s << "line.fixed_latency_s must be >= 0; ";
+  if (!(press_depth_m >= 0.0)) s << "line.press_depth_m must be >= 0; ";
+  if (!(tool_axis_m.norm() > 0.5)) s << "line.tool_axis_m must be a direction; ";
+  std::string out = s.str();
+  if (!out.empty()) out.resize(out.size() - 2);
+  return out;
+}
+
+struct LineController::Impl {
+  ControllerConfig cfg;
+  LineDevices dev;
+  std::vector<FlawRecord> records;
+  std::vector<Work> work;
+  std::deque<BilletTrack> billets;
+  std::vector<std::string> alarms, frame_problems;
+  bool eye_detection = false, eye_camera3d = false;
+  int next_billet = 0, next_flaw = 1;
+  bool camera3d_busy = false;
+  size_t camera3d_owner = 0;
+  int manipulator_owner = -1;  // work index pressing or scheduled next
+
+  double cpmE1() const { return dev.e1->countsPerMm() * 1000.0; }  // counts per metre
+  double cpmE2() const { return dev.e2->countsPerMm() * 1000.0; }
+
+  std::optional<std::int64_t> readCount(hal::Encoder* e) {
+    auto r = e->read();
+    if (!r.ok()) {
+      alarms.push_back(std::string("encoder ") + e->name() + ": " + hal::toString(r.status) + ": " +
+                       r.message);
+      return std::nullopt;
+    }
+    return r.value->count;
+  }
+
+  /// Head of billet b past the 3D camera's plane y_3d = 0, m (nullopt before it got there).
+  std::optional<double> pastCamera3d(const BilletTrack& b, std::int64_t e2) const {
+    if (!b.e2_head) return std::nullopt;
+    return static_cast<double>(e2 - *b.e2_head) / cpmE2() - cfg.camera3d_offset_m;
+  }
+
+  BilletTrack* billetByIndex(int index) {
+    for (auto& b : billets)
+      if (b.index == index) return &b;
+    return nullptr;
+  }
+
+  void unmark(Work& w, const std::string& why) {
+    FlawRecord& r = records[w.record];
+    r.outcome = Outcome::kUnmarked;
+    r.reason = why;
+    w.stage = Stage::kDone;
+    alarms.push_back("flaw " + std::to_string(r.id) + " unmarked: " + why);
+  }
+
+  void finishDetectors(BilletTrack& b) {
+    if (b.detection_finished) return;
+    b.detection_finished = true;
+    b.det_a->finish();
+    b.det_b->finish();
+    collectFlaws(b);
+  }
+
+  void collectFlaws(BilletTrack& b) {
+    for (pipeline::FlawDetector* d : {b.det_a.get(), b.det_b.get()}) {
+      for (pipeline::DetectedFlaw& f : d->takeFlaws()) {
+        FlawRecord r;
+        r.id = next_flaw++;
+        r.billet = b.index;
+        r.detection = std::move(f);
+        r.mode = cfg.mode;
+        r.t_detected_s = dev.clock->nowS();
+        records.push_back(std::move(r));
+        Work w;
+        w.record = records.size() - 1;
+        const FlawRecord& rec = records.back();
+        const double start = rec.detection.start_mm * 1e-3;
+        const double len = rec.detection.length_mm * 1e-3;
+        if (cfg.mode == RelocMode::kLine) {
+          for (int i = 0; i < static_cast<int>(cfg.line_samples); ++i) {
+            w.capture_along_m.push_back(start + len * i / (cfg.line_samples - 1));
+          }
+        } else if (cfg.mode != RelocMode::kNone) {
+          w.capture_along_m.push_back(start);
+        }
+        if (cfg.mode == RelocMode::kNone) w.stage = Stage::kScheduled;
+        work.push_back(std::move(w));
+      }
+    }
+  }
+
+  void pollDetection() {
+    auto eye = dev.io->photoEye("detection");
+    if (eye.ok()) {
+      const bool now = *eye.value;
+      if (now && !eye_detection) {
+        if (auto c = readCount(dev.e1)) {
+          BilletTrack b;
+          b.index = next_billet++;
+          b.e1_head = *c + static_cast<std::int64_t>(std::llround(cfg.detection_offset_m * cpmE1()));
+          pipeline::DetectionCameraConfig ca = cfg.camera_a, cb = cfg.camera_b;
+          ca.head_count = cb.head_count = b.e1_head;
+          ca.counts_per_mm = cb.counts_per_mm = cpmE1() * 1e-3;
+          b.det_a = std::make_unique<pipeline::FlawDetector>(pipeline::Face::kA, ca, cfg.detection);
+          b.det_b = std::make_unique<pipeline::FlawDetector>(pipeline::Face::kB, cb, cfg.detection);
+          billets.push_back(std::move(b));
+        }
+      } else if (!now && eye_detection && !billets.empty()) {
+        if (auto c = readCount(dev.e1)) {
+          billets.back().e1_tail =
+              *c + static_cast<std::int64_t>(std::llround(cfg.detection_offset_m * cpmE1()));
+        }
+      }
+      eye_detection = now;
+    }
+    for (auto [cam, face] : {std::pair{dev.camera_a, pipeline::Face::kA},
+                             std::pair{dev.camera_b, pipeline::Face::kB}}) {
+      for (;;) {
+        auto f = cam->grab(0.0);
+        if (!f.ok()) break;
+        if (billets.empty() || !f.value->encoder_count) continue;
+        BilletTrack& b = billets.back();
+        if (b.detection_finished) continue;
+        const std::int64_t count = *f.value->encoder_count;
+        if (count < b.e1_head) continue;  // ahead of the head: nothing of this billet
+        if (b.e1_tail && count > *b.e1_tail) {
+          finishDetectors(b);  // the frame lies behind the tail: the billet is done
+          continue;
+        }
+        pipeline::FlawDetector& d = face == pipeline::Face::kA ? *b.det_a : *b.det_b;
+        const auto rep = d.push(f.value->image, count);
+        if (rep.status != pipeline::FrameStatus::kOk) {
+          frame_problems.push_back(std::string("camera ") + cam->name() + " frame " +
+                                   std::to_string(f.value->frame_id) + ": " +
+                                   pipeline::toString(rep.status) + ": " + rep.message);
+        }
+      }
+    }
+    for (auto& b : billets)
+      if (!b.detection_finished) collectFlaws(b);
+  }
+
+  void poll3dStation() {
+    auto eye = dev.io->photoEye("camera3d");
+    if (eye.ok()) {
+      const bool now = *eye.value;
+      if (now && !eye_camera3d) {
+        if (auto c = readCount(dev.e2)) {
+          for (auto& b : billets) {
+            if (!b.e2_head) {
+              b.e2_head = *c;
+              break;
+            }
+          }
+        }
+      }
+      eye_camera3d = now;
+    }
+  }
+
+  void stepWork(double now, std::int64_t e2) {
+    for (size_t wi = 0; wi < work.size(); ++wi) {
+      Work& w = work[wi];
+      FlawRecord& r = records[w.record];
+      BilletTrack* b = billetByIndex(r.billet);
+      if (!b || w.stage == Stage::kDone) continue;
+      const auto past = pastCamera3d(*b, e2);
+      if (w.stage == Stage::kWaitCapture && past) {
+        const double at = w.capture_along_m[w.next_capture];
+        if (*past >= at) {
+          if (camera3d_busy) {
+            if (*past > at + 0.05) {
+              // The camera was busy while the flaw passed: fall back on the static calibration.
+              w.fallback_none = true;
+              r.reason = "3D camera busy when the flaw passed";
+              w.stage = Stage::kScheduled;
+            }
+          } else if (dev.camera3d->trigger() == hal::Status::kOk) {
+            camera3d_busy = true;
+            camera3d_owner = wi;
+            w.capture_started_s = now;
+            if (w.next_capture == 0) {
+              r.t_capture_s = now;
+              // Deadline: the pen must start down when the start is pen_lead_s from the chalk.
+              const double press_at = r.detection.start_mm * 1e-3 + cfg.chalk_offset_m - cfg.overdraw_m;
+              r.t_deadline_s = now + (press_at - cfg.pen_lead_s * lineSpeed() - *past) /
+                                         std::max(1e-3, lineSpeed());
+            }
+            w.stage = Stage::kCapturing;
+          }
+        }
+      }
+      if (w.stage == Stage::kCapturing) {
+        auto f = dev.camera3d->fetch(0.0);
+        if (f.ok()) {
+          camera3d_busy = false;
+          const bool want_desc = cfg.mode == RelocMode::kDescriptor || cfg.mode == RelocMode::kFused ||
+                                 cfg.mode == RelocMode::kLine;
+          // Relocalization on a worker thread; its CPU time is charged to the clock.
+          const double x2d = r.detection.x2d_mm * 1e-3;
+          const pipeline::Face face = r.detection.face;
+          const auto& d2d = r.detection.descriptor;
+          auto fut = std::async(std::launch::async, [&, x2d, face] {
+            return relocalize(*f.value, face, x2d, w.next_capture == 0 ? d2d : std::nullopt,
+                              want_desc && w.next_capture == 0, cfg);
+          });
+          RelocOutput out = fut.get();
+          double latency_s = 0.0;
+          if (cfg.latency == LatencyModel::kMeasured) latency_s = out.cpu_ms * 1e-3;
+          if (cfg.latency == LatencyModel::kFixed) latency_s = cfg.fixed_latency_s;
+          dev.clock->charge(latency_s);
+          for (auto& l : out.latencies) {
+            r.latencies.push_back({l.step + (w.next_capture ? "_" + std::to_string(w.next_capture) : ""), l.ms});
+          }
+          r.latencies.push_back({"acquisition", (now - w.capture_started_s) * 1e3});
+          if (!out.ok) {
+            w.fallback_none = true;
+            r.reason = out.message;
+            w.stage = Stage::kScheduled;
+          } else {
+            if (w.next_capture == 0) {
+              r.p_proj_cam = out.p_proj;
+              r.p_sif_cam = out.p_sif;
+              r.descriptor_distance = out.descriptor_distance;
+              r.fusion_branch = pipeline::toString(out.fused.branch);
+            }
+            Eigen::Vector3d p = *out.p_proj;
+            std::string method = "projection";
+            if (cfg.mode == RelocMode::kDescriptor) {
+              if (out.p_sif) {
+                p = *out.p_sif;
+                method = "descriptor";
+              } else {
+                r.reason = "descriptor found no match (Eq. 3 above h1): projection used";
+              }
+            } else if (cfg.mode == RelocMode::kFused || cfg.mode == RelocMode::kLine) {
+              p = out.fused.point_cam_m;
+              method = cfg.mode == RelocMode::kLine ? "line" : "fused";
+            }
+            if (w.next_capture == 0) {
+              r.method = method;
+              r.p_cam = p;
+            }
+            w.points_cam.push_back(p);
+            w.points_along_m.push_back(w.capture_along_m[w.next_capture]);
+            ++w.next_capture;
+            w.ready_s = dev.clock->nowS();
+            w.stage = w.next_capture < w.capture_along_m.size() ? Stage::kWaitCapture : Stage::kComputing;
+          }
+        } else if (now - w.capture_started_s > cfg.acquisition_timeout_s) {
+          camera3d_busy = false;
+          w.fallback_none = true;
+          r.reason = std::string("3D acquisition failed: ") + hal::toString(f.status) + " " + f.message;
+          w.stage = Stage::kScheduled;
+        }
+      }
+      if (w.stage == Stage::kComputing) {
+        r.t_result_s = w.ready_s;
+        if (r.t_result_s > r.t_deadline_s) {
+          // Too late for the relocalized point: the static calibration's is all there is.
+          r.late = true;
+          w.fallback_none = true;
+          std::ostringstream why;
+          why << "relocalization late by " << (r.t_result_s - r.t_deadline_s) << " s";
+          r.reason = why.str();
+        }
+        w.stage = Stage::kScheduled;
+      }
+    }
+  }
+
+  /// Target in M for a relocalized camera point, or the static calibration's for mode none.
+  Eigen::Vector3d staticTarget(const FlawRecord& r) const {
+    const StaticFaceCalibration& s = r.detection.face == pipeline::Face::kA ? cfg.static_a : cfg.static_b;
+    return s.origin_m + r.detection.x2d_mm * 1e-3 * s.direction;
+  }
+
+  /// The flaw that reaches the chalk next among those not done: only it may claim the chalk.
+  int nextInLine() const {
+    int best = -1;
+    for (size_t i = 0; i < work.size(); ++i) {
+      if (work[i].stage == Stage::kDone) continue;
+      const FlawRecord& r = records[work[i].record];
+      if (best < 0) {
+        best = static_cast<int>(i);
+        continue;
+      }
+      const FlawRecord& b = records[work[static_cast<size_t>(best)].record];
+      if (r.billet < b.billet || (r.billet == b.billet && r.detection.start_mm < b.detection.start_mm)) {
+        best = static_cast<int>(i);
+      }
+    }
+    return best;
+  }
+
+  void stepMarking(double now, std::int64_t e2) {
+    // The manipulator serves one flaw at a time, in order of arrival at the chalk.
+    const int next = manipulator_owner >= 0 ? manipulator_owner : nextInLine();
+    for (size_t wi = 0; wi < work.size(); ++wi) {
+      Work& w = work[wi];
+      FlawRecord& r = records[w.record];
+      if (w.stage != Stage::kScheduled && w.stage != Stage::kPressing) continue;
+      if (static_cast<int>(wi) != next) continue;
+      BilletTrack* b = billetByIndex(r.billet);
+      if (!b) continue;
+      const auto past = pastCamera3d(*b, e2);
+      const double start = r.detection.start_mm * 1e-3, end = start + r.detection.length_mm * 1e-3;
+      if (w.stage == Stage::kScheduled) {
+        if (manipulator_owner >= 0 && manipulator_owner != static_cast<int>(wi)) continue;
+        if (manipulator_owner < 0) {
+          // Claim the manipulator unless another claimed flaw's stroke overlaps this one.
+          manipulator_owner = static_cast<int>(wi);
+          r.targets_m.clear();
+          if (w.fallback_none || cfg.mode == RelocMode::kNone) {
+            r.targets_m.push_back(staticTarget(r));
+            if (cfg.mode != RelocMode::kNone) r.method = "none";
+          } else {
+            for (const auto& p : w.points_cam) r.targets_m.push_back(cfg.cam3d_to_manip.apply(p));
+          }
+          for (auto& t : r.targets_m) t += cfg.press_depth_m * cfg.tool_axis_m.normalized();
+          const hal::Status s = dev.manipulator->moveTo(r.targets_m.front(), cfg.move_speed_m_s);
+          if (s != hal::Status::kOk) {
+            manipulator_owner = -1;
+            unmark(w, std::string("manipulator refused the move: ") + hal::toString(s));
+            continue;
+          }
+        }
+        if (!past) continue;
+        const double press_at = start + cfg.chalk_offset_m - cfg.overdraw_m;
+        const double lead_m = cfg.pen_lead_s * lineSpeed();
+        if (*past + lead_m >= press_at) {
+          if (*past > end + cfg.chalk_offset_m) {
+            manipulator_owner = -1;
+            unmark(w, "the flaw passed the chalk before the manipulator was ready");
+            continue;
+          }
+          if (r.t_result_s > 0 && r.t_result_s > now) r.late = true;
+          dev.manipulator->penDown();
+          w.pen_down = true;
+          r.t_press_s = now;
+          w.stage = Stage::kPressing;
+        }
+      }
+      if (w.stage == Stage::kPressing && past) {
+        if (r.targets_m.size() > 1 && w.points_along_m.size() == r.targets_m.size()) {
+          // Mode line: follow the measured line between the relocalized points.
+          const double along = *past - cfg.chalk_offset_m;
+          size_t i = 0;
+          while (i + 2 < w.points_along_m.size() && along > w.points_along_m[i + 1]) ++i;
+          const double a0 = w.points_along_m[i], a1 = w.points_along_m[i + 1];
+          const double t = std::clamp((along - a0) / std::max(1e-6, a1 - a0), 0.0, 1.0);
+          const Eigen::Vector3d target = (1 - t) * r.targets_m[i] + t * r.targets_m[i + 1];
+          auto st = dev.manipulator->state();
+          if (st.ok() && *st.value == hal::ManipulatorState::kIdle) {
+            dev.manipulator->moveTo(target, cfg.move_speed_m_s);
+          }
+        }
+        if (*past >= end + cfg.chalk_offset_m + cfg.overdraw_m) {
+          dev.manipulator->penUp();
+          r.t_lift_s = now;
+          manipulator_owner = -1;
+          const bool fallback = w.fallback_none || (cfg.mode == RelocMode::kDescriptor && !r.p_sif_cam);
+          r.outcome = fallback ? Outcome::kMarkedFallback : Outcome::kMarked;
+          w.stage = Stage::kDone;
+        }
+      }
+    }
+  }
+
+  double last_e2_t = 0.0;
+  std::int64_t last_e2 = 0;
+  double speed_m_s = 0.2;
+  double lineSpeed() const { return speed_m_s; }
+
+  void updateSpeed(double now, std::int64_t e2) {
+    if (now - last_e2_t >= 0.1) {
+      if (last_e2_t > 0.0) speed_m_s = static_cast<double>(e2 - last_e2) / cpmE2() / (now - last_e2_t);
+      last_e2_t = now;
+      last_e2 = e2;
+    }
+  }
+
+  /// Claims of the chalk: a flaw whose stroke overlaps one already claimed stays unmarked.
+  void resolveConflicts() {
+    for (size_t i = 0; i < work.size(); ++i) {
+      Work& wi = work[i];
+      if (wi.stage == Stage::kDone || wi.stage == Stage::kPressing ||
+          static_cast<int>(i) == manipulator_owner) {
+        continue;
+      }
+      const FlawRecord& ri = records[wi.record];
+      for (size_t j = 0; j < i; ++j) {
+        const Work& wj = work[j];
+        const FlawRecord& rj = records[wj.record];
+        if (rj.billet != ri.billet) continue;
+        if (rj.outcome == Outcome::kUnmarked && wj.stage == Stage::kDone) continue;
+        const double a0 = ri.detection.start_mm * 1e-3 - cfg.overdraw_m;
+        const double a1 = (ri.detection.start_mm + ri.detection.length_mm) * 1e-3 + cfg.overdraw_m;
+        const double b0 = rj.detection.start_mm * 1e-3 - cfg.overdraw_m;
+        const double b1 = (rj.detection.start_mm + rj.detection.length_mm) * 1e-3 + cfg.overdraw_m;
+        // The chalk also needs time to move between two strokes.
+        const double gap = 0.05;
+        if (a0 < b1 + gap && b0 < a1 + gap) {
+          // The earlier start keeps the chalk; on a tie the longer flaw.
+          const bool j_first = b0 < a0 || (b0 == a0 && rj.detection.length_mm >= ri.detection.length_mm);
+          if (j_first) {
+            unmark(wi, "one chalk: flaw " + std::to_string(rj.id) + " on face " +
+                           pipeline::toString(rj.detection.face) + " overlaps it and was marked instead");
+            break;
+          }
+        }
+      }
+    }
+  }
+};
+
+LineController::LineController(ControllerConfig config, LineDevices devices)
+    : impl_(std::make_unique<Impl>()) {
+  impl_->cfg = std::move(config);
+  impl_->dev = devices;
+}
+LineController::~LineController() = default;
+
+std::string LineController::run(double t_end_s) {
+  Impl& m = *impl_;
+  const std::string err = m.cfg.validate();
+  if (!err.empty()) return err;
+  if (!m.dev.clock || !m.dev.camera_a || !m.dev.camera_b || !m.dev.camera3d || !m.dev.e1 ||
+      !m.dev.e2 || !m.dev.manipulator || !m.dev.io) {
+    return "a device is missing";
+  }
+  for (hal::Device* d : std::initializer_list<hal::Device*>{m.dev.camera_a, m.dev.camera_b, m.dev.camera3d,
+                                                            m.dev.e1, m.dev.e2, m.dev.manipulator, m.dev.io}) {
+    if (d->open() != hal::Status::kOk || d->start() != hal::Status::kOk) {
+      return "device " + d->name() + " could not be opened and started";
+    }
+  }
+  while (m.dev.clock->nowS() < t_end_s) {
+    const double now = m.dev.clock->nowS();
+    m.pollDetection();
+    m.poll3dStation();
+    m.resolveConflicts();
+    const auto e2 = m.readCount(m.dev.e2);
+    if (e2) {
+      m.updateSpeed(now, *e2);
+      m.stepWork(now, *e2);
+      m.stepMarking(m.dev.clock->nowS(), *e2);
+    }
+    m.dev.clock->waitUntil(std::max(m.dev.clock->nowS(), now + m.cfg.tick_s));
+  }
+  // Settle: whatever is still open is reported, never dropped.
+  for (auto& b : m.billets) m.finishDetectors(b);
+  for (auto& w : m.work) {
+    if (w.stage == Stage::kDone) continue;
+    if (w.pen_down) m.dev.manipulator->penUp();
+    m.unmark(w, "the run ended before the flaw was marked");
+  }
+  return {};
+}
+
+const std::vector<FlawRecord>& LineController::flaws() const { return impl_->records; }
+const std::vector<std::string>& LineController::alarms() const { return impl_->alarms; }
+const std::vector<std::string>& LineController::frameProblems() const { return impl_->frame_problems; }
+
+}  // namespace billetmark::line

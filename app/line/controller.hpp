@@ -1,0 +1,144 @@
+#pragma once
+// The line controller: the event loop of Section 4 on the line's Clock, through HAL devices only
+// (it cannot tell the twin from the plant).
+//
+//   2D frames as triggered -> detection per face (pipeline::FlawDetector) -> tracking by encoder
+//   -> 3D capture when a flaw's start reaches y_3d = 0 -> relocalization on a worker thread
+//   (face extraction, Eq. 5, Eqs. 2-3, Eq. 6) -> manipulator: over the flaw, press when the start
+//   reaches the chalk, lift after the flaw's length (Section 4.3).
+//
+// Every flaw the detector reports ends as marked, marked_fallback (and which method) or unmarked
+// with the reason; none disappears.
+
+#include <Eigen/Core>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "hal/devices.hpp"
+#include "pipeline/calibration.hpp"
+#include "pipeline/descriptor.hpp"
+#include "pipeline/detection.hpp"
+#include "pipeline/face_extraction.hpp"
+#include "pipeline/fusion.hpp"
+#include "pipeline/projection.hpp"
+
+namespace billetmark::line {
+
+/// How the flaw is placed for the chalk.
+enum class RelocMode {
+  kNone,        ///< the paper's initial method: static 2D-camera calibration plus the encoder
+  kProjection,  ///< Eq. 5 on the 3D frame
+  kDescriptor,  ///< Eqs. 2-3 (projection when it finds no match: a fallback)
+  kFused,       ///< Eq. 6, the paper's method (the default)
+  kLine,        ///< fused at the start, middle and end: the chalk follows the measured line
+};
+const char* toString(RelocMode m);
+bool parseRelocMode(const std::string& s, RelocMode& out);
+
+/// How the pipeline's CPU time is charged to the clock before its result may be used.
+enum class LatencyModel { kMeasured, kZero, kFixed };
+const char* toString(LatencyModel m);
+
+/// Mode `none`: each face's x_2d mapped to the chalk's target in M by a static calibration of
+/// the 2D cameras against the manipulator, made with the billet at rest in its nominal pose:
+/// target = origin + x2d * direction (direction per metre of x_2d).
+struct StaticFaceCalibration {
+  Eigen::Vector3d origin_m = Eigen::Vector3d::Zero();
+  Eigen::Vector3d direction = Eigen::Vector3d::UnitX();
+};
+
+struct ControllerConfig {
+  RelocMode mode = RelocMode::kFused;
+  pipeline::DetectionCameraConfig camera_a, camera_b;  ///< head_count is set per billet
+  pipeline::DetectionConfig detection;
+  pipeline::FaceExtractionMethod face_method = pipeline::FaceExtractionMethod::kFast;
+  pipeline::FaceExtractionConfig face_extraction;
+  pipeline::ProjectionConfig projection;
+  pipeline::DescriptorConfig descriptor;
+  pipeline::FusionConfig fusion;
+  pipeline::RigidTransform cam3d_to_manip;           ///< Eq. 7: p_M = R p_C3 + t
+  StaticFaceCalibration static_a, static_b;          ///< for mode none (and its fallback)
+  /// Travel from the 3D camera's plane y_3d = 0 to the chalk, m (DESIGN: 1.8 m). The
+  /// calibration was made with the billet moved by this between marking and capture, so a point
+  /// captured at y_3d = 0 maps to where the chalk meets it.
+  double chalk_offset_m = 1.8;
+  double camera3d_offset_m = 0.0;  ///< y_3d = 0 lies this far downstream of the 3D photo-eye, m
+  double detection_offset_m = 0.0; ///< 2D row 0 lies this far downstream of the detection eye, m
+  double acquisition_timeout_s = 3.0;  ///< a 3D acquisition that takes longer is a failure
+  double overdraw_m = 0.005;       ///< the chalk starts this early and ends this late, m
+  double pen_lead_s = 0.15;        ///< pen down is commanded this long before the start arrives
+  double move_speed_m_s = 0.4;     ///< manipulator speed for moves to a flaw
+  double line_samples = 3;         ///< mode line: 3D frames along the flaw (start, ..., end)
+  double tick_s = 0.005;           ///< longest wait of the event loop, s
+  LatencyModel latency = LatencyModel::kMeasured;
+  double fixed_latency_s = 0.8;    ///< for LatencyModel::kFixed
+  double press_depth_m = 0.004;    ///< the chalk's target lies this far into the surface, m
+                                   ///< (the compliant holder takes it up)
+  Eigen::Vector3d tool_axis_m = -Eigen::Vector3d::UnitZ();  ///< pressing direction in M
+  std::string validate() const;
+};
+
+enum class Outcome { kMarked, kMarkedFallback, kUnmarked, kPending };
+const char* toString(Outcome o);
+
+/// One pipeline step's latency.
+struct StepLatency {
+  std::string step;
+  double ms = 0.0;
+};
+
+/// Everything the controller did with one detected flaw.
+struct FlawRecord {
+  int id = 0;                    ///< unique over the run
+  int billet = 0;                ///< order of the billet on the line (0, 1, ...)
+  pipeline::DetectedFlaw detection;
+  RelocMode mode = RelocMode::kFused;
+  std::string method;            ///< what placed the chalk: none, projection, descriptor, fused...
+  std::string fusion_branch;     ///< Eq. 6 branch when fused
+  std::optional<Eigen::Vector3d> p_proj_cam, p_sif_cam, p_cam;  ///< camera frame, m
+  std::vector<Eigen::Vector3d> targets_m;  ///< chalk targets in M (line mode: several)
+  double descriptor_distance = 0.0;
+  Outcome outcome = Outcome::kPending;
+  std::string reason;            ///< for fallbacks and unmarked flaws
+  bool late = false;             ///< the result came after the deadline
+  double t_detected_s = 0.0, t_capture_s = 0.0, t_result_s = 0.0, t_deadline_s = 0.0;
+  double t_press_s = 0.0, t_lift_s = 0.0;
+  std::vector<StepLatency> latencies;
+};
+
+/// The devices the controller drives (not owned).
+struct LineDevices {
+  hal::Clock* clock = nullptr;
+  hal::Camera2D* camera_a = nullptr;
+  hal::Camera2D* camera_b = nullptr;
+  hal::Camera3D* camera3d = nullptr;
+  hal::Encoder* e1 = nullptr;    ///< at the detection station
+  hal::Encoder* e2 = nullptr;    ///< at the 3D camera
+  hal::Manipulator* manipulator = nullptr;
+  hal::IoBus* io = nullptr;
+};
+
+class LineController {
+ public:
+  LineController(ControllerConfig config, LineDevices devices);
+  ~LineController();
+  LineController(const LineController&) = delete;
+  LineController& operator=(const LineController&) = delete;
+
+  /// Runs the event loop until the clock reaches t_end_s, then settles what is still pending
+  /// (unmarked: "run ended"). Returns "" or why the devices could not be started.
+  std::string run(double t_end_s);
+
+  const std::vector<FlawRecord>& flaws() const;
+  /// Operator alarms raised (unmarked flaws, device faults), in order.
+  const std::vector<std::string>& alarms() const;
+  /// Frames the detectors refused, with why.
+  const std::vector<std::string>& frameProblems() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace billetmark::line

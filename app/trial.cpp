@@ -1,0 +1,374 @@
+#include "trial.hpp"
+
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <random>
+#include <sstream>
+
+#include "pipeline/geometry.hpp"
+#include "render/billet_surface.hpp"
+
+namespace billetmark::app {
+namespace {
+
+constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
+
+/// Steps the twin until the manipulator is idle (or `max_s` passed).
+void waitIdle(sim::Twin& t, double max_s) {
+  const double t0 = t.timeS();
+  while (t.manipulatorStatus() == sim::ManipulatorStatus::kMoving && t.timeS() - t0 < max_s) t.stepFor(0.01);
+}
+
+/// Centroid (pixels) of what became brighter between two intensity images, weighted by the
+/// increase; false when nothing did.
+bool newBrightBlob(const std::vector<std::uint8_t>& before, const std::vector<std::uint8_t>& after, int width,
+                   double& u, double& v) {
+  double sw = 0, su = 0, sv = 0;
+  for (size_t i = 0; i < after.size() && i < before.size(); ++i) {
+    const int d = static_cast<int>(after[i]) - static_cast<int>(before[i]);
+    if (d < 20) continue;
+    sw += d;
+    su += d * static_cast<double>(i % static_cast<size_t>(width));
+    sv += d * static_cast<double>(i / static_cast<size_t>(width));
+  }
+  if (sw <= 0) return false;
+  u = su / sw;
+  v = sv / sw;
+  return true;
+}
+
+/// The 3D point of pixel (u, v): a plane fitted to the valid depth around it, cut by its ray.
+bool pointFromDepth(const render::DepthCapture& c, double u, double v, Eigen::Vector3d& out) {
+  pipeline::PlaneAccumulator acc;
+  const int uc = static_cast<int>(std::lround(u)), vc = static_cast<int>(std::lround(v));
+  for (int dv = -4; dv <= 4; ++dv) {
+    for (int du = -4; du <= 4; ++du) {
+      Eigen::Vector3d p;
+      if (c.pointAt(uc + du, vc + dv, p)) acc.add(p);
+    }
+  }
+  pipeline::Plane pl;
+  if (acc.n < 10 || !acc.fit(pl)) return false;
+  const auto& k = c.intrinsics;
+  const Eigen::Vector3d ray((u - k.cx_px) / k.fx_px, (v - k.cy_px) / k.fy_px, 1.0);
+  const double den = pl.normal.dot(ray);
+  if (std::abs(den) < 1e-9) return false;
+  out = (-pl.offset_m / den) * ray;
+  return true;
+}
+
+double peakRssMb() {
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  return ru.ru_maxrss / 1024.0;
+}
+
+}  // namespace
+
+std::string TrialSpec::validate() const {
+  std::ostringstream s;
+  const std::string l = line.validate(), c = controller.validate();
+  if (!l.empty()) s << l << "; ";
+  if (!c.empty()) s << c << "; ";
+  if (billets < 1) s << "billets must be >= 1; ";
+  if (!(gap_m >= 0.05)) s << "gap_m must be >= 0.05 (the photo-eyes need a gap between billets); ";
+  if (flaws.empty() && random_flaws < 0) s << "flaws.count must be >= 0; ";
+  if (!(flaw_min_length_m > 0.0 && flaw_max_length_m >= flaw_min_length_m)) s << "flaws.length range invalid; ";
+  if (!(flaw_max_length_m < billet.length_m - 0.2)) s << "flaws.max_length_m must fit on the billet; ";
+  if (!(flaw_min_width_m > 0.0 && flaw_max_width_m >= flaw_min_width_m)) s << "flaws.width range invalid; ";
+  std::string out = s.str();
+  if (!out.empty()) out.resize(out.size() - 2);
+  return out;
+}
+
+CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_offset_m, std::uint64_t seed,
+                                   int points, double picking_error_m) {
+  CalibrationOutcome out;
+  hal::SimLineConfig rest = line;
+  rest.twin.line.roller_surface_speed_m_s = 0.0;  // the billet rests for the procedure
+  rest.twin.travel_m = 0.0;
+  rest.camera3d.noise_enabled = line.camera3d.noise_enabled;
+  sim::BilletGeometry g;
+  const double chalk_y = rest.twin.line.chalk_y_m;
+  const double head_mark = chalk_y + 1.0;
+  const Eigen::Isometry3d T_wm = rest.twin.manipulator.T_world_M;  // aims the dots only
+  const Eigen::Vector3d axis = rest.twin.manipulator.tool_axis_in_m.normalized();
+  const double pen_time = rest.twin.manipulator.pen_time_s;
+
+  // 1. Dots on the resting billet under the chalk, the robot's contact positions in M.
+  hal::SimLine mark(rest, seed);
+  sim::Twin& tm = mark.twin();
+  const int b = tm.addBillet(g, {}, head_mark);
+  tm.stepFor(0.5);
+  struct Dot {
+    sim::BilletFace face;
+    double across_m, along_m;
+    Eigen::Vector3d p_manip;
+    sim::ChalkStroke stroke;
+  };
+  std::vector<Dot> dots;
+  for (int i = 0; i < points; ++i) {
+    Dot d;
+    d.face = i % 2 ? sim::BilletFace::kB : sim::BilletFace::kA;
+    d.across_m = 0.025 + 0.045 * ((i / 2) % 3);
+    d.along_m = 1.0 + 0.06 * (i - 0.5 * (points - 1));
+    const Eigen::Vector3d p_b = sim::deformBilletPoint(g, sim::facePointStraight(g, d.face, d.across_m, d.along_m));
+    const Eigen::Vector3d aim_m = T_wm.inverse() * tm.billetPointWorld(b, p_b);
+    if (!tm.moveTo(aim_m + 0.004 * axis, 0.3).empty()) continue;
+    waitIdle(tm, 10.0);
+    tm.penDown(-1);
+    tm.stepFor(pen_time + 0.2);
+    const sim::ManipulatorState st = tm.manipulatorState();
+    const bool touching = st.chalk.touching;
+    const Eigen::Vector3d contact_w = st.chalk.point_world;
+    tm.penUp();
+    tm.stepFor(pen_time + 0.1);
+    if (!touching || tm.chalkStrokes().empty()) continue;
+    d.p_manip = T_wm.inverse() * contact_w;  // what the robot reports of its own tool tip
+    d.stroke = tm.chalkStrokes().back().stroke;
+    if (d.stroke.points.empty()) continue;
+    dots.push_back(d);
+  }
+  if (dots.size() < 4) {
+    out.error = "calibration: only " + std::to_string(dots.size()) + " chalk dots could be made";
+    return out;
+  }
+
+  // 2. The billet moved back by the chalk offset, under the 3D camera; each dot found as what
+  //    became brighter when it was drawn, its 3D point from the depth around it.
+  hal::SimLine cap(rest, seed);
+  const int bc = cap.twin().addBillet(g, {}, head_mark - chalk_offset_m);
+  cap.twin().stepFor(0.5);
+  std::mt19937_64 rng(seed ^ 0xCA11u);
+  std::normal_distribution<double> pick(0.0, picking_error_m);
+  std::vector<pipeline::PointPair> pairs;
+  render::DepthCapture prev = cap.capture3d(seed);
+  for (size_t i = 0; i < dots.size(); ++i) {
+    cap.addChalk(bc, dots[i].stroke);
+    render::DepthCapture now = cap.capture3d(seed);
+    double u = 0, v = 0;
+    Eigen::Vector3d q;
+    if (newBrightBlob(prev.intensity, now.intensity, now.intrinsics.width, u, v) &&
+        pointFromDepth(now, u, v, q)) {
+      if (picking_error_m > 0) q += Eigen::Vector3d(pick(rng), pick(rng), pick(rng));
+      pairs.push_back({static_cast<int>(i + 1), dots[i].p_manip, q});
+    }
+    prev = std::move(now);
+  }
+  const pipeline::CalibrationResult cr = pipeline::calibrate(pairs, {}, true);
+  const pipeline::RigidFit& fit = cr.without_outliers ? *cr.without_outliers : cr.all_pairs;
+  if (!fit.ok()) {
+    out.error = "calibration: " + fit.message;
+    return out;
+  }
+  out.cam3d_to_manip = fit.T_manip_cam3d;
+  out.rms_mm = fit.rms_m * 1e3;
+  out.points = static_cast<int>(pairs.size());
+  out.flagged = static_cast<int>(cr.outliers.size());
+  // Audit against the twin's geometry (never used by a run): T_M_C3 true, for the chalk offset.
+  Eigen::Isometry3d shift = Eigen::Isometry3d::Identity();
+  shift.translation() = Eigen::Vector3d(0, chalk_offset_m, 0);
+  const Eigen::Isometry3d T_true = T_wm.inverse() * shift * rest.camera3d.T_world_camera;
+  out.angle_to_truth_deg = pipeline::rotationAngleBetween(T_true.linear(), fit.T_manip_cam3d.R) * kRadToDeg;
+  out.translation_to_truth_mm = (T_true.translation() - fit.T_manip_cam3d.t).norm() * 1e3;
+
+  // 3. Mode none's static calibration: the dots seen by each face's MT camera with the billet at
+  //    rest at the detection station; x_2d -> M by a least-squares line per face.
+  for (sim::BilletFace face : {sim::BilletFace::kA, sim::BilletFace::kB}) {
+    const render::MtCameraConfig& mc = face == sim::BilletFace::kA ? rest.camera_a : rest.camera_b;
+    const hal::MtCameraGeometry geo = hal::mtCameraGeometry(mc, face, rest.layout);
+    std::vector<std::pair<double, Eigen::Vector3d>> obs;  // (x2d m, p_M)
+    for (const Dot& d : dots) {
+      if (d.face != face) continue;
+      hal::SimLine det(rest, seed);
+      const int bd = det.twin().addBillet(g, {}, geo.row0_y_m + d.along_m - 0.05);
+      det.twin().stepFor(0.3);
+      const render::MtImage before = det.capture2d(face, seed);
+      det.addChalk(bd, d.stroke);
+      const render::MtImage after = det.capture2d(face, seed);
+      if (!before.error.empty() || !after.error.empty() || before.mono8.empty()) continue;
+      double u = 0, v = 0;
+      if (!newBrightBlob(before.mono8, after.mono8, after.width, u, v)) continue;
+      const double x2d = (geo.flip_columns ? geo.x_origin_px - u : u - geo.x_origin_px) * geo.mm_per_px * 1e-3;
+      obs.emplace_back(x2d, d.p_manip);
+    }
+    line::StaticFaceCalibration& sc = face == sim::BilletFace::kA ? out.static_a : out.static_b;
+    if (obs.size() < 2) {
+      out.error = std::string("static 2D calibration of face ") + sim::toString(face) + ": too few dots seen";
+      return out;
+    }
+    double mx = 0;
+    Eigen::Vector3d mp = Eigen::Vector3d::Zero();
+    for (auto& [x, p] : obs) {
+      mx += x;
+      mp += p;
+    }
+    mx /= obs.size();
+    mp /= obs.size();
+    double sxx = 0;
+    Eigen::Vector3d sxp = Eigen::Vector3d::Zero();
+    for (auto& [x, p] : obs) {
+      sxx += (x - mx) * (x - mx);
+      sxp += (x - mx) * (p - mp);
+    }
+    sc.direction = sxx > 0 ? Eigen::Vector3d(sxp / sxx) : Eigen::Vector3d::Zero();
+    sc.origin_m = mp - mx * sc.direction;
+  }
+  return out;
+}
+
+TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::uint64_t seed) {
+  TrialResult res;
+  const auto wall0 = std::chrono::steady_clock::now();
+  const std::string err = spec.validate();
+  if (!err.empty()) {
+    res.error = err;
+    return res;
+  }
+  if (!cal.error.empty()) {
+    res.error = cal.error;
+    return res;
+  }
+  hal::SimLine simline(spec.line, seed);
+  sim::Twin& twin = simline.twin();
+  // Flaws: given, or random on faces A and B, 50-500 mm long, never overlapping on a face.
+  std::mt19937_64 rng(seed * 2654435761u + 17);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  const sim::BilletGeometry& g = spec.billet;
+  std::vector<std::vector<sim::FlawLine>> per_billet(static_cast<size_t>(spec.billets));
+  int next_id = 1;
+  for (int b = 0; b < spec.billets; ++b) {
+    auto& fl = per_billet[static_cast<size_t>(b)];
+    if (!spec.flaws.empty()) {
+      fl = spec.flaws;
+      for (auto& f : fl) f.id = next_id++;
+      continue;
+    }
+    int attempts = 0;
+    while (static_cast<int>(fl.size()) < spec.random_flaws && attempts++ < 1000) {
+      sim::FlawLine f;
+      f.id = next_id;
+      f.face = spec.face_mode == 1 ? sim::BilletFace::kA
+               : spec.face_mode == 2 ? sim::BilletFace::kB
+               : (u01(rng) < 0.5 ? sim::BilletFace::kA : sim::BilletFace::kB);
+      f.length_m = spec.flaw_min_length_m + u01(rng) * (spec.flaw_max_length_m - spec.flaw_min_length_m);
+      f.start_m = 0.3 + u01(rng) * (g.length_m - 2.2 - f.length_m);  // off the ends' ramps
+      f.across_m = 0.015 + u01(rng) * (g.width_m - 0.030);
+      f.width_m = spec.flaw_min_width_m + u01(rng) * (spec.flaw_max_width_m - spec.flaw_min_width_m);
+      f.contrast = spec.flaw_min_contrast + u01(rng) * (spec.flaw_max_contrast - spec.flaw_min_contrast);
+      bool clash = false;
+      for (const auto& o : fl) {
+        if (f.start_m < o.start_m + o.length_m + 0.35 && o.start_m < f.start_m + f.length_m + 0.35) clash = true;
+      }
+      if (clash) continue;
+      fl.push_back(f);
+      ++next_id;
+    }
+  }
+  double head = spec.head_start_y_m;
+  for (int b = 0; b < spec.billets; ++b) {
+    twin.addBillet(g, per_billet[static_cast<size_t>(b)], head);
+    head -= g.length_m + spec.gap_m;
+  }
+  line::ControllerConfig cc = spec.controller;
+  cc.cam3d_to_manip = cal.cam3d_to_manip;
+  cc.static_a = cal.static_a;
+  cc.static_b = cal.static_b;
+  for (auto [face, cam] : {std::pair{sim::BilletFace::kA, &cc.camera_a}, std::pair{sim::BilletFace::kB, &cc.camera_b}}) {
+    const render::MtCameraConfig& mc = face == sim::BilletFace::kA ? spec.line.camera_a : spec.line.camera_b;
+    const hal::MtCameraGeometry geo = hal::mtCameraGeometry(mc, face, spec.line.layout);
+    cam->width_px = mc.intrinsics.width;
+    cam->height_px = mc.intrinsics.height;
+    cam->mm_per_px = cam->mm_per_px_along = geo.mm_per_px;
+    cam->x_origin_px = geo.x_origin_px;
+    cam->flip_columns = geo.flip_columns;
+    cam->face_min_x2d_mm = 0.0;
+    cam->face_max_x2d_mm = g.width_m * 1e3;
+    cam->saturation_level = mc.format == render::PixelFormat::kMono8 ? 0 : (1 << mc.bit_depth) - 1;
+  }
+  line::LineDevices dev{&simline.clock(), &simline.cameraA(), &simline.cameraB(), &simline.camera3d(),
+                        &simline.e1(), &simline.e2(), &simline.manipulator(), &simline.io()};
+  line::LineController ctl(cc, dev);
+  const double speed = std::max(1e-3, spec.line.twin.line.roller_surface_speed_m_s);
+  const double travel = (spec.line.twin.line.chalk_y_m - spec.head_start_y_m) +
+                        spec.billets * (g.length_m + spec.gap_m) + 0.5;
+  const std::string run_err = ctl.run(travel / speed);
+  if (!run_err.empty()) {
+    res.error = run_err;
+    return res;
+  }
+  res.sim_time_s = simline.clock().nowS();
+  res.alarms = ctl.alarms();
+  for (const auto& p : ctl.frameProblems()) res.alarms.push_back(p);
+
+  // Chalk strokes, each assigned to the flaw pressed during it, on the billet's surface.
+  const double chalk_w = spec.line.twin.manipulator.chalk_width_m;
+  std::vector<char> used(ctl.flaws().size(), 0);
+  for (int b = 0; b < spec.billets; ++b) {
+    for (const sim::FlawLine& t : per_billet[static_cast<size_t>(b)]) {
+      FlawResult fr;
+      fr.billet = b;
+      fr.truth = t;
+      // The controller's flaw for this one: same billet and face, x and start close.
+      for (size_t i = 0; i < ctl.flaws().size(); ++i) {
+        const line::FlawRecord& r = ctl.flaws()[i];
+        if (used[i] || r.billet != b || static_cast<int>(r.detection.face) != static_cast<int>(t.face)) continue;
+        if (std::abs(r.detection.x2d_mm - t.across_m * 1e3) > 5.0) continue;
+        if (std::abs(r.detection.start_mm - t.start_m * 1e3) > 30.0) continue;
+        fr.record = r;
+        used[i] = 1;
+        break;
+      }
+      std::vector<line::ChalkSample> chalk;
+      if (fr.record && fr.record->t_press_s > 0) {
+        for (const auto& st : twin.chalkStrokes()) {
+          if (st.billet_id != b && st.billet_id != -1) continue;
+          if (st.end_time_s < fr.record->t_press_s - 1e-6 || st.start_time_s > fr.record->t_lift_s + 1e-6) continue;
+          fr.chalk_missed_steps += st.missed_steps;
+          fr.chalk_bottomed_steps += st.bottomed_out_steps;
+          fr.chalk_points += static_cast<int>(st.stroke.points.size());
+          for (const auto& p : st.stroke.points) {
+            const Eigen::Vector2d sc = render::surfaceCoordOf(g, p);
+            line::ChalkSample s;
+            if (sc.x() >= 0 && sc.x() <= g.width_m) {
+              s.face = sim::BilletFace::kB;
+              s.across_m = sc.x();
+            } else if (sc.x() > g.width_m && sc.x() <= 2 * g.width_m) {
+              s.face = sim::BilletFace::kA;
+              s.across_m = sc.x() - g.width_m;
+            } else {
+              continue;
+            }
+            s.along_m = sc.y();
+            chalk.push_back(s);
+          }
+        }
+      }
+      fr.deviation = line::measureDeviation(t, chalk, chalk_w);
+      if (!fr.record) {
+        fr.outcome = "unmarked";
+        fr.reason = "not detected by the 2D cameras";
+      } else {
+        fr.outcome = line::toString(fr.record->outcome);
+        fr.reason = fr.record->reason;
+      }
+      res.flaws.push_back(std::move(fr));
+    }
+  }
+  for (size_t i = 0; i < ctl.flaws().size(); ++i) {
+    if (!used[i]) res.false_detections.push_back(ctl.flaws()[i]);
+  }
+  for (const auto& st : twin.chalkStrokes()) {
+    res.strokes.push_back({st.billet_id, st.start_time_s, st.end_time_s, static_cast<int>(st.stroke.points.size()),
+                           st.touching_steps, st.missed_steps, st.bottomed_out_steps});
+  }
+  res.render_s = simline.renderSeconds();
+  res.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  res.peak_rss_mb = peakRssMb();
+  return res;
+}
+
+}  // namespace billetmark::app

@@ -1,0 +1,84 @@
+#pragma once
+// One trial of the line in the twin, and the calibration procedures of Section 6.1 run in the
+// twin (the chalk dots found automatically in the 3D camera's data, not picked by hand).
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "hal/sim_line.hpp"
+#include "line/controller.hpp"
+#include "line/metrics.hpp"
+
+namespace billetmark::app {
+
+struct TrialSpec {
+  hal::SimLineConfig line;                  ///< twin and sensors
+  line::ControllerConfig controller;        ///< mode, pipeline parameters (calibration set here)
+  sim::BilletGeometry billet;
+  int billets = 1;                          ///< back to back, gap_m apart
+  double gap_m = 0.5;
+  std::vector<sim::FlawLine> flaws;         ///< explicit flaws (on every billet), or:
+  int random_flaws = 1;                     ///< this many random flaws per billet when none given
+  int face_mode = 0;                        ///< random flaws: 0 = random faces, 1 = all A, 2 = all B
+  double flaw_min_length_m = 0.05, flaw_max_length_m = 0.5;
+  double flaw_min_width_m = 0.0005, flaw_max_width_m = 0.002;
+  double flaw_min_contrast = 0.8, flaw_max_contrast = 1.5;
+  double head_start_y_m = -0.3;             ///< where the first head starts, m
+  std::string validate() const;
+};
+
+struct CalibrationOutcome {
+  std::string error;                        ///< empty on success
+  pipeline::RigidTransform cam3d_to_manip;
+  double rms_mm = 0.0;
+  int points = 0;
+  int flagged = 0;                          ///< outliers the leave-one-out rule dropped
+  line::StaticFaceCalibration static_a, static_b;
+  double angle_to_truth_deg = 0.0;          ///< audit only: against the twin's true geometry
+  double translation_to_truth_mm = 0.0;
+};
+
+/// Section 6.1 in the twin: the manipulator chalks `points` dots on a resting billet at the chalk
+/// station, the billet is moved back by the chalk offset under the 3D camera, the dots are found
+/// in its intensity and depth, and the SVD fit (Eqs. 7-10) solves R, t. picking_error_m adds the
+/// error of a person picking the dots by hand (Gaussian per axis). The static calibration of the
+/// 2D cameras for mode `none`: dots on each face seen by its MT camera at the detection station.
+CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_offset_m,
+                                   std::uint64_t seed, int points, double picking_error_m);
+
+struct FlawResult {
+  int billet = 0;
+  sim::FlawLine truth;
+  std::optional<line::FlawRecord> record;   ///< what the controller did (none: not detected)
+  line::FlawDeviation deviation;
+  std::string outcome;                      ///< marked, marked_fallback, unmarked
+  std::string reason;
+  int chalk_points = 0;                     ///< contact points of its strokes on the billet
+  int chalk_missed_steps = 0;               ///< pen down but no surface within reach
+  int chalk_bottomed_steps = 0;             ///< holder compressed beyond its travel
+};
+
+/// One pen-down episode as the twin recorded it (the audit trail of the chalk).
+struct StrokeSummary {
+  int billet = -1;
+  double start_s = 0, end_s = 0;
+  int points = 0, touching_steps = 0, missed_steps = 0, bottomed_out_steps = 0;
+};
+
+struct TrialResult {
+  std::string error;
+  std::vector<StrokeSummary> strokes;
+  std::vector<FlawResult> flaws;
+  std::vector<line::FlawRecord> false_detections;  ///< reported flaws that match no true one
+  std::vector<std::string> alarms;
+  double sim_time_s = 0.0;
+  double wall_s = 0.0;
+  double render_s = 0.0;
+  double peak_rss_mb = 0.0;
+};
+
+TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& calibration, std::uint64_t seed);
+
+}  // namespace billetmark::app

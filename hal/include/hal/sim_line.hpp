@@ -1,0 +1,90 @@
+#pragma once
+// The `sim` backend of every device: the twin (sim::Twin, Bullet) and its sensors
+// (render::Renderer, OSMesa) behind the HAL interfaces, on a clock that advances the physics.
+//
+// - Clock: virtual time; waitUntil steps the physics; charge(s) lets s of physics pass (the
+//   pipeline's CPU time, under the latency model).
+// - Camera2D A/B: a frame every trigger_every_mm of E1's travel, rendered at that instant, the
+//   E1 count latched with it.
+// - Camera3D: trigger() freezes the scene at exposure; fetch() returns it rendered once
+//   acquisition_s has passed (structured light takes 0.5-1 s).
+// - Encoders: the twin's 32-bit counters, unwrapped to 64 bits.
+// - Manipulator: the twin's robot in its own frame M.
+// - IoBus: photo-eyes at the detection station (the 2D cameras' row 0), under the 3D camera
+//   (its plane y_3d = 0) and at the chalk.
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "hal/devices.hpp"
+#include "render/depth_camera.hpp"
+#include "render/mt_camera.hpp"
+#include "render/scene_state.hpp"
+#include "sim/twin.hpp"
+#include "sim/twin_config.hpp"
+
+namespace billetmark::hal {
+
+struct SimLineConfig {
+  sim::TwinConfig twin;
+  render::LineLayout layout;                  ///< what the renderer draws of the line
+  render::MtCameraConfig camera_a = render::defaultMtCamera(sim::BilletFace::kA);
+  render::MtCameraConfig camera_b = render::defaultMtCamera(sim::BilletFace::kB);
+  render::DepthCameraConfig camera3d = render::defaultDepthCamera();
+  render::MtSurface mt_surface;               ///< false indications on every billet
+  render::WetPatches wet;                     ///< cleaning leftovers on every billet
+  double trigger_every_mm = 100.0;            ///< 2D frames every this much of E1's travel
+  double acquisition_s = 0.7;                 ///< 3D acquisition time
+  bool camera3d_fails = false;                ///< sensor dropout: every 3D fetch fails
+  double camera3d_fail_probability = 0.0;     ///< ... or this share of them
+  double camera2d_drop_probability = 0.0;     ///< share of 2D frames lost (blank)
+  std::string validate() const;
+};
+
+/// What the MT camera sees of a face, derived from its pose: where row 0 meets the face (the
+/// detection photo-eye), the column of the face's reference edge, mm per pixel.
+struct MtCameraGeometry {
+  double row0_y_m = 0.0;
+  double x_origin_px = 0.0;
+  double mm_per_px = 0.1;
+  bool flip_columns = false;
+};
+MtCameraGeometry mtCameraGeometry(const render::MtCameraConfig& camera, sim::BilletFace face,
+                                  const render::LineLayout& layout);
+
+class SimLine {
+ public:
+  SimLine(SimLineConfig config, std::uint64_t seed);
+  ~SimLine();
+  SimLine(const SimLine&) = delete;
+  SimLine& operator=(const SimLine&) = delete;
+
+  sim::Twin& twin();
+  const SimLineConfig& config() const;
+  /// The scene as the sensors would see it now.
+  render::SceneState scene() const;
+  /// Renders a 3D frame of the scene now (for calibration and samples).
+  render::DepthCapture capture3d(std::uint64_t seed);
+  render::MtImage capture2d(sim::BilletFace face, std::uint64_t seed);
+  /// Chalk strokes drawn into the scene besides the twin's own (calibration dots moved with
+  /// a billet, see the calibration procedure).
+  void addChalk(int billet, const sim::ChalkStroke& stroke);
+
+  Clock& clock();
+  Camera2D& cameraA();
+  Camera2D& cameraB();
+  Camera3D& camera3d();
+  Encoder& e1();
+  Encoder& e2();
+  Manipulator& manipulator();
+  IoBus& io();
+  /// Time spent rendering, s of wall time (for the report).
+  double renderSeconds() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace billetmark::hal

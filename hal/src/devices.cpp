@@ -1,0 +1,41 @@
+#include "hal/devices.hpp"
+
+namespace billetmark::hal {
+
+const char* toString(Status s) {
+  switch (s) {
+    case Status::kOk: return "ok";
+    case Status::kTimeout: return "timeout";
+    case Status::kNotOpen: return "not_open";
+    case Status::kNotStarted: return "not_started";
+    case Status::kBusy: return "busy";
+    case Status::kInvalidArgument: return "invalid_argument";
+    case Status::kDeviceError: return "device_error";
+  }
+  return "?";
+}
+
+const char* toString(ManipulatorState s) {
+  switch (s) {
+    case ManipulatorState::kIdle: return "idle";
+    case ManipulatorState::kMoving: return "moving";
+    case ManipulatorState::kFault: return "fault";
+  }
+  return "?";
+}
+
+std::int64_t CounterUnwrapper::update(std::uint32_t raw) {
+  if (!primed_) {
+    primed_ = true;
+    last_ = raw;
+    value_ = raw;
+    return value_;
+  }
+  // The difference modulo 2^32, read as signed: the short way round.
+  const auto delta = static_cast<std::int32_t>(raw - last_);
+  value_ += delta;
+  last_ = raw;
+  return value_;
+}
+
+}  // namespace billetmark::hal

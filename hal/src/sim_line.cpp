@@ -1,0 +1,449 @@
+#include "hal/sim_line.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <deque>
+#include <random>
+#include <sstream>
+
+#include "render/renderer.hpp"
+
+namespace billetmark::hal {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+double countsPerMm(const sim::EncoderConfig& e) {
+  return e.pulses_per_revolution * e.counts_per_pulse / (kPi * e.wheel_diameter_m * 1000.0);
+}
+
+cv::Mat toMat(const render::MtImage& img) {
+  if (img.format == render::PixelFormat::kMono8) {
+    return cv::Mat(img.height, img.width, CV_8UC1, const_cast<std::uint8_t*>(img.mono8.data())).clone();
+  }
+  return cv::Mat(img.height, img.width, CV_16UC1, const_cast<std::uint16_t*>(img.mono16.data())).clone();
+}
+
+}  // namespace
+
+std::string SimLineConfig::validate() const {
+  std::ostringstream s;
+  const std::string t = twin.validate();
+  if (!t.empty()) s << t << "; ";
+  for (const auto* c : {&camera_a, &camera_b}) {
+    const std::string e = c->validate();
+    if (!e.empty()) s << e << "; ";
+  }
+  const std::string d = camera3d.validate();
+  if (!d.empty()) s << d << "; ";
+  if (!(trigger_every_mm > 0.0)) s << "sensors.trigger_every_mm must be > 0; ";
+  if (!(acquisition_s >= 0.0)) s << "sensors.acquisition_s must be >= 0; ";
+  if (!(camera3d_fail_probability >= 0.0 && camera3d_fail_probability <= 1.0)) {
+    s << "sensors.camera3d_fail_probability must be in [0, 1]; ";
+  }
+  if (!(camera2d_drop_probability >= 0.0 && camera2d_drop_probability <= 1.0)) {
+    s << "sensors.camera2d_drop_probability must be in [0, 1]; ";
+  }
+  if (twin.encoders.size() < 2) s << "twin.encoders: E1 and E2 are needed; ";
+  std::string out = s.str();
+  if (!out.empty()) out.resize(out.size() - 2);
+  return out;
+}
+
+MtCameraGeometry mtCameraGeometry(const render::MtCameraConfig& cam, sim::BilletFace face,
+                                  const render::LineLayout& layout) {
+  // The nominal billet at the station: the face's reference edge and its direction across.
+  sim::BilletGeometry g;
+  g.width_m = layout.billet_width_m;
+  const Eigen::Isometry3d T_wb = render::nominalBilletPose(layout, layout.mt_station_y_m + 1.0);
+  const Eigen::Isometry3d T_cw = cam.T_world_camera.inverse();
+  const double along = 1.0 - 0.0;  // the point of the face under the optical axis is ~1 m behind
+  auto project = [&](const Eigen::Vector3d& p_w) {
+    const Eigen::Vector3d p = T_cw * p_w;
+    return Eigen::Vector2d(cam.intrinsics.fx_px * p.x() / p.z() + cam.intrinsics.cx_px,
+                           cam.intrinsics.fy_px * p.y() / p.z() + cam.intrinsics.cy_px);
+  };
+  const Eigen::Vector3d e0 = T_wb * sim::facePointStraight(g, face, 0.0, along);
+  const Eigen::Vector3d e1 = T_wb * sim::facePointStraight(g, face, g.width_m, along);
+  const Eigen::Vector2d u0 = project(e0), u1 = project(e1);
+  MtCameraGeometry out;
+  out.mm_per_px = g.width_m * 1e3 / std::abs(u1.x() - u0.x());
+  out.x_origin_px = u0.x();
+  out.flip_columns = u1.x() < u0.x();
+  // Row 0 on the face: the ray of (cx, 0) cut with the face plane.
+  const Eigen::Vector3d n_w = T_wb.linear() * sim::faceNormalStraight(face);
+  const Eigen::Vector3d ray_c((cam.intrinsics.cx_px - cam.intrinsics.cx_px) / cam.intrinsics.fx_px,
+                              (0.0 - cam.intrinsics.cy_px) / cam.intrinsics.fy_px, 1.0);
+  const Eigen::Vector3d o = cam.T_world_camera.translation();
+  const Eigen::Vector3d d = cam.T_world_camera.linear() * ray_c;
+  const double t = n_w.dot(e0 - o) / n_w.dot(d);
+  out.row0_y_m = (o + t * d).y();
+  return out;
+}
+
+
+namespace {
+
+class SimDevice {
+ public:
+  explicit SimDevice(std::string name) : name_(std::move(name)) {}
+  const std::string& devName() const { return name_; }
+  bool open_ = false, started_ = false;
+  Status check() const {
+    if (!open_) return Status::kNotOpen;
+    if (!started_) return Status::kNotStarted;
+    return Status::kOk;
+  }
+
+ private:
+  std::string name_;
+};
+
+}  // namespace
+
+struct SimLine::Impl {
+  SimLineConfig cfg;
+  std::uint64_t seed;
+  sim::Twin twin;
+  render::Renderer renderer;
+  double render_s = 0.0;
+  std::vector<std::vector<sim::ChalkStroke>> extra_chalk;
+  std::mt19937_64 fault_rng;
+  MtCameraGeometry geom_a, geom_b;
+
+  // ---- clock ----
+  struct ClockImpl : Clock {
+    Impl* m;
+    double nowS() const override { return m->twin.timeS(); }
+    void waitUntil(double t) override {
+      while (m->twin.timeS() < t - 1e-12) {
+        m->twin.step();
+        m->afterStep();
+      }
+    }
+    void charge(double s) override { waitUntil(m->twin.timeS() + s); }
+  } clock;
+
+  // ---- 2D cameras ----
+  struct Cam2D : Camera2D {
+    Impl* m;
+    sim::BilletFace face;
+    SimDevice d{"camera"};
+    Trigger2D trigger;
+    std::deque<Frame2D> queue;
+    std::uint64_t next_id = 1;
+    bool pending_software = false;
+    const std::string& name() const override { return d.devName(); }
+    Status open() override { d.open_ = true; return Status::kOk; }
+    Status close() override { d.open_ = d.started_ = false; return Status::kOk; }
+    Status start() override {
+      if (!d.open_) return Status::kNotOpen;
+      d.started_ = true;
+      return Status::kOk;
+    }
+    Status stop() override { d.started_ = false; return Status::kOk; }
+    Status setTrigger(const Trigger2D& t) override {
+      if (t.mode == Trigger2D::Mode::kEveryMm && !(t.every_mm > 0.0)) return Status::kInvalidArgument;
+      trigger = t;
+      return Status::kOk;
+    }
+    Status softwareTrigger() override {
+      const Status s = d.check();
+      if (s != Status::kOk) return s;
+      pending_software = true;
+      return Status::kOk;
+    }
+    Result<Frame2D> grab(double timeout_s) override {
+      const Status s = d.check();
+      if (s != Status::kOk) return Result<Frame2D>::failure(s, "camera not running");
+      if (queue.empty() && timeout_s > 0) m->clock.waitUntil(m->twin.timeS() + timeout_s);
+      if (queue.empty()) return Result<Frame2D>::failure(Status::kTimeout, "no frame");
+      Frame2D f = std::move(queue.front());
+      queue.pop_front();
+      return Result<Frame2D>::success(std::move(f));
+    }
+  };
+  Cam2D cam_a, cam_b;
+  CounterUnwrapper trig_unwrap;
+  std::int64_t last_trigger_count = 0;
+  bool trigger_primed = false;
+
+  // ---- 3D camera ----
+  struct Cam3D : Camera3D {
+    Impl* m;
+    SimDevice d{"camera3d"};
+    bool busy = false;
+    double t_trigger = 0.0;
+    std::int64_t count_at = 0;
+    render::SceneState snapshot;
+    std::uint64_t n = 0;
+    const std::string& name() const override { return d.devName(); }
+    Status open() override { d.open_ = true; return Status::kOk; }
+    Status close() override { d.open_ = d.started_ = false; return Status::kOk; }
+    Status start() override {
+      if (!d.open_) return Status::kNotOpen;
+      d.started_ = true;
+      return Status::kOk;
+    }
+    Status stop() override { d.started_ = false; return Status::kOk; }
+    Status trigger() override {
+      const Status s = d.check();
+      if (s != Status::kOk) return s;
+      if (busy) return Status::kBusy;
+      busy = true;
+      t_trigger = m->twin.timeS();
+      count_at = m->e2.value();
+      snapshot = m->scene();
+      return Status::kOk;
+    }
+    Result<Frame3D> fetch(double timeout_s) override {
+      const Status s = d.check();
+      if (s != Status::kOk) return Result<Frame3D>::failure(s, "camera not running");
+      if (!busy) return Result<Frame3D>::failure(Status::kInvalidArgument, "no acquisition triggered");
+      const double ready = t_trigger + m->cfg.acquisition_s;
+      if (m->twin.timeS() < ready && timeout_s > 0) {
+        m->clock.waitUntil(std::min(ready, m->twin.timeS() + timeout_s));
+      }
+      if (m->twin.timeS() < ready - 1e-12) return Result<Frame3D>::failure(Status::kTimeout, "acquiring");
+      busy = false;
+      ++n;
+      std::uniform_real_distribution<double> u(0.0, 1.0);
+      if (m->cfg.camera3d_fails || u(m->fault_rng) < m->cfg.camera3d_fail_probability) {
+        return Result<Frame3D>::failure(Status::kDeviceError, "no frame from the 3D camera (sensor dropout)");
+      }
+      const auto t0 = std::chrono::steady_clock::now();
+      const render::DepthCapture c = m->renderer.render(snapshot, m->cfg.camera3d, m->seed * 7919 + n);
+      m->render_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      if (!c.error.empty()) return Result<Frame3D>::failure(Status::kDeviceError, c.error);
+      Frame3D f;
+      f.width = c.intrinsics.width;
+      f.height = c.intrinsics.height;
+      f.depth = c.depth_z16;
+      f.depth_scale_m = c.depth_scale_m;
+      f.intrinsics = {c.intrinsics.fx_px, c.intrinsics.fy_px, c.intrinsics.cx_px, c.intrinsics.cy_px};
+      f.intensity = cv::Mat(f.height, f.width, CV_8UC1, const_cast<std::uint8_t*>(c.intensity.data())).clone();
+      f.timestamp_s = t_trigger;
+      f.encoder_count = count_at;
+      return Result<Frame3D>::success(std::move(f));
+    }
+  };
+  Cam3D cam3d;
+
+  // ---- encoders ----
+  struct Enc : Encoder {
+    Impl* m;
+    int k = 0;
+    SimDevice d{"encoder"};
+    CounterUnwrapper unwrap;
+    const std::string& name() const override { return d.devName(); }
+    Status open() override { d.open_ = true; return Status::kOk; }
+    Status close() override { d.open_ = d.started_ = false; return Status::kOk; }
+    Status start() override {
+      if (!d.open_) return Status::kNotOpen;
+      d.started_ = true;
+      return Status::kOk;
+    }
+    Status stop() override { d.started_ = false; return Status::kOk; }
+    std::int64_t value() { return unwrap.update(m->twin.encoderCount(k)); }
+    Result<EncoderSample> read() override {
+      const Status s = d.check();
+      if (s != Status::kOk) return Result<EncoderSample>::failure(s, "encoder not running");
+      return Result<EncoderSample>::success({value(), m->twin.timeS()});
+    }
+    double countsPerMm() const override { return hal::countsPerMm(m->cfg.twin.encoders[static_cast<size_t>(k)]); }
+  };
+  Enc e1, e2;
+
+  // ---- manipulator ----
+  struct Manip : Manipulator {
+    Impl* m;
+    SimDevice d{"manipulator"};
+    const std::string& name() const override { return d.devName(); }
+    Status open() override { d.open_ = true; return Status::kOk; }
+    Status close() override { d.open_ = d.started_ = false; return Status::kOk; }
+    Status start() override {
+      if (!d.open_) return Status::kNotOpen;
+      d.started_ = true;
+      return Status::kOk;
+    }
+    Status stop() override { d.started_ = false; return Status::kOk; }
+    Status moveTo(const Eigen::Vector3d& target, double speed) override {
+      const Status s = d.check();
+      if (s != Status::kOk) return s;
+      if (m->twin.manipulatorStatus() == sim::ManipulatorStatus::kMoving) m->twin.stopMotion();
+      if (m->twin.manipulatorStatus() == sim::ManipulatorStatus::kFault) m->twin.clearFault();
+      const std::string why = m->twin.moveTo(target, speed);
+      return why.empty() ? Status::kOk : Status::kInvalidArgument;
+    }
+    Status penDown() override {
+      const Status s = d.check();
+      if (s != Status::kOk) return s;
+      m->twin.penDown(-1);
+      return Status::kOk;
+    }
+    Status penUp() override {
+      const Status s = d.check();
+      if (s != Status::kOk) return s;
+      m->twin.penUp();
+      return Status::kOk;
+    }
+    Result<ManipulatorState> state() override {
+      const Status s = d.check();
+      if (s != Status::kOk) return Result<ManipulatorState>::failure(s, "manipulator not running");
+      switch (m->twin.manipulatorStatus()) {
+        case sim::ManipulatorStatus::kIdle: return Result<ManipulatorState>::success(ManipulatorState::kIdle);
+        case sim::ManipulatorStatus::kMoving: return Result<ManipulatorState>::success(ManipulatorState::kMoving);
+        default: return Result<ManipulatorState>::success(ManipulatorState::kFault);
+      }
+    }
+    Status stopMotion() override {
+      m->twin.stopMotion();
+      return Status::kOk;
+    }
+  };
+  Manip manip;
+
+  // ---- I/O ----
+  struct Io : IoBus {
+    Impl* m;
+    SimDevice d{"io"};
+    const std::string& name() const override { return d.devName(); }
+    Status open() override { d.open_ = true; return Status::kOk; }
+    Status close() override { d.open_ = d.started_ = false; return Status::kOk; }
+    Status start() override {
+      if (!d.open_) return Status::kNotOpen;
+      d.started_ = true;
+      return Status::kOk;
+    }
+    Status stop() override { d.started_ = false; return Status::kOk; }
+    Result<bool> photoEye(const std::string& station) override {
+      const Status s = d.check();
+      if (s != Status::kOk) return Result<bool>::failure(s, "io not running");
+      double y = 0.0;
+      if (station == "detection") {
+        y = 0.5 * (m->geom_a.row0_y_m + m->geom_b.row0_y_m);
+      } else if (station == "camera3d") {
+        y = m->cfg.camera3d.T_world_camera.translation().y();
+      } else if (station == "chalk") {
+        y = m->cfg.twin.line.chalk_y_m;
+      } else {
+        return Result<bool>::failure(Status::kInvalidArgument, "no photo-eye named " + station);
+      }
+      for (int b = 0; b < m->twin.billetCount(); ++b) {
+        const double head = m->twin.billetPose(b).translation().y();
+        const double tail = m->twin.billetPointWorld(b, Eigen::Vector3d(0, -m->twin.billetGeometry(b).length_m, 0)).y();
+        if (head >= y && tail <= y) return Result<bool>::success(true);
+      }
+      return Result<bool>::success(false);
+    }
+    Status setAlarm(const std::string&, bool) override { return d.check(); }
+  };
+  Io io;
+
+  Impl(SimLineConfig c, std::uint64_t s)
+      : cfg(std::move(c)), seed(s), twin(cfg.twin, s), fault_rng(s ^ 0xFA17u) {
+    clock.m = this;
+    cam_a.m = cam_b.m = this;
+    cam_a.face = sim::BilletFace::kA;
+    cam_b.face = sim::BilletFace::kB;
+    cam_a.d = SimDevice("camera_a");
+    cam_b.d = SimDevice("camera_b");
+    cam3d.m = this;
+    e1.m = e2.m = this;
+    e1.k = 0;
+    e2.k = 1;
+    e1.d = SimDevice("e1");
+    e2.d = SimDevice("e2");
+    manip.m = this;
+    io.m = this;
+    geom_a = mtCameraGeometry(cfg.camera_a, sim::BilletFace::kA, cfg.layout);
+    geom_b = mtCameraGeometry(cfg.camera_b, sim::BilletFace::kB, cfg.layout);
+  }
+
+  render::SceneState scene() const {
+    render::SceneState s = render::emptyLineScene(cfg.layout);
+    for (int b = 0; b < twin.billetCount(); ++b) {
+      render::BilletInstance inst;
+      inst.geometry = twin.billetGeometry(b);
+      inst.T_world_billet = twin.billetPose(b);
+      inst.flaws = twin.billetFlaws(b);
+      for (const auto& rec : twin.chalkStrokes()) {
+        if (rec.billet_id == b && !rec.stroke.points.empty()) inst.chalk.push_back(rec.stroke);
+      }
+      if (static_cast<size_t>(b) < extra_chalk.size()) {
+        for (const auto& st : extra_chalk[static_cast<size_t>(b)]) inst.chalk.push_back(st);
+      }
+      inst.mt = cfg.mt_surface;
+      inst.mt.seed = seed * 131 + static_cast<std::uint64_t>(b) + 1;
+      inst.wet = cfg.wet;
+      inst.wet.seed = seed * 137 + static_cast<std::uint64_t>(b) + 1;
+      s.billets.push_back(std::move(inst));
+    }
+    return s;
+  }
+
+  /// After every physics step: the 2D cameras' encoder trigger.
+  void afterStep() {
+    const std::int64_t c = e1.value();
+    if (!trigger_primed) {
+      last_trigger_count = c;
+      trigger_primed = true;
+      return;
+    }
+    const double every = cfg.trigger_every_mm * e1.countsPerMm();
+    if (static_cast<double>(c - last_trigger_count) < every) return;
+    last_trigger_count = c;
+    if (twin.billetCount() == 0) return;
+    const render::SceneState s = scene();
+    for (Cam2D* cam : {&cam_a, &cam_b}) {
+      if (!cam->d.open_ || !cam->d.started_ || cam->trigger.mode != Trigger2D::Mode::kEveryMm) continue;
+      const auto t0 = std::chrono::steady_clock::now();
+      const render::MtCameraConfig& mc = cam->face == sim::BilletFace::kA ? cfg.camera_a : cfg.camera_b;
+      const render::MtImage img = renderer.render(s, mc, seed * 1000003 + cam->next_id * 2 + (cam == &cam_b));
+      render_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      if (!img.error.empty()) continue;
+      Frame2D f;
+      f.image = toMat(img);
+      std::uniform_real_distribution<double> u(0.0, 1.0);
+      if (u(fault_rng) < cfg.camera2d_drop_probability) f.image.setTo(0);
+      f.timestamp_s = twin.timeS();
+      f.frame_id = cam->next_id++;
+      f.encoder_count = c;
+      cam->queue.push_back(std::move(f));
+    }
+  }
+};
+
+SimLine::SimLine(SimLineConfig config, std::uint64_t seed) {
+  const std::string err = config.validate();
+  if (!err.empty()) throw std::invalid_argument(err);
+  impl_ = std::make_unique<Impl>(std::move(config), seed);
+}
+SimLine::~SimLine() = default;
+
+sim::Twin& SimLine::twin() { return impl_->twin; }
+const SimLineConfig& SimLine::config() const { return impl_->cfg; }
+render::SceneState SimLine::scene() const { return impl_->scene(); }
+render::DepthCapture SimLine::capture3d(std::uint64_t seed) {
+  return impl_->renderer.render(impl_->scene(), impl_->cfg.camera3d, seed);
+}
+render::MtImage SimLine::capture2d(sim::BilletFace face, std::uint64_t seed) {
+  return impl_->renderer.render(impl_->scene(),
+                                face == sim::BilletFace::kA ? impl_->cfg.camera_a : impl_->cfg.camera_b, seed);
+}
+void SimLine::addChalk(int billet, const sim::ChalkStroke& stroke) {
+  if (billet < 0) return;
+  if (impl_->extra_chalk.size() <= static_cast<size_t>(billet)) impl_->extra_chalk.resize(static_cast<size_t>(billet) + 1);
+  impl_->extra_chalk[static_cast<size_t>(billet)].push_back(stroke);
+}
+Clock& SimLine::clock() { return impl_->clock; }
+Camera2D& SimLine::cameraA() { return impl_->cam_a; }
+Camera2D& SimLine::cameraB() { return impl_->cam_b; }
+Camera3D& SimLine::camera3d() { return impl_->cam3d; }
+Encoder& SimLine::e1() { return impl_->e1; }
+Encoder& SimLine::e2() { return impl_->e2; }
+Manipulator& SimLine::manipulator() { return impl_->manip; }
+IoBus& SimLine::io() { return impl_->io; }
+double SimLine::renderSeconds() const { return impl_->render_s; }
+
+}  // namespace billetmark::hal

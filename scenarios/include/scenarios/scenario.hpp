@@ -1,0 +1,79 @@
+#pragma once
+// Scenario files: the line, the billets and their flaws, the perturbations f(v), the sensors,
+// the calibration procedure, the relocalization mode, trials, seed, and `expect:` bounds that
+// make a run pass or fail. `base:` inherits another file (relative to this one); `--set
+// key.path=value` overrides any key. Unknown keys, wrong types and out-of-range values are an
+// error naming the file, line and key path. Units are in the key names.
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace billetmark::scenarios {
+
+struct ScenarioExpect {
+  std::optional<double> p95_dev_mm_max;    ///< per-flaw mean |d|, 95th percentile, at most
+  std::optional<double> mean_dev_mm_max;   ///< mean over flaws of the per-flaw mean |d|, at most
+  std::optional<double> fully_covered_min; ///< share of flaws fully covered, at least
+  std::optional<double> fully_covered_max; ///< ... at most (for the `none` baseline)
+  std::optional<double> marked_min;        ///< share marked or marked_fallback, at least
+  std::optional<int> unmarked_max;         ///< unmarked flaws, at most
+  std::optional<double> detected_min;      ///< share of true flaws the 2D detection reported
+  std::optional<int> false_detections_max; ///< reported flaws that match no true one, at most
+};
+
+struct Scenario {
+  std::string name;
+  std::string origin;                 ///< file it came from
+  std::uint64_t seed = 1;
+  int trials = 1;
+  std::string mode = "fused";         ///< none, projection, descriptor, fused, line
+  std::string latency = "measured";   ///< measured, zero, fixed_ms
+  double fixed_latency_ms = 800.0;
+
+  // line
+  double speed_m_s = 0.2;
+  double chalk_offset_m = 1.8;
+  // billets
+  double billet_length_m = 14.0;
+  int billets = 1;
+  double gap_m = 0.5;
+  double bow_mm = 0.0;
+  double twist_deg_per_m = 0.0;
+  double corner_radius_mm = 4.0;
+  double billet_width_mm = 140.0;
+  // flaws (random)
+  int flaws_per_billet = 1;
+  std::string faces = "random";       ///< random, A, B
+  double flaw_min_length_mm = 50.0, flaw_max_length_mm = 500.0;
+  double flaw_min_width_mm = 0.5, flaw_max_width_mm = 2.0;
+  double flaw_min_contrast = 0.8, flaw_max_contrast = 1.5;
+  // perturbations f(v)
+  double roller_height_sigma_mm = 0.0;
+  double roller_lateral_sigma_mm = 0.0;
+  double roller_eccentricity_sigma_mm = 0.0;
+  double groove_asymmetry_sigma_deg = 0.0;
+  std::vector<double> push_force_sigma_n{0, 0, 0};
+  std::vector<double> push_torque_sigma_nm{0, 0, 0};
+  // sensors
+  double trigger_every_mm = 100.0;
+  double acquisition_ms = 700.0;
+  double camera3d_fail_probability = 0.0;
+  double camera2d_drop_probability = 0.0;
+  double depth_noise_mm = 0.1;
+  double intensity_gain = 1.6;        ///< the 3D camera's own light (lighting change)
+  double mt_gain_db = 0.0;            ///< the 2D cameras' gain
+  // calibration (Section 6.1 in the twin)
+  int calibration_points = 8;
+  double picking_error_mm = 0.0;
+
+  ScenarioExpect expect;
+};
+
+/// Loads a scenario, applying `overrides` ("key.path=value", YAML scalars) after `base:`.
+Scenario loadScenario(const std::string& path, const std::vector<std::string>& overrides = {});
+Scenario parseScenario(const std::string& yaml, const std::string& origin,
+                       const std::vector<std::string>& overrides = {});
+
+}  // namespace billetmark::scenarios

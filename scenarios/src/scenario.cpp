@@ -1,0 +1,248 @@
+#include "scenarios/scenario.hpp"
+
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <sstream>
+
+#include "scenarios/config_error.hpp"
+
+namespace billetmark::scenarios {
+namespace {
+
+/// A leaf of the scenario tree with where it came from.
+struct Leaf {
+  YAML::Node node;
+  std::string origin;
+};
+using Leaves = std::map<std::string, Leaf>;
+
+std::string where(const Leaf& l, const std::string& key) {
+  const int line = l.node.Mark().line >= 0 ? l.node.Mark().line + 1 : 0;
+  return l.origin + (line > 0 ? ":" + std::to_string(line) : std::string()) + ": " + key;
+}
+
+void flatten(const YAML::Node& n, const std::string& prefix, const std::string& origin, Leaves& out) {
+  if (n.IsMap()) {
+    for (const auto& kv : n) {
+      const std::string key = kv.first.as<std::string>();
+      flatten(kv.second, prefix.empty() ? key : prefix + "." + key, origin, out);
+    }
+  } else {
+    out[prefix] = Leaf{n, origin};
+  }
+}
+
+YAML::Node loadYaml(const std::string& text, const std::string& origin) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    throw ConfigError(origin + ":" + std::to_string(e.mark.line + 1) + ": not valid YAML: " + e.msg);
+  }
+  if (!root.IsMap()) throw ConfigError(origin + ": expected a YAML mapping at the top level");
+  return root;
+}
+
+std::string readFile(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw ConfigError(path + ": cannot open the scenario file");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+/// The leaves of a file with its `base:` chain resolved (the file's own keys win).
+Leaves resolve(const std::string& text, const std::string& origin, int depth) {
+  if (depth > 8) throw ConfigError(origin + ": base: chain deeper than 8 files (a cycle?)");
+  const YAML::Node root = loadYaml(text, origin);
+  Leaves out;
+  if (root["base"]) {
+    if (!root["base"].IsScalar()) throw ConfigError(where({root["base"], origin}, "base") + ": expected a file name");
+    std::filesystem::path base = root["base"].as<std::string>();
+    if (base.is_relative()) base = std::filesystem::path(origin).parent_path() / base;
+    out = resolve(readFile(base.string()), base.string(), depth + 1);
+  }
+  Leaves own;
+  flatten(root, "", origin, own);
+  own.erase("base");
+  for (auto& [k, v] : own) out[k] = v;
+  return out;
+}
+
+struct Field {
+  std::function<void(Scenario&, const Leaf&, const std::string&)> set;
+};
+
+double toNumber(const Leaf& l, const std::string& key) {
+  try {
+    const double v = l.node.as<double>();
+    if (!std::isfinite(v)) throw ConfigError(where(l, key) + ": must be finite");
+    return v;
+  } catch (const YAML::Exception&) {
+    throw ConfigError(where(l, key) + ": expected a number");
+  }
+}
+
+Field number(double Scenario::*m, double lo, double hi) {
+  return {[=](Scenario& s, const Leaf& l, const std::string& key) {
+    const double v = toNumber(l, key);
+    if (v < lo || v > hi) {
+      std::ostringstream msg;
+      msg << where(l, key) << ": " << v << " is out of range [" << lo << ", " << hi << "]";
+      throw ConfigError(msg.str());
+    }
+    s.*m = v;
+  }};
+}
+
+Field integer(int Scenario::*m, int lo, int hi) {
+  return {[=](Scenario& s, const Leaf& l, const std::string& key) {
+    const double v = toNumber(l, key);
+    if (v != std::floor(v) || v < lo || v > hi) {
+      throw ConfigError(where(l, key) + ": expected an integer in [" + std::to_string(lo) + ", " +
+                        std::to_string(hi) + "]");
+    }
+    s.*m = static_cast<int>(v);
+  }};
+}
+
+Field choice(std::string Scenario::*m, std::vector<std::string> allowed) {
+  return {[=](Scenario& s, const Leaf& l, const std::string& key) {
+    const std::string v = l.node.IsScalar() ? l.node.as<std::string>() : std::string();
+    for (const auto& a : allowed) {
+      if (a == v) {
+        s.*m = v;
+        return;
+      }
+    }
+    std::string list;
+    for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
+    throw ConfigError(where(l, key) + ": '" + v + "' is not one of " + list);
+  }};
+}
+
+Field vec3(std::vector<double> Scenario::*m, double lo, double hi) {
+  return {[=](Scenario& s, const Leaf& l, const std::string& key) {
+    if (!l.node.IsSequence() || l.node.size() != 3) throw ConfigError(where(l, key) + ": expected [x, y, z]");
+    std::vector<double> v;
+    for (const auto& e : l.node) {
+      const double x = toNumber({e, l.origin}, key);
+      if (x < lo || x > hi) throw ConfigError(where(l, key) + ": out of range");
+      v.push_back(x);
+    }
+    s.*m = v;
+  }};
+}
+
+Field expectNumber(std::optional<double> ScenarioExpect::*m) {
+  return {[=](Scenario& s, const Leaf& l, const std::string& key) { s.expect.*m = toNumber(l, key); }};
+}
+
+const std::map<std::string, Field>& schema() {
+  static const std::map<std::string, Field> f = {
+      {"name", {[](Scenario& s, const Leaf& l, const std::string&) { s.name = l.node.as<std::string>(); }}},
+      {"seed", {[](Scenario& s, const Leaf& l, const std::string& k) {
+         const double v = toNumber(l, k);
+         if (v < 0 || v != std::floor(v)) throw ConfigError(where(l, k) + ": expected a non-negative integer");
+         s.seed = static_cast<std::uint64_t>(v);
+       }}},
+      {"trials", integer(&Scenario::trials, 1, 100000)},
+      {"mode", choice(&Scenario::mode, {"none", "projection", "descriptor", "fused", "line"})},
+      {"latency.model", choice(&Scenario::latency, {"measured", "zero", "fixed_ms"})},
+      {"latency.fixed_ms", number(&Scenario::fixed_latency_ms, 0, 60000)},
+      {"line.speed_m_s", number(&Scenario::speed_m_s, 0.01, 5.0)},
+      {"line.chalk_offset_m", number(&Scenario::chalk_offset_m, 0.3, 20.0)},
+      {"billet.length_m", number(&Scenario::billet_length_m, 3.0, 20.0)},
+      {"billet.count", integer(&Scenario::billets, 1, 20)},
+      {"billet.gap_m", number(&Scenario::gap_m, 0.05, 20.0)},
+      {"billet.bow_mm", number(&Scenario::bow_mm, -100, 100)},
+      {"billet.twist_deg_per_m", number(&Scenario::twist_deg_per_m, -5, 5)},
+      {"billet.corner_radius_mm", number(&Scenario::corner_radius_mm, 0, 20)},
+      {"billet.width_mm", number(&Scenario::billet_width_mm, 80, 250)},
+      {"flaws.per_billet", integer(&Scenario::flaws_per_billet, 0, 40)},
+      {"flaws.faces", choice(&Scenario::faces, {"random", "A", "B"})},
+      {"flaws.min_length_mm", number(&Scenario::flaw_min_length_mm, 5, 2000)},
+      {"flaws.max_length_mm", number(&Scenario::flaw_max_length_mm, 5, 2000)},
+      {"flaws.min_width_mm", number(&Scenario::flaw_min_width_mm, 0.1, 5)},
+      {"flaws.max_width_mm", number(&Scenario::flaw_max_width_mm, 0.1, 5)},
+      {"flaws.min_contrast", number(&Scenario::flaw_min_contrast, 0.05, 20)},
+      {"flaws.max_contrast", number(&Scenario::flaw_max_contrast, 0.05, 20)},
+      {"perturbations.roller_height_sigma_mm", number(&Scenario::roller_height_sigma_mm, 0, 20)},
+      {"perturbations.roller_lateral_sigma_mm", number(&Scenario::roller_lateral_sigma_mm, 0, 20)},
+      {"perturbations.roller_eccentricity_sigma_mm", number(&Scenario::roller_eccentricity_sigma_mm, 0, 10)},
+      {"perturbations.groove_asymmetry_sigma_deg", number(&Scenario::groove_asymmetry_sigma_deg, 0, 10)},
+      {"perturbations.push_force_sigma_n", vec3(&Scenario::push_force_sigma_n, 0, 1e5)},
+      {"perturbations.push_torque_sigma_nm", vec3(&Scenario::push_torque_sigma_nm, 0, 1e5)},
+      {"sensors.trigger_every_mm", number(&Scenario::trigger_every_mm, 10, 1000)},
+      {"sensors.acquisition_ms", number(&Scenario::acquisition_ms, 0, 10000)},
+      {"sensors.camera3d_fail_probability", number(&Scenario::camera3d_fail_probability, 0, 1)},
+      {"sensors.camera2d_drop_probability", number(&Scenario::camera2d_drop_probability, 0, 1)},
+      {"sensors.depth_noise_mm", number(&Scenario::depth_noise_mm, 0, 5)},
+      {"sensors.intensity_gain", number(&Scenario::intensity_gain, 0.05, 20)},
+      {"sensors.mt_gain_db", number(&Scenario::mt_gain_db, -20, 30)},
+      {"calibration.points", integer(&Scenario::calibration_points, 4, 40)},
+      {"calibration.picking_error_mm", number(&Scenario::picking_error_mm, 0, 100)},
+      {"expect.p95_dev_mm_max", expectNumber(&ScenarioExpect::p95_dev_mm_max)},
+      {"expect.mean_dev_mm_max", expectNumber(&ScenarioExpect::mean_dev_mm_max)},
+      {"expect.fully_covered_min", expectNumber(&ScenarioExpect::fully_covered_min)},
+      {"expect.fully_covered_max", expectNumber(&ScenarioExpect::fully_covered_max)},
+      {"expect.marked_min", expectNumber(&ScenarioExpect::marked_min)},
+      {"expect.detected_min", expectNumber(&ScenarioExpect::detected_min)},
+      {"expect.unmarked_max", {[](Scenario& s, const Leaf& l, const std::string& k) {
+         s.expect.unmarked_max = static_cast<int>(toNumber(l, k));
+       }}},
+      {"expect.false_detections_max", {[](Scenario& s, const Leaf& l, const std::string& k) {
+         s.expect.false_detections_max = static_cast<int>(toNumber(l, k));
+       }}},
+  };
+  return f;
+}
+
+Scenario build(Leaves leaves, const std::string& origin, const std::vector<std::string>& overrides) {
+  for (const std::string& o : overrides) {
+    const auto eq = o.find('=');
+    if (eq == std::string::npos || eq == 0) throw ConfigError("--set " + o + ": expected key.path=value");
+    const std::string key = o.substr(0, eq);
+    YAML::Node v;
+    try {
+      v = YAML::Load(o.substr(eq + 1));
+    } catch (const YAML::Exception& e) {
+      throw ConfigError("--set " + o + ": not a YAML value: " + e.msg);
+    }
+    leaves[key] = Leaf{v, "--set"};
+  }
+  Scenario s;
+  s.origin = origin;
+  s.name = std::filesystem::path(origin).stem().string();
+  for (const auto& [key, leaf] : leaves) {
+    const auto it = schema().find(key);
+    if (it == schema().end()) throw ConfigError(where(leaf, key) + ": unknown key");
+    it->second.set(s, leaf, key);
+  }
+  // Cross-field checks, named.
+  if (s.flaw_max_length_mm < s.flaw_min_length_mm) throw ConfigError(origin + ": flaws.max_length_mm < flaws.min_length_mm");
+  if (s.flaw_max_width_mm < s.flaw_min_width_mm) throw ConfigError(origin + ": flaws.max_width_mm < flaws.min_width_mm");
+  if (s.flaw_max_contrast < s.flaw_min_contrast) throw ConfigError(origin + ": flaws.max_contrast < flaws.min_contrast");
+  if (s.flaw_max_length_mm > s.billet_length_m * 1e3 - 2500) {
+    throw ConfigError(origin + ": flaws.max_length_mm does not fit on a " + std::to_string(s.billet_length_m) + " m billet");
+  }
+  return s;
+}
+
+}  // namespace
+
+Scenario loadScenario(const std::string& path, const std::vector<std::string>& overrides) {
+  return build(resolve(readFile(path), path, 0), path, overrides);
+}
+
+Scenario parseScenario(const std::string& yaml, const std::string& origin,
+                       const std::vector<std::string>& overrides) {
+  return build(resolve(yaml, origin, 0), origin, overrides);
+}
+
+}  // namespace billetmark::scenarios

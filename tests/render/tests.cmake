@@ -1,0 +1,17 @@
+# Suites of the twin's sensors (included from tests/CMakeLists.txt; paths relative to tests/).
+find_package(VTK COMPONENTS CommonCore CommonDataModel IOXML REQUIRED)
+
+billetmark_test(test_render
+  render/test_render_scene.cpp
+  render/test_render_mt.cpp
+  render/test_render_depth.cpp
+  render/test_render_vtk.cpp)
+target_link_libraries(test_render PRIVATE billetmark::render billetmark::sim ${VTK_LIBRARIES})
+target_include_directories(test_render PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/render)
+billetmark_warnings(test_render)
+
+# Sample images to look at (not a test): render_samples [folder].
+add_executable(render_samples render/render_samples.cpp)
+target_link_libraries(render_samples PRIVATE billetmark::render ${OpenCV_LIBS})
+target_include_directories(render_samples PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/render)
+billetmark_warnings(render_samples)

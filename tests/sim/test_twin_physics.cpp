@@ -1,0 +1,200 @@
+// The billet on the rollers: seat height, friction drive, straight running without
+// perturbations, several billets, bent billets, determinism.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <vector>
+
+#include "sim/billet_surface.hpp"
+#include "sim/twin.hpp"
+#include "twin_test_support.hpp"
+
+namespace billetmark::sim {
+namespace {
+
+using namespace billetmark::sim::testing;
+
+/// Seat height, predicted from the geometry: the lower faces lie on the 45 degree walls, so the
+/// (virtual, sharp) ridge is sqrt 2 L above the grooves' apex, less the contacts' compliance
+/// under the weight (each roller: two walls of two points of stiffness k, 2k vertically).
+double predictedRidgeZ(const TwinConfig& c, const BilletGeometry& g, int rollers_under) {
+  const double weight = billetMassProperties(g).mass_kg * c.physics.gravity_m_s2;
+  const double sag = weight / (2.0 * c.physics.contact_stiffness_n_m * rollers_under);
+  return nominalRidgeZ(c, g) - sag;
+}
+
+TEST(TwinPhysics, SettlesInTheGrooveAtThePredictedHeight) {
+  for (double corner : {0.002, 0.004, 0.010}) {
+    TwinConfig c;
+    c.line.roller_surface_speed_m_s = 0.0;  // at rest
+    c.physics.initial_clearance_m = 0.002;  // dropped 2 mm
+    Twin twin(c, 1);
+    BilletGeometry g = billetOfLength(5.0);
+    g.corner_radius_m = corner;
+    const int id = twin.addBillet(g, {}, 4.5);  // over the rollers at 1 and 3 (and under its CoM)
+    twin.stepFor(0.5);
+    const Eigen::Isometry3d T = twin.billetPose(id);
+    EXPECT_NEAR(T.translation().z(), predictedRidgeZ(c, g, 2), 0.5e-3) << corner;
+    EXPECT_NEAR(T.translation().z(), predictedRidgeZ(c, g, 2), 0.02e-3) << corner;  // in fact
+    // Centred and level to the solver's convergence (10 iterations leave a few micrometres).
+    EXPECT_NEAR(T.translation().x(), 0.0, 1e-5);
+    EXPECT_NEAR(angles(T).roll_rad, 0.0, 1e-4);
+    EXPECT_NEAR(twin.billetVelocity(id).linear_m_s.norm(), 0.0, 1e-4);
+  }
+}
+
+TEST(TwinPhysics, FrictionFromTheRollersDrivesTheBilletAtTheirSurfaceSpeed) {
+  for (double speed : {0.2, 0.5}) {
+    TwinConfig c;
+    c.line.roller_surface_speed_m_s = speed;
+    c.physics.billet_starts_at_line_speed = false;  // placed at rest: only friction can move it
+    Twin twin(c, 1);
+    const int id = twin.addBillet(billetOfLength(6.0), {}, 2.0);
+    twin.stepFor(0.5);
+    // Friction accelerated it (at most mu sqrt 2 g) and it now rolls with the rollers.
+    EXPECT_NEAR(twin.billetVelocity(id).linear_m_s.y(), speed, 0.01 * speed);
+    const double y0 = twin.billetTravel(id), t0 = twin.timeS();
+    twin.stepFor(2.0 / speed);  // 2 m
+    const double mean_speed = (twin.billetTravel(id) - y0) / (twin.timeS() - t0);
+    EXPECT_NEAR(mean_speed, speed, 0.01 * speed) << speed;
+    EXPECT_NEAR(mean_speed, speed, 1e-4 * speed) << speed;  // no slip is modelled at the rollers
+  }
+  // Without friction the rollers cannot move it.
+  TwinConfig c;
+  c.physics.friction = 0.0;
+  c.physics.billet_starts_at_line_speed = false;
+  Twin twin(c, 1);
+  const int id = twin.addBillet(billetOfLength(6.0), {}, 2.0);
+  twin.stepFor(1.0);
+  EXPECT_NEAR(twin.billetTravel(id), 0.0, 1e-6);
+}
+
+TEST(TwinPhysics, FrictionLimitsTheAcceleration) {
+  TwinConfig c;
+  c.physics.billet_starts_at_line_speed = false;
+  c.physics.friction = 0.1;
+  c.line.roller_surface_speed_m_s = 1.0;
+  Twin twin(c, 1);
+  const int id = twin.addBillet(billetOfLength(6.0), {}, 2.0);
+  twin.stepFor(0.05);
+  const double v0 = twin.billetVelocity(id).linear_m_s.y();
+  twin.stepFor(0.1);
+  // Walls at 45 degrees: the normal forces add up to sqrt 2 m g, friction to mu sqrt 2 m g.
+  const double accel = (twin.billetVelocity(id).linear_m_s.y() - v0) / 0.1;
+  EXPECT_NEAR(accel, 0.1 * std::sqrt(2.0) * 9.81, 0.05 * 0.1 * std::sqrt(2.0) * 9.81);
+}
+
+TEST(TwinPhysics, RunsStraightOverEightMetresWithoutPerturbations) {
+  TwinConfig c;  // perturbations off by default
+  Twin twin(c, 3);
+  const BilletGeometry g = billetOfLength(14.0);
+  const int id = twin.addBillet(g, {}, 0.0);
+  twin.stepFor(0.2);
+  double max_roll = 0.0, max_yaw = 0.0, max_lateral = 0.0, min_z = 1e9, max_z = -1e9;
+  while (twin.billetTravel(id) < 8.0) {
+    twin.stepFor(0.01);
+    const Eigen::Isometry3d T = twin.billetPose(id);
+    const PoseAngles a = angles(T);
+    max_roll = std::max(max_roll, std::abs(a.roll_rad));
+    max_yaw = std::max(max_yaw, std::abs(a.yaw_rad));
+    for (double along : {0.0, g.length_m}) {
+      const Eigen::Vector3d p = T * Eigen::Vector3d(0.0, -along, 0.0);
+      max_lateral = std::max(max_lateral, std::abs(p.x()));
+      min_z = std::min(min_z, p.z());
+      max_z = std::max(max_z, p.z());
+    }
+  }
+  EXPECT_LT(max_roll, deg(0.01));
+  EXPECT_LT(max_yaw, deg(0.01));
+  EXPECT_LT(max_lateral, 0.1e-3);
+  EXPECT_LT(max_z - min_z, 0.1e-3);
+  EXPECT_NEAR(twin.billetVelocity(id).linear_m_s.y(), 0.2, 1e-4);
+}
+
+TEST(TwinPhysics, SeveralBilletsBackToBack) {
+  Twin twin(TwinConfig{}, 1);
+  const BilletGeometry g = billetOfLength(6.0);
+  const int a = twin.addBillet(g, {}, 6.0);
+  const int b = twin.addBillet(g, {}, -0.3);  // 0.3 m gap behind the first
+  const int c = twin.addBillet(g, {}, -6.3);  // touching the second's tail
+  EXPECT_EQ(a, 0);
+  EXPECT_EQ(b, 1);
+  EXPECT_EQ(c, 2);
+  EXPECT_EQ(twin.billetCount(), 3);
+  twin.stepFor(10.0);
+  for (int id : {a, b, c}) {
+    EXPECT_NEAR(twin.billetTravel(id), 2.0, 0.01) << id;
+    const Eigen::Isometry3d T = twin.billetPose(id);
+    EXPECT_NEAR(T.translation().z(), nominalRidgeZ(twin.config(), g), 0.1e-3) << id;
+    EXPECT_NEAR(T.translation().x(), 0.0, 0.1e-3) << id;
+  }
+  const double gap_ab = twin.billetPose(a).translation().y() - g.length_m - twin.billetPose(b).translation().y();
+  const double gap_bc = twin.billetPose(b).translation().y() - g.length_m - twin.billetPose(c).translation().y();
+  EXPECT_NEAR(gap_ab, 0.3, 1e-3);
+  EXPECT_NEAR(gap_bc, 0.0, 1e-3);  // in contact, not inside each other
+}
+
+TEST(TwinPhysics, BentAndTwistedBilletRidesOnItsOwnSurface) {
+  Twin twin(TwinConfig{}, 1);
+  BilletGeometry g = billetOfLength(8.0);
+  g.bow_m = 0.006;
+  g.twist_rad_per_m = deg(0.5);
+  FlawLine f;
+  f.start_m = 2.0;
+  const int id = twin.addBillet(g, {f}, 0.0);
+  twin.stepFor(5.0);
+  EXPECT_NEAR(twin.billetVelocity(id).linear_m_s.y(), 0.2, 0.002);
+  // Where each roller carries it, the billet's deformed section sits in that groove: the
+  // centre axis over the roller is at the apex + L / sqrt 2 and on the centre line (within the
+  // contact compliance and what the other sections' fit leaves).
+  const Eigen::Isometry3d T = twin.billetPose(id);
+  int checked = 0;
+  for (const RollerTruth& r : twin.rollers()) {
+    const double along = T.translation().y() - r.y_m;
+    if (along < 0.5 || along > g.length_m - 0.5) continue;
+    const Eigen::Vector3d axis_b = sectionMap(g, along).toDeformed(centreAxisOffset(g) + Eigen::Vector3d(0, -along, 0));
+    const Eigen::Vector3d axis_w = T * axis_b;
+    EXPECT_LT(std::abs(axis_w.z() - (twin.config().line.pass_line_z_m + g.width_m / std::sqrt(2.0))), 3e-3);
+    ++checked;
+  }
+  EXPECT_GE(checked, 3);
+  // The flaw line in the world lies on the billet's deformed surface.
+  const std::vector<FlawLineWorld> lines = twin.flawLinesWorld(id);
+  ASSERT_EQ(lines.size(), 1u);
+  const Eigen::Vector3d start_b = T.inverse() * lines[0].start_world;
+  EXPECT_NEAR((start_b - deformBilletPoint(g, facePointStraight(g, f.face, f.across_m, f.start_m))).norm(), 0.0, 1e-9);
+}
+
+/// Pose trajectory of a perturbed run, as raw bytes.
+std::vector<double> trajectory(std::uint64_t seed) {
+  TwinConfig c;
+  c.perturbations.roller_height_sigma_m = 0.0005;
+  c.perturbations.roller_lateral_sigma_m = 0.0005;
+  c.perturbations.roller_eccentricity_sigma_m = 0.0002;
+  c.perturbations.groove_asymmetry_sigma_rad = deg(0.3);
+  c.perturbations.push_force_sigma_n = Eigen::Vector3d(300.0, 100.0, 300.0);
+  c.perturbations.push_torque_sigma_nm = Eigen::Vector3d(50.0, 50.0, 50.0);
+  Twin twin(c, seed);
+  twin.addBillet(billetOfLength(6.0), {}, 4.0);
+  twin.addBillet(billetOfLength(5.0), {}, -2.1);
+  std::vector<double> out;
+  for (int i = 0; i < 3000; ++i) {
+    twin.step();
+    for (int id = 0; id < 2; ++id) {
+      const Eigen::Matrix4d m = twin.billetPose(id).matrix();
+      out.insert(out.end(), m.data(), m.data() + 16);
+    }
+  }
+  return out;
+}
+
+TEST(TwinPhysics, SameSeedGivesABitIdenticalTrajectory) {
+  const std::vector<double> a = trajectory(11), b = trajectory(11), other = trajectory(12);
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * sizeof(double)), 0);
+  EXPECT_NE(std::memcmp(a.data(), other.data(), a.size() * sizeof(double)), 0);
+}
+
+}  // namespace
+}  // namespace billetmark::sim
