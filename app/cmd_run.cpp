@@ -52,7 +52,7 @@ TrialSpec specFrom(const scenarios::Scenario& s) {
   t.billets = s.billets;
   t.gap_m = s.gap_m;
   t.random_flaws = s.flaws_per_billet;
-  t.face_mode = s.faces == "A" ? 1 : s.faces == "B" ? 2 : 0;
+  t.face_mode = s.faces == "A" ? 1 : s.faces == "B" ? 2 : s.faces == "pairs" ? 3 : 0;
   t.flaw_min_length_m = s.flaw_min_length_mm * 1e-3;
   t.flaw_max_length_m = s.flaw_max_length_mm * 1e-3;
   t.flaw_min_width_m = s.flaw_min_width_mm * 1e-3;
@@ -70,6 +70,8 @@ TrialSpec specFrom(const scenarios::Scenario& s) {
   t.controller.tool_axis_m = t.line.twin.manipulator.tool_axis_in_m;
   // Glow along the rounded corners reaches onto the face: the edge margin covers the radius.
   t.controller.detection.edge_margin_mm = s.corner_radius_mm + 2.5;
+  t.controller.detection.track_face_edges = false;  // measured: no better on the twin (README)
+  t.controller.detection.edge_glow_inset_mm = (1.0 - 1.0 / std::sqrt(2.0)) * s.corner_radius_mm;
   t.controller.projection.outer_edge_inset_m = (2.0 - std::sqrt(2.0)) * s.corner_radius_mm * 1e-3;
   t.controller.projection.face_width_m = s.billet_width_mm * 1e-3;
   return t;

@@ -266,6 +266,15 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
       if (clash) continue;
       fl.push_back(f);
       ++next_id;
+      if (spec.face_mode == 3 && static_cast<int>(fl.size()) < spec.random_flaws) {
+        // Its twin on the other face, starting within 20 mm of it.
+        sim::FlawLine g2 = f;
+        g2.id = next_id++;
+        g2.face = f.face == sim::BilletFace::kA ? sim::BilletFace::kB : sim::BilletFace::kA;
+        g2.start_m = f.start_m + (u01(rng) * 2 - 1) * 0.02;
+        g2.across_m = 0.015 + u01(rng) * (g.width_m - 0.030);
+        fl.push_back(g2);
+      }
     }
   }
   double head = spec.head_start_y_m;

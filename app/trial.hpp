@@ -21,7 +21,8 @@ struct TrialSpec {
   double gap_m = 0.5;
   std::vector<sim::FlawLine> flaws;         ///< explicit flaws (on every billet), or:
   int random_flaws = 1;                     ///< this many random flaws per billet when none given
-  int face_mode = 0;                        ///< random flaws: 0 = random faces, 1 = all A, 2 = all B
+  int face_mode = 0;                        ///< random flaws: 0 = random faces, 1 = all A, 2 = all B,
+                                            ///< 3 = pairs, one on each face at nearly the same start
   double flaw_min_length_m = 0.05, flaw_max_length_m = 0.5;
   double flaw_min_width_m = 0.0005, flaw_max_width_m = 0.002;
   double flaw_min_contrast = 0.8, flaw_max_contrast = 1.5;

@@ -39,3 +39,21 @@ add_test(NAME cli_end_to_end
 # Suites of the twin and of its sensors live beside their sources' folders.
 include(sim/tests.cmake OPTIONAL)
 include(render/tests.cmake OPTIONAL)
+
+billetmark_test(test_line line/test_line.cpp)
+target_link_libraries(test_line PRIVATE billetmark::line)
+
+billetmark_test(test_scenario scenarios/test_scenario.cpp)
+target_link_libraries(test_scenario PRIVATE billetmark::scenarios)
+target_compile_definitions(test_scenario PRIVATE BILLETMARK_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/scenarios")
+
+# The scenario suite: each shipped scenario run end to end in the twin, its expect: bounds
+# checked (`billetmark run` exits 3 when one is broken and says which).
+foreach(s nominal nominal_none vibration_low vibration_medium vibration_high rotation_10deg
+          lateral_drift lighting_change fast_line_1ms fast_line_2ms sensor_dropout back_to_back
+          two_flaws)
+  add_test(NAME scenario_${s}
+    COMMAND $<TARGET_FILE:billetmark> run --scenario ${PROJECT_SOURCE_DIR}/scenarios/${s}.yaml
+            --out ${CMAKE_CURRENT_BINARY_DIR}/scenario_runs/${s})
+  set_tests_properties(scenario_${s} PROPERTIES LABELS scenario TIMEOUT 600)
+endforeach()

@@ -292,11 +292,92 @@ struct FlawDetector::Impl {
   double stripMm() const { return cfg.strip_rows * cam.mm_per_px_along; }
   int rowOf(int k) const { return cam.rows_toward_tail ? k : cam.height_px - 1 - k; }
   double toX2d(double col) const {
+    if (edges_valid) {
+      // Eq. 4's x_2d / L measured between the face's edges as seen (the billet may have moved
+      // across since the camera was calibrated).
+      const double inset = cfg.edge_glow_inset_mm;
+      const double a = cam.face_min_x2d_mm + inset, b = cam.face_max_x2d_mm - inset;
+      return a + (col - edge_col_min) / (edge_col_max - edge_col_min) * (b - a);
+    }
     return (cam.flip_columns ? (cam.x_origin_px - col) : (col - cam.x_origin_px)) * cam.mm_per_px;
   }
-  double toCol(double x2d) const {
+  double nominalCol(double x2d) const {
     return cam.flip_columns ? cam.x_origin_px - x2d / cam.mm_per_px
                             : cam.x_origin_px + x2d / cam.mm_per_px;
+  }
+
+  // The face's edges in the image, from the corner glow (running medians over recent frames).
+  bool edges_valid = false;
+  double edge_col_min = 0.0, edge_col_max = 0.0;
+  std::deque<double> edge_hist_min, edge_hist_max;
+  std::vector<double> frame_profile;
+
+  /// Finds the glow peak near each nominal face edge in the frame's column profile.
+  template <typename T>
+  void trackEdges(const cv::Mat& img) {
+    if (!cfg.track_face_edges || !faceKnown()) return;
+    const int W = img.cols;
+    frame_profile.assign(static_cast<size_t>(W), 0.0);
+    for (int r = 0; r < img.rows; r += 4) {
+      const T* p = img.ptr<T>(r);
+      for (int c = 0; c < W; ++c) frame_profile[static_cast<size_t>(c)] += p[c];
+    }
+    const int half = std::max(1, static_cast<int>(std::lround(0.5 / cam.mm_per_px)));
+    auto smooth = [&](int c) {
+      double v = 0;
+      int n = 0;
+      for (int i = c - half; i <= c + half; ++i) {
+        if (i >= 0 && i < W) {
+          v += frame_profile[static_cast<size_t>(i)];
+          ++n;
+        }
+      }
+      return n ? v / n : 0.0;
+    };
+    const double search = cfg.edge_search_mm / cam.mm_per_px;
+    auto peakNear = [&](double x2d, double& col) {
+      const double c0 = nominalCol(x2d);
+      const int lo = std::max(0, static_cast<int>(c0 - search)), hi = std::min(W - 1, static_cast<int>(c0 + search));
+      if (hi <= lo) return false;
+      double best = -1, sum = 0;
+      int bc = lo;
+      for (int c = lo; c <= hi; ++c) {
+        const double v = smooth(c);
+        sum += v;
+        if (v > best) {
+          best = v;
+          bc = c;
+        }
+      }
+      const double mean = sum / (hi - lo + 1);
+      if (!(best > 1.3 * mean)) return false;  // no distinct glow: keep what we had
+      col = bc;
+      return true;
+    };
+    double a = 0, b = 0;
+    const double inset = cfg.edge_glow_inset_mm;
+    if (peakNear(cam.face_min_x2d_mm + inset, a) && peakNear(cam.face_max_x2d_mm - inset, b) &&
+        std::abs(b - a) > 0.5 * (cam.face_max_x2d_mm - cam.face_min_x2d_mm) / cam.mm_per_px) {
+      edge_hist_min.push_back(a);
+      edge_hist_max.push_back(b);
+      if (edge_hist_min.size() > 9) {
+        edge_hist_min.pop_front();
+        edge_hist_max.pop_front();
+      }
+      std::vector<double> va(edge_hist_min.begin(), edge_hist_min.end());
+      std::vector<double> vb(edge_hist_max.begin(), edge_hist_max.end());
+      edge_col_min = medianOf(va);
+      edge_col_max = medianOf(vb);
+      edges_valid = true;
+    }
+  }
+  double toCol(double x2d) const {
+    if (edges_valid) {
+      const double inset = cfg.edge_glow_inset_mm;
+      const double a = cam.face_min_x2d_mm + inset, b = cam.face_max_x2d_mm - inset;
+      return edge_col_min + (x2d - a) / (b - a) * (edge_col_max - edge_col_min);
+    }
+    return nominalCol(x2d);
   }
   bool faceKnown() const { return cam.face_max_x2d_mm > cam.face_min_x2d_mm; }
   int bgGuardPx() const { return static_cast<int>(std::lround(cfg.background_guard_mm / cam.mm_per_px)); }
@@ -861,8 +942,10 @@ FrameReport FlawDetector::push(const cv::Mat& frame, std::int64_t encoder_count)
   m.held.push_back(std::move(hf));
   if (k0 < k_end) {
     if (frame.depth() == CV_8U) {
+      m.trackEdges<unsigned char>(m.held.back().image);
       m.processStrips<unsigned char>(m.held.back().image, base, k0, k_end);
     } else {
+      m.trackEdges<std::uint16_t>(m.held.back().image);
       m.processStrips<std::uint16_t>(m.held.back().image, base, k0, k_end);
     }
   }

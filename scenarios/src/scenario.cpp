@@ -165,7 +165,7 @@ const std::map<std::string, Field>& schema() {
       {"billet.corner_radius_mm", number(&Scenario::corner_radius_mm, 0, 20)},
       {"billet.width_mm", number(&Scenario::billet_width_mm, 80, 250)},
       {"flaws.per_billet", integer(&Scenario::flaws_per_billet, 0, 40)},
-      {"flaws.faces", choice(&Scenario::faces, {"random", "A", "B"})},
+      {"flaws.faces", choice(&Scenario::faces, {"random", "A", "B", "pairs"})},
       {"flaws.min_length_mm", number(&Scenario::flaw_min_length_mm, 5, 2000)},
       {"flaws.max_length_mm", number(&Scenario::flaw_max_length_mm, 5, 2000)},
       {"flaws.min_width_mm", number(&Scenario::flaw_min_width_mm, 0.1, 5)},

@@ -45,7 +45,7 @@ struct Scenario {
   double billet_width_mm = 140.0;
   // flaws (random)
   int flaws_per_billet = 1;
-  std::string faces = "random";       ///< random, A, B
+  std::string faces = "random";       ///< random, A, B, pairs (one on each face, same position)
   double flaw_min_length_mm = 50.0, flaw_max_length_mm = 500.0;
   double flaw_min_width_mm = 0.5, flaw_max_width_mm = 2.0;
   double flaw_min_contrast = 0.8, flaw_max_contrast = 1.5;

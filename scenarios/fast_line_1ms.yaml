@@ -1,0 +1,5 @@
+# Fast line: 1 m/s. The 1.8 m gap still leaves the pipeline its time.
+base: nominal.yaml
+name: fast_line_1ms
+line:
+  speed_m_s: 1.0

@@ -1,0 +1,5 @@
+# The paper's initial method on the nominal line: no 3D relocalization, the static 2D-camera ->
+# manipulator calibration plus the encoder (Fig. 9a).
+base: nominal.yaml
+name: nominal_none
+mode: none

@@ -1,0 +1,6 @@
+# Sensor dropout: half the 3D acquisitions fail; those flaws fall back on the static 2D-camera
+# calibration (marked_fallback), none disappears.
+base: nominal.yaml
+name: sensor_dropout
+sensors:
+  camera3d_fail_probability: 0.5

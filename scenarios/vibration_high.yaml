@@ -1,0 +1,10 @@
+# Vibration f(v), high: four times the nominal roller tolerances and pushes.
+base: nominal.yaml
+name: vibration_high
+perturbations:
+  roller_height_sigma_mm: 2.0
+  roller_lateral_sigma_mm: 2.0
+  roller_eccentricity_sigma_mm: 0.8
+  groove_asymmetry_sigma_deg: 0.8
+  push_force_sigma_n: [600, 0, 320]
+  push_torque_sigma_nm: [0, 160, 40]

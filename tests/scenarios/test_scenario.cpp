@@ -1,0 +1,77 @@
+// Scenario files: inheritance, overrides, and bad input refused with file, line and key path.
+#include <gtest/gtest.h>
+
+#include "scenarios/config_error.hpp"
+#include "scenarios/scenario.hpp"
+
+using billetmark::scenarios::ConfigError;
+using billetmark::scenarios::loadScenario;
+using billetmark::scenarios::parseScenario;
+
+namespace {
+std::string errorOf(const std::string& yaml, std::vector<std::string> sets = {}) {
+  try {
+    parseScenario(yaml, "s.yaml", sets);
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+}  // namespace
+
+TEST(Scenario, DefaultsAndKeys) {
+  const auto s = parseScenario("name: x\nmode: line\nline:\n  speed_m_s: 1.0\nexpect:\n  p95_dev_mm_max: 2\n", "s.yaml");
+  EXPECT_EQ(s.name, "x");
+  EXPECT_EQ(s.mode, "line");
+  EXPECT_DOUBLE_EQ(s.speed_m_s, 1.0);
+  EXPECT_DOUBLE_EQ(*s.expect.p95_dev_mm_max, 2.0);
+  EXPECT_FALSE(s.expect.fully_covered_min.has_value());
+  EXPECT_DOUBLE_EQ(s.billet_length_m, 14.0);
+}
+
+TEST(Scenario, UnknownKeyNamesFileLineAndPath) {
+  const std::string e = errorOf("name: x\nline:\n  sped_m_s: 1.0\n");
+  EXPECT_NE(e.find("s.yaml:3"), std::string::npos) << e;
+  EXPECT_NE(e.find("line.sped_m_s"), std::string::npos) << e;
+  EXPECT_NE(e.find("unknown key"), std::string::npos) << e;
+}
+
+TEST(Scenario, WrongTypesAndRangesAreRefused) {
+  EXPECT_NE(errorOf("line:\n  speed_m_s: fast\n").find("expected a number"), std::string::npos);
+  EXPECT_NE(errorOf("line:\n  speed_m_s: -1\n").find("out of range"), std::string::npos);
+  EXPECT_NE(errorOf("mode: magic\n").find("not one of"), std::string::npos);
+  EXPECT_NE(errorOf("trials: 2.5\n").find("integer"), std::string::npos);
+  EXPECT_NE(errorOf("perturbations:\n  push_force_sigma_n: [1, 2]\n").find("[x, y, z]"), std::string::npos);
+  EXPECT_NE(errorOf("flaws:\n  min_length_mm: 300\n  max_length_mm: 100\n").find("max_length_mm"), std::string::npos);
+  EXPECT_NE(errorOf("line: [1\n").find("not valid YAML"), std::string::npos);
+}
+
+TEST(Scenario, OverridesWinAndAreChecked) {
+  const auto s = parseScenario("line:\n  speed_m_s: 0.2\n", "s.yaml", {"line.speed_m_s=1.5", "seed=7"});
+  EXPECT_DOUBLE_EQ(s.speed_m_s, 1.5);
+  EXPECT_EQ(s.seed, 7u);
+  EXPECT_NE(errorOf("name: x\n", {"line.speed=2"}).find("--set"), std::string::npos);
+  EXPECT_NE(errorOf("name: x\n", {"nonsense"}).find("key.path=value"), std::string::npos);
+}
+
+TEST(Scenario, ShippedFilesLoadAndInheritTheNominalLine) {
+  const std::string dir = BILLETMARK_SCENARIO_DIR;
+  for (const char* f : {"nominal", "nominal_none", "fig9", "vibration_low", "vibration_medium", "vibration_high",
+                        "rotation_10deg", "lateral_drift", "lighting_change", "fast_line_1ms", "fast_line_2ms",
+                        "sensor_dropout", "back_to_back", "two_flaws"}) {
+    const auto s = loadScenario(dir + "/" + f + ".yaml");
+    EXPECT_EQ(s.name, f);
+    EXPECT_GT(s.roller_height_sigma_mm, 0.0) << f;  // every one builds on the nominal line
+  }
+  EXPECT_EQ(loadScenario(dir + "/nominal_none.yaml").mode, "none");
+  EXPECT_DOUBLE_EQ(loadScenario(dir + "/fast_line_2ms.yaml").speed_m_s, 2.0);
+}
+
+TEST(Scenario, MissingFileIsAClearError) {
+  try {
+    loadScenario("/nonexistent/x.yaml");
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("cannot open"), std::string::npos);
+  }
+}
