@@ -146,6 +146,8 @@ Json flawJson(const FlawResult& f, int trial) {
                      {"p_cam_mm", vecMm(r.p_cam)}};
     j["method"] = r.method;
     j["fusion_branch"] = r.fusion_branch;
+    j["descriptor_distance"] = rounded(r.descriptor_distance, 1e-4);
+    j["has_d2d"] = r.detection.descriptor.has_value();
     j["late"] = r.late;
     Json lat = Json::object();
     for (const auto& l : r.latencies) lat[l.step + "_ms"] = rounded(l.ms, 1e-3);

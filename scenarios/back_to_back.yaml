@@ -6,3 +6,7 @@ billet:
   gap_m: 0.5
 flaws:
   per_billet: 2
+expect:
+  detected_min: 0.6
+  marked_min: 0.6
+  p95_dev_mm_max: 1.5

@@ -3,3 +3,5 @@ base: nominal.yaml
 name: fast_line_1ms
 line:
   speed_m_s: 1.0
+expect:
+  p95_dev_mm_max: 3.0

@@ -3,3 +3,7 @@ base: nominal.yaml
 name: fast_line_2ms
 line:
   speed_m_s: 2.0
+expect:
+  marked_min: 0.5
+  mean_dev_mm_max: 20.0
+  p95_dev_mm_max: 20.0

@@ -3,3 +3,9 @@ base: nominal.yaml
 name: lateral_drift
 perturbations:
   roller_lateral_sigma_mm: 3.0
+expect:
+  detected_min: 0.5
+  marked_min: 0.5
+  mean_dev_mm_max: 2.5
+  p95_dev_mm_max: 3.0
+  false_detections_max: 3

@@ -4,3 +4,5 @@ name: lighting_change
 sensors:
   intensity_gain: 0.8
   mt_gain_db: 4.0
+expect:
+  p95_dev_mm_max: 2.5

@@ -3,3 +3,5 @@
 base: nominal.yaml
 name: nominal_none
 mode: none
+expect:
+  fully_covered_max: 0.25

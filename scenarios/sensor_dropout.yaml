@@ -4,3 +4,6 @@ base: nominal.yaml
 name: sensor_dropout
 sensors:
   camera3d_fail_probability: 0.5
+expect:
+  marked_min: 0.75
+  p95_dev_mm_max: 2.5

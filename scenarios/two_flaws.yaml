@@ -5,3 +5,7 @@ name: two_flaws
 flaws:
   per_billet: 2
   faces: pairs
+expect:
+  marked_min: 0.5
+  unmarked_max: 1
+  p95_dev_mm_max: 2.0

@@ -8,3 +8,9 @@ perturbations:
   groove_asymmetry_sigma_deg: 0.8
   push_force_sigma_n: [600, 0, 320]
   push_torque_sigma_nm: [0, 160, 40]
+expect:
+  detected_min: 0.5
+  marked_min: 0.25
+  mean_dev_mm_max: 12.0
+  p95_dev_mm_max: 12.0
+  false_detections_max: 4

@@ -8,3 +8,6 @@ perturbations:
   groove_asymmetry_sigma_deg: 0.1
   push_force_sigma_n: [75, 0, 40]
   push_torque_sigma_nm: [0, 20, 5]
+expect:
+  mean_dev_mm_max: 1.0
+  p95_dev_mm_max: 1.5

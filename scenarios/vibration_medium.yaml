@@ -8,3 +8,6 @@ perturbations:
   groove_asymmetry_sigma_deg: 0.4
   push_force_sigma_n: [300, 0, 160]
   push_torque_sigma_nm: [0, 80, 20]
+expect:
+  mean_dev_mm_max: 3.0
+  p95_dev_mm_max: 5.5

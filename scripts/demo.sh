@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The main job on a fresh Debian 12 machine: install the dependencies, build, then calibrate on
-# the paper's Table 3 and relocalize a flaw in a generated 3D camera frame of a displaced billet.
-# Outputs go to out/ (override with OUT=DIR).
+# The main job on a fresh Debian 12 machine: install the dependencies, build, calibrate on the
+# paper's Table 3, relocalize a flaw in a generated 3D frame, then run the paper's Fig. 9
+# experiment in the digital twin (10 trials with and without the 3D relocalization) and draw it.
+# Outputs go to out/ (override with OUT=DIR; TRIALS=N for a shorter or longer Fig. 9).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${OUT:-out}
@@ -27,5 +28,9 @@ echo "== 3. Relocalize the flaw starts of Table 4's first two trials (Fig. 6, Eq
 "$bm" locate --cloud "$out/frame.pcd" --face B --x2d 81 --calib "$out/calib.yaml" \
   --json >"$out/locate_B.json"
 echo "face B result: $out/locate_B.json"
+
+echo
+echo "== 4. Fig. 9 in the twin: each trial with and without relocalization on the same seed"
+"$bm" fig9 --out "$out/fig9" --trials "${TRIALS:-10}"
 echo
 echo "done: outputs in $out/"

@@ -16,5 +16,6 @@ ctest --preset ci -j "$jobs"
 echo "== sanitizer build (address, undefined) and tests"
 cmake --preset debug >/dev/null
 cmake --build --preset debug -j "$jobs"
-# The accuracy sweeps are the release run's job: unoptimised they take minutes and add no checks.
-ctest --preset debug -j "$jobs" -E 'Accuracy|AgreesWithPaper'
+# The accuracy sweeps and the scenario suite (whole trials of the twin) are the release run's
+# job: unoptimised they take many minutes and add no checks.
+ctest --preset debug -j "$jobs" -E 'Accuracy|AgreesWithPaper|^scenario_'

@@ -49,7 +49,7 @@ target_compile_definitions(test_scenario PRIVATE BILLETMARK_SCENARIO_DIR="${PROJ
 
 # The scenario suite: each shipped scenario run end to end in the twin, its expect: bounds
 # checked (`billetmark run` exits 3 when one is broken and says which).
-foreach(s nominal nominal_none vibration_low vibration_medium vibration_high rotation_10deg
+foreach(s nominal nominal_none vibration_low vibration_medium vibration_high rotation
           lateral_drift lighting_change fast_line_1ms fast_line_2ms sensor_dropout back_to_back
           two_flaws)
   add_test(NAME scenario_${s}

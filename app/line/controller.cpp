@@ -7,6 +7,8 @@
 #include <future>
 #include <memory>
 #include <sstream>
+#include <cstdio>
+#include <cstdlib>
 
 #include "pipeline/point_cloud.hpp"
 
@@ -278,6 +280,10 @@ struct LineController::Impl {
           ca.counts_per_mm = cb.counts_per_mm = cpmE1() * 1e-3;
           b.det_a = std::make_unique<pipeline::FlawDetector>(pipeline::Face::kA, ca, cfg.detection);
           b.det_b = std::make_unique<pipeline::FlawDetector>(pipeline::Face::kB, cb, cfg.detection);
+          if (std::getenv("BILLETMARK_DEBUG")) {
+            std::fprintf(stderr, "t=%.2f billet %d head at E1 %lld\n", dev.clock->nowS(), b.index,
+                         static_cast<long long>(b.e1_head));
+          }
           billets.push_back(std::move(b));
         }
       } else if (!now && eye_detection && !billets.empty()) {
@@ -304,6 +310,11 @@ struct LineController::Impl {
         }
         pipeline::FlawDetector& d = face == pipeline::Face::kA ? *b.det_a : *b.det_b;
         const auto rep = d.push(f.value->image, count);
+        if (std::getenv("BILLETMARK_DEBUG") && f.value->frame_id % 20 == 0) {
+          std::fprintf(stderr, "t=%.2f billet %d face %s frame %llu count %lld row0 %.1f mm\n", dev.clock->nowS(),
+                       b.index, pipeline::toString(face), static_cast<unsigned long long>(f.value->frame_id),
+                       static_cast<long long>(count), rep.row0_mm);
+        }
         if (rep.status != pipeline::FrameStatus::kOk) {
           frame_problems.push_back(std::string("camera ") + cam->name() + " frame " +
                                    std::to_string(f.value->frame_id) + ": " +
@@ -426,6 +437,18 @@ struct LineController::Impl {
           camera3d_busy = false;
           w.fallback_none = true;
           r.reason = std::string("3D acquisition failed: ") + hal::toString(f.status) + " " + f.message;
+          w.stage = Stage::kScheduled;
+        }
+      }
+      // Deadline: when the start is about to reach the chalk and the relocalized point is not
+      // there yet, mark from the static calibration rather than not at all.
+      if (past && (w.stage == Stage::kWaitCapture || w.stage == Stage::kCapturing)) {
+        const double press_at = r.detection.start_mm * 1e-3 + cfg.chalk_offset_m - cfg.overdraw_m;
+        if (*past + cfg.pen_lead_s * lineSpeed() + 0.05 >= press_at) {
+          if (w.stage == Stage::kCapturing && camera3d_owner == wi) camera3d_busy = false;
+          w.fallback_none = true;
+          r.late = true;
+          r.reason = "relocalization not ready when the flaw reached the chalk";
           w.stage = Stage::kScheduled;
         }
       }

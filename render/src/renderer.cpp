@@ -690,6 +690,134 @@ void chalkDecals(const BilletInstance& b, const sim::ChalkStroke& stroke, std::u
   }
 }
 
+// ---- the 3D camera's error model (CPU) -------------------------------------------------------
+
+struct DepthModelParams {
+  std::uint64_t key = 0;
+  const detail::GaussianTable* gauss = nullptr;
+  std::uint32_t drop_below = 0, outlier_from = 0, wet_below = 0, fly_below = 0;
+  float outlier_min = 0.0f, outlier_span = 0.0f, qk = 0.0f, sk = 0.0f, wet_factor = 1.0f;
+  float inv_scale = 1.0f, jump = 0.0f;
+  bool flying = false;
+  std::uint8_t flag_mask = 0;
+  int width = 0, height = 0;
+  const float* ideal = nullptr;
+  const std::uint8_t* flags = nullptr;
+  const float* dbuf = nullptr;
+  std::uint16_t* z16 = nullptr;
+  std::uint8_t* effects = nullptr;   ///< or null
+  float* truth_depth = nullptr;      ///< or null
+  DepthSurface* truth_surface = nullptr;
+};
+
+/// Rows [r0, r1) of the error model, in DepthCameraConfig's documented order. Parameters by value
+/// into locals, pointers restrict: the byte stores must not make the compiler reload them.
+void depthModelRows(const DepthModelParams p, int r0, int r1) {
+  const std::uint64_t key = p.key;
+  const detail::GaussianTable& gauss = *p.gauss;
+  const std::uint32_t drop_below = p.drop_below, outlier_from = p.outlier_from, wet_below = p.wet_below,
+                      fly_below = p.fly_below;
+  const float outlier_min = p.outlier_min, outlier_span = p.outlier_span, qk = p.qk, sk = p.sk,
+              wet_factor = p.wet_factor, inv_scale = p.inv_scale, jump = p.jump;
+  const bool flying = p.flying;
+  const std::uint8_t flag_mask = p.flag_mask;
+  const int W = p.width, H = p.height;
+  const float* __restrict ideal = p.ideal;
+  const std::uint8_t* __restrict flags = p.flags;
+  std::uint16_t* __restrict z16 = p.z16;
+  std::uint8_t* __restrict effects = p.effects;
+  if (p.truth_depth != nullptr) {
+    for (std::size_t i = static_cast<std::size_t>(r0) * W; i < static_cast<std::size_t>(r1) * W; ++i) {
+      p.truth_depth[i] = ideal[i];
+      p.truth_surface[i] = p.dbuf[i] > 0.0f ? static_cast<DepthSurface>(flags[i] & 7u) : DepthSurface::kNone;
+    }
+  }
+  for (int v = r0; v < r1; ++v) {
+    const std::size_t row = static_cast<std::size_t>(v) * W;
+    const float* zr = ideal + row;
+    const float* zu = v > 0 ? zr - W : nullptr;
+    const float* zd = v + 1 < H ? zr + W : nullptr;
+    for (int u = 0; u < W; ++u) {
+      const std::size_t i = row + u;
+      const float z0 = zr[u];
+      if (!(z0 == z0)) {  // NaN: nothing in range
+        z16[i] = 0;
+        if (effects) effects[i] = 0;
+        continue;
+      }
+      const std::uint8_t f = flags[i] & flag_mask;
+      const std::uint64_t h = detail::hashAt(key, i);
+      std::uint8_t eff = 0;
+      float z = z0;
+      std::uint16_t result = 0;
+      do {
+        if (flying) {
+          float lo = z0;
+          float hi = z0;
+          // NaN neighbours fail both comparisons and are ignored.
+          auto take = [&](float zj) {
+            lo = zj < lo ? zj : lo;
+            hi = zj > hi ? zj : hi;
+          };
+          if (u > 0) take(zr[u - 1]);
+          if (u + 1 < W) take(zr[u + 1]);
+          if (zu) take(zu[u]);
+          if (zd) take(zd[u]);
+          if (hi - lo > jump) {
+            const std::uint64_t b = detail::mix64(h ^ 0xA0761D6478BD642Full);
+            if ((b & 0xFFFFu) < fly_below) {
+              z = lo + static_cast<float>((b >> 16) & 0xFFFFu) * (1.0f / 65536.0f) * (hi - lo);
+              eff |= kDepthFlying;
+            }
+          }
+        }
+        if (f & 8u) {
+          eff = kDepthGrazingDropout;
+          break;
+        }
+        if (f & 16u) {
+          eff = kDepthShadowDropout;
+          break;
+        }
+        const bool wet = (f & 32u) != 0;
+        if (sk > 0.0f) {
+          float sigma = sk * z * z;
+          if (wet) sigma *= wet_factor;
+          z += sigma * gauss(static_cast<std::uint32_t>(h));
+        }
+        const std::uint32_t sel = static_cast<std::uint32_t>((h >> 32) & 0xFFFFFFu);
+        if (sel < drop_below) {
+          eff |= kDepthDropout;
+          break;
+        }
+        if (wet) {
+          eff |= kDepthWet;
+          const std::uint64_t b = detail::mix64(h ^ 0xE7037ED1A0B428DBull);
+          if ((b & 0xFFFFu) < wet_below) {
+            eff |= kDepthWetDropout;
+            break;
+          }
+        }
+        if (sel >= outlier_from) {
+          const std::uint64_t b = detail::mix64(h ^ 0x8EBC6AF09C88C6E3ull);
+          z = outlier_min + static_cast<float>(b >> 48) * (1.0f / 65536.0f) * outlier_span;
+          eff |= kDepthOutlier;
+        }
+        if (qk > 0.0f && z > 0.0f) {
+          // Disparity 1 / z on a grid of qk = step / z_ref^2: the levels are z = 1 / (qk n), their
+          // spacing step * (z / z_ref)^2.
+          const float n = static_cast<float>(static_cast<std::int32_t>(1.0f / (qk * z) + 0.5f));
+          z = n > 0.0f ? 1.0f / (qk * n) : z;
+        }
+        const float q = z * inv_scale + 0.5f;
+        result = (q >= 1.0f && q < 65536.0f) ? static_cast<std::uint16_t>(q) : 0;
+      } while (false);
+      z16[i] = result;
+      if (effects) effects[i] = eff;
+    }
+  }
+}
+
 // ---- ground truth ---------------------------------------------------------------------------
 
 /// Flaw centre lines in the image. `project(p_world, n_world, px)` is true when the point faces
@@ -1580,134 +1708,59 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
   const float nanf = std::numeric_limits<float>::quiet_NaN();
   const int threads = cam.worker_threads;
   parallelFor(H, threads, [&](int r0, int r1) {
-    for (std::size_t i = static_cast<std::size_t>(r0) * W; i < static_cast<std::size_t>(r1) * W; ++i) {
-      const float d = fbuf[i];
-      const float z = d > 0.0f ? nearf / d : nanf;
-      ideal[i] = (z >= zmin && z <= zmax) ? z : nanf;
+    std::size_t i = static_cast<std::size_t>(r0) * W;
+    const std::size_t e = static_cast<std::size_t>(r1) * W;
+    const float* __restrict d = fbuf.data();
+    float* __restrict z = ideal.data();
+#if defined(__SSE2__)
+    // Reversed depth: z = near / d; no surface (d = 0) and out-of-range depths become NaN.
+    const __m128 vnear = _mm_set1_ps(nearf);
+    const __m128 vmin = _mm_set1_ps(zmin);
+    const __m128 vmax = _mm_set1_ps(zmax);
+    const __m128 vnan = _mm_set1_ps(nanf);
+    for (; i + 4 <= e; i += 4) {
+      const __m128 x = _mm_div_ps(vnear, _mm_loadu_ps(d + i));  // d = 0 gives +inf: out of range
+      const __m128 ok = _mm_and_ps(_mm_cmpge_ps(x, vmin), _mm_cmple_ps(x, vmax));
+      _mm_storeu_ps(z + i, _mm_or_ps(_mm_and_ps(ok, x), _mm_andnot_ps(ok, vnan)));
+    }
+#endif
+    for (; i < e; ++i) {
+      const float x = d[i] > 0.0f ? nearf / d[i] : nanf;
+      z[i] = (x >= zmin && x <= zmax) ? x : nanf;
     }
   });
-  const std::uint64_t key = detail::streamKey(seed, kStreamDepthModel);
-  const detail::GaussianTable* gauss_table = &detail::GaussianTable::instance();
+  DepthModelParams mp;
+  mp.key = detail::streamKey(seed, kStreamDepthModel);
+  mp.gauss = &detail::GaussianTable::instance();
   const double zref = cam.noise_reference_depth_m;
   const double inv_zref2 = 1.0 / (zref * zref);
-  const double inv_scale = 1.0 / cam.depth_scale_m;
   // Selection draws (24 bits): dropout below, outlier from; disjoint, neither moves the other.
-  const std::uint32_t drop_below =
-      cam.dropout_enabled ? static_cast<std::uint32_t>(cam.dropout_fraction * 16777216.0) : 0u;
-  const std::uint32_t outlier_from =
-      cam.outliers_enabled && cam.outlier_fraction > 0.0
-          ? static_cast<std::uint32_t>((1.0 - cam.outlier_fraction) * 16777216.0)
-          : 0x2000000u;
-  const std::uint32_t wet_below = static_cast<std::uint32_t>(cam.wet_dropout_probability * 65536.0);
-  const std::uint32_t fly_below = static_cast<std::uint32_t>(cam.flying_probability * 65536.0);
-  // Per-pixel arithmetic in float (depth to 1e-7 relative) with every setting in a local.
-  const float outlier_min = static_cast<float>(cam.outlier_min_depth_m);
-  const float outlier_span = static_cast<float>(cam.outlier_max_depth_m - cam.outlier_min_depth_m);
-  const float qk = cam.quantization_enabled ? static_cast<float>(cam.quantization_step_m * inv_zref2) : 0.0f;
-  const float sk = cam.noise_enabled ? static_cast<float>(cam.noise_sigma_m * inv_zref2) : 0.0f;
-  const float wet_factor = static_cast<float>(cam.wet_noise_factor);
-  const float inv_scale_f = static_cast<float>(inv_scale);
-  const bool flying_on = cam.flying_pixels_enabled;
-  const float jump = static_cast<float>(cam.flying_jump_threshold_m);
-  const std::uint8_t flag_mask = static_cast<std::uint8_t>((cam.grazing_dropout_enabled ? 8u : 0u) |
-                                                           (cam.shadow_dropout_enabled ? 16u : 0u) | 32u);
-  std::uint16_t* z16 = out.depth_z16.data();
-  std::uint8_t* eff_out = truth ? out.effects.data() : nullptr;
-  const float* ideal_p = ideal.data();
-  const std::uint8_t* flags_p = flags.data();
-  const float* dbuf_p = fbuf.data();
-  float* truth_depth = truth ? out.ideal_depth_m.data() : nullptr;
-  DepthSurface* truth_surface = truth ? out.surface.data() : nullptr;
-  parallelFor(H, threads, [=](int r0, int r1) {
-    if (truth_depth != nullptr) {
-      for (std::size_t i = static_cast<std::size_t>(r0) * W; i < static_cast<std::size_t>(r1) * W; ++i) {
-        truth_depth[i] = ideal_p[i];
-        truth_surface[i] = dbuf_p[i] > 0.0f ? static_cast<DepthSurface>(flags_p[i] & 7u) : DepthSurface::kNone;
-      }
-    }
-    for (int v = r0; v < r1; ++v) {
-      const std::size_t row = static_cast<std::size_t>(v) * W;
-      const float* zr = ideal_p + row;
-      const float* zu = v > 0 ? zr - W : nullptr;
-      const float* zd = v + 1 < H ? zr + W : nullptr;
-      for (int u = 0; u < W; ++u) {
-        const std::size_t i = row + u;
-        const float z0 = zr[u];
-        if (!(z0 == z0)) {  // NaN: nothing in range
-          z16[i] = 0;
-          if (eff_out) eff_out[i] = 0;
-          continue;
-        }
-        const std::uint8_t f = flags_p[i] & flag_mask;
-        const std::uint64_t h = detail::hashAt(key, i);
-        std::uint8_t eff = 0;
-        float z = z0;
-        std::uint16_t result = 0;
-        do {
-          if (flying_on) {
-            float lo = z0;
-            float hi = z0;
-            // NaN neighbours fail both comparisons and are ignored.
-            auto take = [&](float zj) {
-              lo = zj < lo ? zj : lo;
-              hi = zj > hi ? zj : hi;
-            };
-            if (u > 0) take(zr[u - 1]);
-            if (u + 1 < W) take(zr[u + 1]);
-            if (zu) take(zu[u]);
-            if (zd) take(zd[u]);
-            if (hi - lo > jump) {
-              const std::uint64_t b = detail::mix64(h ^ 0xA0761D6478BD642Full);
-              if ((b & 0xFFFFu) < fly_below) {
-                z = lo + static_cast<float>((b >> 16) & 0xFFFFu) * (1.0f / 65536.0f) * (hi - lo);
-                eff |= kDepthFlying;
-              }
-            }
-          }
-          if (f & 8u) {
-            eff = kDepthGrazingDropout;
-            break;
-          }
-          if (f & 16u) {
-            eff = kDepthShadowDropout;
-            break;
-          }
-          const bool wet = (f & 32u) != 0;
-          if (sk > 0.0f) {
-            float sigma = sk * z * z;
-            if (wet) sigma *= wet_factor;
-            z += sigma * (*gauss_table)(static_cast<std::uint32_t>(h));
-          }
-          const std::uint32_t sel = static_cast<std::uint32_t>((h >> 32) & 0xFFFFFFu);
-          if (sel < drop_below) {
-            eff |= kDepthDropout;
-            break;
-          }
-          if (wet) {
-            eff |= kDepthWet;
-            const std::uint64_t b = detail::mix64(h ^ 0xE7037ED1A0B428DBull);
-            if ((b & 0xFFFFu) < wet_below) {
-              eff |= kDepthWetDropout;
-              break;
-            }
-          }
-          if (sel >= outlier_from) {
-            const std::uint64_t b = detail::mix64(h ^ 0x8EBC6AF09C88C6E3ull);
-            z = outlier_min + static_cast<float>(b >> 48) * (1.0f / 65536.0f) * outlier_span;
-            eff |= kDepthOutlier;
-          }
-          if (qk > 0.0f && z > 0.0f) {
-            const float step = qk * z * z;
-            z = static_cast<float>(static_cast<std::int32_t>(z / step + 0.5f)) * step;
-          }
-          const float q = z * inv_scale_f + 0.5f;
-          result = (q >= 1.0f && q < 65536.0f) ? static_cast<std::uint16_t>(q) : 0;
-        } while (false);
-        z16[i] = result;
-        if (eff_out) eff_out[i] = eff;
-      }
-    }
-  });
+  mp.drop_below = cam.dropout_enabled ? static_cast<std::uint32_t>(cam.dropout_fraction * 16777216.0) : 0u;
+  mp.outlier_from = cam.outliers_enabled && cam.outlier_fraction > 0.0
+                        ? static_cast<std::uint32_t>((1.0 - cam.outlier_fraction) * 16777216.0)
+                        : 0x2000000u;
+  mp.wet_below = static_cast<std::uint32_t>(cam.wet_dropout_probability * 65536.0);
+  mp.fly_below = static_cast<std::uint32_t>(cam.flying_probability * 65536.0);
+  mp.outlier_min = static_cast<float>(cam.outlier_min_depth_m);
+  mp.outlier_span = static_cast<float>(cam.outlier_max_depth_m - cam.outlier_min_depth_m);
+  mp.qk = cam.quantization_enabled ? static_cast<float>(cam.quantization_step_m * inv_zref2) : 0.0f;
+  mp.sk = cam.noise_enabled ? static_cast<float>(cam.noise_sigma_m * inv_zref2) : 0.0f;
+  mp.wet_factor = static_cast<float>(cam.wet_noise_factor);
+  mp.inv_scale = static_cast<float>(1.0 / cam.depth_scale_m);
+  mp.flying = cam.flying_pixels_enabled;
+  mp.jump = static_cast<float>(cam.flying_jump_threshold_m);
+  mp.flag_mask = static_cast<std::uint8_t>((cam.grazing_dropout_enabled ? 8u : 0u) |
+                                           (cam.shadow_dropout_enabled ? 16u : 0u) | 32u);
+  mp.width = W;
+  mp.height = H;
+  mp.ideal = ideal.data();
+  mp.flags = flags.data();
+  mp.dbuf = fbuf.data();
+  mp.z16 = out.depth_z16.data();
+  mp.effects = truth ? out.effects.data() : nullptr;
+  mp.truth_depth = truth ? out.ideal_depth_m.data() : nullptr;
+  mp.truth_surface = truth ? out.surface.data() : nullptr;
+  parallelFor(H, threads, [mp](int r0, int r1) { depthModelRows(mp, r0, r1); });
   clock.mark("model");
   const Eigen::Vector3d cam_pos = T_wc.translation();
   auto project = [&](const Eigen::Vector3d& pw, const Eigen::Vector3d& nw, Eigen::Vector2d& px) {

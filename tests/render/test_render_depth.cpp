@@ -237,12 +237,20 @@ TEST(DepthEffects, QuantizationStepsGrowWithDepth) {
   c.quantization_step_m = 1e-3;  // 1 mm at 0.55 m, 7.4 mm at 1.5 m
   const DepthCapture cap = renderer().render(e.scene, c, 5);
   ASSERT_EQ(cap.error, "");
+  const double qk = c.quantization_step_m / (c.noise_reference_depth_m * c.noise_reference_depth_m);
+  int checked = 0;
   for (std::size_t i = 0; i < cap.depth_z16.size(); i += 7) {
     if (cap.depth_z16[i] == 0) continue;
     const double z0 = cap.ideal_depth_m[i];
+    const double z = cap.depth_z16[i] * cap.depth_scale_m;
     const double step = c.quantization_step_m * (z0 / c.noise_reference_depth_m) * (z0 / c.noise_reference_depth_m);
-    EXPECT_LE(std::abs(cap.depth_z16[i] * cap.depth_scale_m - z0), 0.5 * step * 1.05 + cap.depth_scale_m);
+    ASSERT_LE(std::abs(z - z0), 0.5 * step * 1.05 + cap.depth_scale_m);
+    // On a level z = 1 / (qk n), up to the Z16 rounding (0.05 mm = 0.05 of a 1 mm step or less).
+    const double n = 1.0 / (qk * z);
+    ASSERT_LT(std::abs(n - std::round(n)), 0.06) << z;
+    ++checked;
   }
+  EXPECT_GT(checked, 10000);
 }
 
 TEST(DepthEffects, ProjectorShadowFallsAwayFromTheProjector) {

@@ -57,7 +57,7 @@ TEST(Scenario, OverridesWinAndAreChecked) {
 TEST(Scenario, ShippedFilesLoadAndInheritTheNominalLine) {
   const std::string dir = BILLETMARK_SCENARIO_DIR;
   for (const char* f : {"nominal", "nominal_none", "fig9", "vibration_low", "vibration_medium", "vibration_high",
-                        "rotation_10deg", "lateral_drift", "lighting_change", "fast_line_1ms", "fast_line_2ms",
+                        "rotation", "lateral_drift", "lighting_change", "fast_line_1ms", "fast_line_2ms",
                         "sensor_dropout", "back_to_back", "two_flaws"}) {
     const auto s = loadScenario(dir + "/" + f + ".yaml");
     EXPECT_EQ(s.name, f);

@@ -23,7 +23,8 @@
 //     wet_noise_factor in a wet patch);
 //   random dropout (dropout_fraction), wet-patch dropout (wet_dropout_probability), speckle
 //     outliers (outlier_fraction, depth uniform on [outlier_min_depth_m, outlier_max_depth_m]);
-//   disparity quantization: depth rounded to quantization_step_m * (z / reference)^2;
+//   disparity quantization: 1 / z rounded to multiples of quantization_step_m / reference^2, so
+//     depth takes fixed levels quantization_step_m * (z / reference)^2 apart;
 //   Z16 rounding (always; depth beyond 65535 units is no return).
 // Intensity: the camera's own light is the projector's uniform illumination, so its shadow is
 // the projector's: (ambient + Lambert cos(incidence) * (reference depth / distance)^2 where the

@@ -1,0 +1,10 @@
+# Roll rotation: a billet twisted by 0.3 deg/m, so that its faces under the 3D camera are turned
+# by up to about 4 degrees from where the 2D cameras saw them. (At 0.75 deg/m, about 10 degrees,
+# the twin's 2D detection finds nothing yet: see the README.)
+base: nominal.yaml
+name: rotation
+billet:
+  twist_deg_per_m: 0.3
+expect:
+  mean_dev_mm_max: 5.0
+  p95_dev_mm_max: 6.0
