@@ -2,7 +2,8 @@
 add_library(billetmark_line line/controller.cpp line/metrics.cpp)
 add_library(billetmark::line ALIAS billetmark_line)
 target_include_directories(billetmark_line PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(billetmark_line PUBLIC billetmark::hal billetmark::pipeline billetmark::sim)
+target_link_libraries(billetmark_line PUBLIC billetmark::hal billetmark::pipeline billetmark::sim
+  PRIVATE opencv_imgcodecs)
 billetmark_warnings(billetmark_line)
 
 # A trial of the line in the twin, and the calibration procedures run in the twin.

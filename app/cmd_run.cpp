@@ -70,6 +70,7 @@ TrialSpec specFrom(const scenarios::Scenario& s) {
   t.controller.tool_axis_m = t.line.twin.manipulator.tool_axis_in_m;
   // Glow along the rounded corners reaches onto the face: the edge margin covers the radius.
   t.controller.detection.edge_margin_mm = s.corner_radius_mm + 2.5;
+  t.controller.detection.max_width_mm = s.detection_max_width_mm;
   t.controller.detection.track_face_edges = false;  // measured: no better on the twin (README)
   t.controller.detection.edge_glow_inset_mm = (1.0 - 1.0 / std::sqrt(2.0)) * s.corner_radius_mm;
   t.controller.projection.outer_edge_inset_m = (2.0 - std::sqrt(2.0)) * s.corner_radius_mm * 1e-3;
@@ -280,6 +281,12 @@ void writeFlawsCsv(const fs::path& path, const std::vector<TrialResult>& trials,
   }
 }
 
+std::string csvText(std::string s) {
+  std::replace(s.begin(), s.end(), '"', '\'');
+  std::replace(s.begin(), s.end(), ',', ';');
+  return s;
+}
+
 /// Runs gnuplot on a script; a missing gnuplot is a clear error, not a crash.
 void gnuplot(const fs::path& script) {
   const std::string cmd = "gnuplot " + script.string() + " 2>&1";
@@ -312,17 +319,6 @@ bool progressWanted() {
   return isatty(STDERR_FILENO) && !(ci && std::string(ci) == "true");
 }
 
-std::vector<TrialResult> runTrials(const TrialSpec& spec, const CalibrationOutcome& cal, std::uint64_t seed,
-                                   int trials, const std::string& label, Progress& progress, int& done) {
-  std::vector<TrialResult> out;
-  for (int i = 0; i < trials; ++i) {
-    TrialResult r = runTrial(spec, cal, seed * 1000 + static_cast<std::uint64_t>(i));
-    if (!r.error.empty()) throw CliError("trial " + std::to_string(i) + ": " + r.error);
-    out.push_back(std::move(r));
-    progress.update(++done, label);
-  }
-  return out;
-}
 
 struct RunOptions {
   std::string scenario;
@@ -330,6 +326,7 @@ struct RunOptions {
   int trials = 0;
   std::string out_dir;
   std::string mode;
+  int sample_every = 10;
 };
 
 Json calibrationJson(const CalibrationOutcome& c) {
@@ -361,8 +358,19 @@ int runCommand(const RunOptions& o) {
   const CalibrationOutcome cal = calibrateInTwin(spec.line, spec.controller.chalk_offset_m, sc.seed,
                                                  sc.calibration_points, sc.picking_error_mm * 1e-3);
   if (!cal.error.empty()) throw CliError(cal.error);
+  // Sample frames of the first trial, for people to look at.
+  fs::create_directories(dir / "samples", ec);
+  TrialSpec first = spec;
+  first.controller.sample_dir = o.sample_every > 0 ? (dir / "samples").string() : std::string();
+  first.controller.sample_every = o.sample_every;
   int done = 0;
-  const auto results = runTrials(spec, cal, sc.seed, trials, sc.mode, progress, done);
+  std::vector<TrialResult> results;
+  for (int i = 0; i < trials; ++i) {
+    TrialResult r = runTrial(i == 0 ? first : spec, cal, sc.seed * 1000 + static_cast<std::uint64_t>(i));
+    if (!r.error.empty()) throw CliError("trial " + std::to_string(i) + ": " + r.error);
+    results.push_back(std::move(r));
+    progress.update(++done, sc.mode);
+  }
   const Summary s = summarize(results);
   Json report;
   report["scenario"] = sc.name;
@@ -486,7 +494,8 @@ int fig9Command(const Fig9Options& o) {
     std::ofstream csv(dir / "fig9.csv");
     csv << "trial,face,length_mm,with_reloc_mean_dev_mm,with_reloc_max_dev_mm,with_reloc_covered_fraction,"
            "with_reloc_fully_covered,without_reloc_mean_dev_mm,without_reloc_max_dev_mm,"
-           "without_reloc_covered_fraction,without_reloc_fully_covered\n";
+           "without_reloc_covered_fraction,without_reloc_fully_covered,with_reloc_outcome,"
+           "without_reloc_outcome,with_reloc_reason,without_reloc_reason\n";
     csv << std::fixed << std::setprecision(4);
     for (int i = 0; i < o.trials; ++i) {
       const auto& fa = with[static_cast<size_t>(i)].flaws.at(0);
@@ -498,7 +507,8 @@ int fig9Command(const Fig9Options& o) {
       csv << i + 1 << "," << sim::toString(fa.truth.face) << "," << fa.truth.length_m * 1e3 << "," << dev(fa, false) << ","
           << dev(fa, true) << "," << fa.deviation.covered_fraction << "," << (fa.deviation.fully_covered ? 1 : 0) << ","
           << dev(fb, false) << "," << dev(fb, true) << "," << fb.deviation.covered_fraction << ","
-          << (fb.deviation.fully_covered ? 1 : 0) << "\n";
+          << (fb.deviation.fully_covered ? 1 : 0) << "," << fa.outcome << "," << fb.outcome << ",\""
+          << csvText(fa.reason) << "\",\"" << csvText(fb.reason) << "\"\n";
     }
   }
   const double chalk_half = base.line.twin.manipulator.chalk_width_m * 0.5e3;
@@ -515,14 +525,18 @@ int fig9Command(const Fig9Options& o) {
        << " trials (faces alternating A, B), same seeds'\n"
        << "set xlabel 'trial'\nset ylabel 'deviation |d| (mm)'\nset xrange [0.3:" << o.trials + 0.7 << "]\nset xtics 1\n"
        << "set yrange [0:*]\nset style fill solid 0.6\nset boxwidth 0.35\n"
+       << "set yrange [0:" << chalk_half + 1.0 << "]\n"
+       << "label(out, full) = out eq 'unmarked' ? 'unmarked' : (full > 0 ? 'covered' : 'not fully covered')\n"
        << "set title '(a) without relocalization: static 2D-camera calibration + encoder'\n"
        << "plot '" << (dir / "fig9.csv").string() << "' every ::1 using 1:9 with points pt 2 ps 1.5 lc rgb '#aa0000' title 'max |d|', "
        << "'' every ::1 using 1:8 with boxes lc rgb '#dd6655' title 'mean |d|', "
-       << chalk_half << " - 0.5 with lines dt 2 lc rgb 'black' title 'chalk half-width - flaw half-width (1 mm flaw)'\n"
+       << "'' every ::1 using 1:(0.15):(label(stringcolumn(13), $11)) with labels rotate left font ',10' notitle, "
+       << chalk_half << " - 0.5 with lines dt 2 lc rgb 'black' title 'covered while |d| is below this (1 mm flaw, 8 mm chalk)'\n"
        << "set title '(b) with the 3D camera relocalization (Eq. 6)'\n"
        << "plot '" << (dir / "fig9.csv").string() << "' every ::1 using 1:5 with points pt 2 ps 1.5 lc rgb '#003399' title 'max |d|', "
        << "'' every ::1 using 1:4 with boxes lc rgb '#5588dd' title 'mean |d|', "
-       << chalk_half << " - 0.5 with lines dt 2 lc rgb 'black' title 'chalk half-width - flaw half-width (1 mm flaw)'\n"
+       << "'' every ::1 using 1:(0.15):(label(stringcolumn(12), $7)) with labels rotate left font ',10' notitle, "
+       << chalk_half << " - 0.5 with lines dt 2 lc rgb 'black' title 'covered while |d| is below this (1 mm flaw, 8 mm chalk)'\n"
        << "unset multiplot\n";
   }
   gnuplot(dir / "fig9_png.gp");
@@ -557,6 +571,9 @@ Command addRunCommand(CLI::App& app) {
   app.add_option("--set", o->sets, "Override a scenario key: key.path=value (repeatable)");
   app.add_option("--trials", o->trials, "Number of trials (default: the scenario's)");
   app.add_option("--mode", o->mode, "Relocalization mode: none, projection, descriptor, fused, line");
+  app.add_option("--samples-every", o->sample_every,
+                 "Write every N-th 2D frame and every 3D frame of the first trial to OUT/samples (0: none)")
+      ->capture_default_str();
   app.add_option("--out", o->out_dir, "Output directory")->required();
   return [o] { return runCommand(*o); };
 }

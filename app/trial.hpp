@@ -25,7 +25,7 @@ struct TrialSpec {
                                             ///< 3 = pairs, one on each face at nearly the same start
   double flaw_min_length_m = 0.05, flaw_max_length_m = 0.5;
   double flaw_min_width_m = 0.0005, flaw_max_width_m = 0.002;
-  double flaw_min_contrast = 0.8, flaw_max_contrast = 1.5;
+  double flaw_min_contrast = 0.3, flaw_max_contrast = 0.8;
   double head_start_y_m = -0.3;             ///< where the first head starts, m
   std::string validate() const;
 };

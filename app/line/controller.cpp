@@ -10,6 +10,8 @@
 #include <cstdio>
 #include <cstdlib>
 
+#include <opencv2/imgcodecs.hpp>
+
 #include "pipeline/point_cloud.hpp"
 
 namespace billetmark::line {
@@ -308,6 +310,13 @@ struct LineController::Impl {
           finishDetectors(b);  // the frame lies behind the tail: the billet is done
           continue;
         }
+        if (!cfg.sample_dir.empty() && cfg.sample_every > 0 &&
+            f.value->frame_id % static_cast<std::uint64_t>(cfg.sample_every) == 0) {
+          char name[96];
+          std::snprintf(name, sizeof name, "/mt_%s_billet%d_frame%05llu.png", pipeline::toString(face), b.index,
+                        static_cast<unsigned long long>(f.value->frame_id));
+          cv::imwrite(cfg.sample_dir + name, f.value->image);
+        }
         pipeline::FlawDetector& d = face == pipeline::Face::kA ? *b.det_a : *b.det_b;
         const auto rep = d.push(f.value->image, count);
         if (std::getenv("BILLETMARK_DEBUG") && f.value->frame_id % 20 == 0) {
@@ -380,6 +389,13 @@ struct LineController::Impl {
         auto f = dev.camera3d->fetch(0.0);
         if (f.ok()) {
           camera3d_busy = false;
+          if (!cfg.sample_dir.empty()) {
+            const std::string stem = cfg.sample_dir + "/c3_flaw" + std::to_string(r.id) + "_" +
+                                     std::to_string(w.next_capture);
+            cv::imwrite(stem + "_intensity.png", f.value->intensity);
+            cv::Mat z16(f.value->height, f.value->width, CV_16UC1, f.value->depth.data());
+            cv::imwrite(stem + "_z16.png", z16);
+          }
           const bool want_desc = cfg.mode == RelocMode::kDescriptor || cfg.mode == RelocMode::kFused ||
                                  cfg.mode == RelocMode::kLine;
           // Relocalization on a worker thread; its CPU time is charged to the clock.

@@ -76,6 +76,8 @@ struct ControllerConfig {
   double press_depth_m = 0.004;    ///< the chalk's target lies this far into the surface, m
                                    ///< (the compliant holder takes it up)
   Eigen::Vector3d tool_axis_m = -Eigen::Vector3d::UnitZ();  ///< pressing direction in M
+  std::string sample_dir;           ///< when set: every sample_every-th 2D frame and every 3D
+  int sample_every = 10;            ///< frame are written there as PNG (for people to look at)
   std::string validate() const;
 };
 

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <string>
 #include <vector>
 
 #include "render/renderer.hpp"
@@ -122,10 +123,16 @@ TEST_P(DepthVsRayCast, FacesMatchTheExactRayCast) {
   EXPECT_LT(*std::max_element(err_linear.begin(), err_linear.end()), 2e-5);
 }
 
+std::string poseName(const ::testing::TestParamInfo<sim::BilletPoseOffset>& param) {
+  static const char* const kNames[] = {"nominal", "roll3_yaw2_lat10_up5", "rollm6_yawm1_latm20_downm10"};
+  return kNames[param.index];
+}
+
 INSTANTIATE_TEST_SUITE_P(Poses, DepthVsRayCast,
                          ::testing::Values(sim::BilletPoseOffset{},
                                            sim::BilletPoseOffset{deg(3.0), deg(2.0), 0.010, 0.005},
-                                           sim::BilletPoseOffset{deg(-6.0), deg(-1.0), -0.02, -0.01}));
+                                           sim::BilletPoseOffset{deg(-6.0), deg(-1.0), -0.02, -0.01}),
+                         poseName);
 
 // ---- the error model ----------------------------------------------------------------------------
 

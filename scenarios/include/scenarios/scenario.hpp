@@ -48,7 +48,7 @@ struct Scenario {
   std::string faces = "random";       ///< random, A, B, pairs (one on each face, same position)
   double flaw_min_length_mm = 50.0, flaw_max_length_mm = 500.0;
   double flaw_min_width_mm = 0.5, flaw_max_width_mm = 2.0;
-  double flaw_min_contrast = 0.8, flaw_max_contrast = 1.5;
+  double flaw_min_contrast = 0.3, flaw_max_contrast = 0.8;  ///< 1 = the MT camera's nominal flaw
   // perturbations f(v)
   double roller_height_sigma_mm = 0.0;
   double roller_lateral_sigma_mm = 0.0;
@@ -64,6 +64,7 @@ struct Scenario {
   double depth_noise_mm = 0.1;
   double intensity_gain = 1.6;        ///< the 3D camera's own light (lighting change)
   double mt_gain_db = 0.0;            ///< the 2D cameras' gain
+  double detection_max_width_mm = 6.0;  ///< 2D indications wider than this are not flaws
   // calibration (Section 6.1 in the twin)
   int calibration_points = 8;
   double picking_error_mm = 0.0;
