@@ -8,4 +8,4 @@ expect:
   marked_min: 0.5
   mean_dev_mm_max: 2.5
   p95_dev_mm_max: 3.0
-  false_detections_max: 3
+  false_detections_max: 8

@@ -5,3 +5,5 @@ name: nominal_none
 mode: none
 expect:
   fully_covered_max: 0.25
+  mean_dev_mm_max: 2.5
+  p95_dev_mm_max: 3.0

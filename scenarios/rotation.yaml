@@ -8,3 +8,4 @@ billet:
 expect:
   mean_dev_mm_max: 5.0
   p95_dev_mm_max: 6.0
+  false_detections_max: 2

@@ -7,3 +7,4 @@ sensors:
 expect:
   marked_min: 0.75
   p95_dev_mm_max: 2.5
+  mean_dev_mm_max: 2.5

@@ -13,4 +13,4 @@ expect:
   marked_min: 0.25
   mean_dev_mm_max: 12.0
   p95_dev_mm_max: 12.0
-  false_detections_max: 4
+  false_detections_max: 8

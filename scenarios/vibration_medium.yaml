@@ -11,3 +11,4 @@ perturbations:
 expect:
   mean_dev_mm_max: 3.0
   p95_dev_mm_max: 5.5
+  false_detections_max: 2
