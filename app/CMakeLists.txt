@@ -18,6 +18,7 @@ add_executable(billetmark
   cmd_calibrate.cpp
   cmd_detect.cpp
   cmd_run.cpp
+  cmd_sim.cpp
   cmd_locate.cpp
   cmd_synth_cloud.cpp
   pairs_csv.cpp)

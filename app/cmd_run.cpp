@@ -565,6 +565,8 @@ int fig9Command(const Fig9Options& o) {
 
 }  // namespace
 
+TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) { return specFrom(s); }
+
 Command addRunCommand(CLI::App& app) {
   auto o = std::make_shared<RunOptions>();
   app.add_option("--scenario", o->scenario, "Scenario YAML file")->required()->check(CLI::ExistingFile);

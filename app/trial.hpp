@@ -83,3 +83,14 @@ struct TrialResult {
 TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& calibration, std::uint64_t seed);
 
 }  // namespace billetmark::app
+
+namespace billetmark::scenarios {
+struct Scenario;
+}
+
+namespace billetmark::app {
+
+/// The trial a scenario file describes (the twin, its sensors and the controller's settings).
+TrialSpec scenarioTrialSpec(const scenarios::Scenario& scenario);
+
+}  // namespace billetmark::app
