@@ -171,13 +171,15 @@ struct Track {
   double firstAlong() const { return pts.front().along_mm; }
 };
 
-/// Maximum grey level and number of saturated pixels, in one pass.
+/// Maximum grey level and share of saturated pixels, on every fourth row (plenty to tell a blank
+/// or saturated frame; `saturated` is scaled back to the whole frame).
 template <typename T>
 void blindStats(const cv::Mat& frame, int sat, int& max_v, std::size_t& saturated) {
   T mx = 0;
   std::size_t n = 0;
+  int rows = 0;
   const T s = static_cast<T>(std::min<int>(sat, std::numeric_limits<T>::max()));
-  for (int r = 0; r < frame.rows; ++r) {
+  for (int r = 0; r < frame.rows; r += 4, ++rows) {
     const T* p = frame.ptr<T>(r);
     for (int c = 0; c < frame.cols; ++c) {
       mx = std::max(mx, p[c]);
@@ -185,7 +187,7 @@ void blindStats(const cv::Mat& frame, int sat, int& max_v, std::size_t& saturate
     }
   }
   max_v = mx;
-  saturated = n;
+  saturated = rows > 0 ? n * static_cast<std::size_t>(frame.rows) / static_cast<std::size_t>(rows) : 0;
 }
 
 }  // namespace
