@@ -208,9 +208,6 @@ Json summaryJson(const Summary& s, int trials) {
 /// from the start at y_3d = 0 to the press still fits in the chalk offset.
 double highestSpeed(const Summary& s, double acquisition_s, double chalk_offset_m, double pen_lead_s) {
   double worst_ms = 0.0;
-  for (const auto& [k, v] : s.latency_ms) {
-    if (k == "acquisition" || k.find('_') != std::string::npos) continue;  // per-step, first frame
-  }
   // Sum of the steps' worst cases of the first 3D frame.
   for (const char* k : {"cloud", "face_extraction", "projection", "descriptor", "fusion"}) {
     auto it = s.latency_ms.find(k);
@@ -223,7 +220,6 @@ double highestSpeed(const Summary& s, double acquisition_s, double chalk_offset_
 std::vector<std::string> checkExpect(const scenarios::ScenarioExpect& e, const Summary& s) {
   std::vector<std::string> broken;
   auto frac = [&](int n) { return s.flaws ? static_cast<double>(n) / s.flaws : 0.0; };
-  std::ostringstream m;
   auto fail = [&](const std::string& what) { broken.push_back(what); };
   if (e.p95_dev_mm_max && !(s.p95_dev_mm <= *e.p95_dev_mm_max)) {
     fail("p95_dev_mm " + std::to_string(s.p95_dev_mm) + " > " + std::to_string(*e.p95_dev_mm_max));

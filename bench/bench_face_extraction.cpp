@@ -10,6 +10,7 @@
 #include <string>
 #include <thread>
 
+#include "bench_support.hpp"
 #include "face_test_support.hpp"
 #include "pipeline/face_extraction.hpp"
 #include "pipeline/projection.hpp"
@@ -60,42 +61,21 @@ BENCHMARK(BM_Fast)->Unit(benchmark::kMillisecond)->Repetitions(15)->ReportAggreg
 BENCHMARK(BM_Paper)->Unit(benchmark::kMillisecond)->Iterations(1)->Repetitions(5)->ReportAggregatesOnly(true);
 
 /// Console output as usual, plus the medians kept for the ratios.
-class MedianReporter : public benchmark::ConsoleReporter {
- public:
-  std::map<std::string, double> median_ms;
-  void ReportRuns(const std::vector<Run>& runs) override {
-    for (const auto& r : runs)
-      if (r.run_type == Run::RT_Aggregate && r.aggregate_name == "median")
-        median_ms[r.run_name.function_name] = r.GetAdjustedRealTime();
-    ConsoleReporter::ReportRuns(runs);
-  }
-};
-
-std::string cpuModel() {
-  std::ifstream in("/proc/cpuinfo");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
-  return "unknown";
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
   benchCloud();  // render once, outside the timings
-  MedianReporter reporter;
+  bench::MedianReporter reporter;
   benchmark::RunSpecifiedBenchmarks(&reporter);
-  rusage ru{};
-  getrusage(RUSAGE_SELF, &ru);
   const double floor = reporter.median_ms["BM_OnePassRead"];
   const double fast = reporter.median_ms["BM_Fast"], paper = reporter.median_ms["BM_Paper"];
-  std::printf("\nmachine: %s, %u hardware threads\n", cpuModel().c_str(),
+  std::printf("\nmachine: %s, %u hardware threads\n", bench::cpuModel().c_str(),
               std::thread::hardware_concurrency());
   std::printf("cloud: 1920 x 1200 organized, %zu valid points\n", pipeline::countValid(benchCloud()));
   std::printf("median_ms one_pass_read=%.3f fast=%.3f paper=%.3f\n", floor, fast, paper);
   if (fast > 0.0) std::printf("ratio paper/fast=%.1f\n", paper / fast);
   if (floor > 0.0) std::printf("ratio fast/one_pass_read=%.2f\n", fast / floor);
-  std::printf("peak_rss_mb=%.1f (whole process: frame render, both paths)\n", ru.ru_maxrss / 1024.0);
+  std::printf("peak_rss_mb=%.1f (whole process: frame render, both paths)\n", bench::peakRssMb());
   return 0;
 }

@@ -11,14 +11,18 @@
 
 namespace billetmark::bench {
 
-/// Console output as usual, plus the median of each benchmark kept for the ratios.
+/// Console output as usual, plus the median of each benchmark kept for the ratios, by function
+/// name ("BM_Fast") or, for benchmarks with arguments, name and arguments ("BM_Step/1"), in the
+/// benchmark's own time unit.
 class MedianReporter : public benchmark::ConsoleReporter {
  public:
   std::map<std::string, double> median_ms;
   void ReportRuns(const std::vector<Run>& runs) override {
     for (const auto& r : runs)
-      if (r.run_type == Run::RT_Aggregate && r.aggregate_name == "median")
-        median_ms[r.run_name.function_name] = r.GetAdjustedRealTime();
+      if (r.run_type == Run::RT_Aggregate && r.aggregate_name == "median") {
+        const std::string& args = r.run_name.args;
+        median_ms[r.run_name.function_name + (args.empty() ? "" : "/" + args)] = r.GetAdjustedRealTime();
+      }
     ConsoleReporter::ReportRuns(runs);
   }
 };

@@ -11,6 +11,7 @@
 #include <string>
 #include <thread>
 
+#include "bench_support.hpp"
 #include "sim/twin.hpp"
 
 namespace {
@@ -70,41 +71,20 @@ void BM_Pass(benchmark::State& state) {
 BENCHMARK(BM_Step)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond)->Repetitions(5)->ReportAggregatesOnly(true);
 BENCHMARK(BM_Pass)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->Iterations(1)->Repetitions(3)->ReportAggregatesOnly(true);
 
-class MedianReporter : public benchmark::ConsoleReporter {
- public:
-  std::map<std::string, double> median;  // by run name, in the benchmark's unit
-  void ReportRuns(const std::vector<Run>& runs) override {
-    for (const auto& r : runs)
-      if (r.run_type == Run::RT_Aggregate && r.aggregate_name == "median")
-        median[r.run_name.function_name + "/" + r.run_name.args] = r.GetAdjustedRealTime();
-    ConsoleReporter::ReportRuns(runs);
-  }
-};
-
-std::string cpuModel() {
-  std::ifstream in("/proc/cpuinfo");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
-  return "unknown";
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
-  MedianReporter reporter;
+  bench::MedianReporter reporter;
   benchmark::RunSpecifiedBenchmarks(&reporter);
-  rusage ru{};
-  getrusage(RUSAGE_SELF, &ru);
   const sim::TwinConfig c;
-  std::printf("\nmachine: %s, %u hardware threads\n", cpuModel().c_str(), std::thread::hardware_concurrency());
+  std::printf("\nmachine: %s, %u hardware threads\n", bench::cpuModel().c_str(), std::thread::hardware_concurrency());
   std::printf("physics: time_step_s=%g solver_iterations=%d, 14 m billet, %zu rollers\n", c.physics.time_step_s,
               c.physics.solver_iterations, c.line.rollerYs().size());
-  std::printf("median step_us quiet=%.2f perturbed=%.2f (target <= 10)\n", reporter.median["BM_Step/0"],
-              reporter.median["BM_Step/1"]);
-  std::printf("median pass_s quiet=%.3f perturbed=%.3f (target <= 1.5)\n", reporter.median["BM_Pass/0"] / 1000.0,
-              reporter.median["BM_Pass/1"] / 1000.0);
-  std::printf("peak_rss_mb=%.1f\n", ru.ru_maxrss / 1024.0);
+  std::printf("median step_us quiet=%.2f perturbed=%.2f (target <= 10)\n", reporter.median_ms["BM_Step/0"],
+              reporter.median_ms["BM_Step/1"]);
+  std::printf("median pass_s quiet=%.3f perturbed=%.3f (target <= 1.5)\n", reporter.median_ms["BM_Pass/0"] / 1000.0,
+              reporter.median_ms["BM_Pass/1"] / 1000.0);
+  std::printf("peak_rss_mb=%.1f\n", bench::peakRssMb());
   return 0;
 }

@@ -84,19 +84,35 @@ MtCameraGeometry mtCameraGeometry(const render::MtCameraConfig& cam, sim::Billet
 
 namespace {
 
-class SimDevice {
- public:
-  explicit SimDevice(std::string name) : name_(std::move(name)) {}
-  const std::string& devName() const { return name_; }
+/// The life cycle every sim device shares: open, start, and the checks calls make against them.
+template <typename Interface>
+struct SimLifecycle : Interface {
+  explicit SimLifecycle(std::string n) : dev_name(std::move(n)) {}
+  std::string dev_name;
   bool open_ = false, started_ = false;
+  const std::string& name() const override { return dev_name; }
+  Status open() override {
+    open_ = true;
+    return Status::kOk;
+  }
+  Status close() override {
+    open_ = started_ = false;
+    return Status::kOk;
+  }
+  Status start() override {
+    if (!open_) return Status::kNotOpen;
+    started_ = true;
+    return Status::kOk;
+  }
+  Status stop() override {
+    started_ = false;
+    return Status::kOk;
+  }
   Status check() const {
     if (!open_) return Status::kNotOpen;
     if (!started_) return Status::kNotStarted;
     return Status::kOk;
   }
-
- private:
-  std::string name_;
 };
 
 }  // namespace
@@ -125,36 +141,27 @@ struct SimLine::Impl {
   } clock;
 
   // ---- 2D cameras ----
-  struct Cam2D : Camera2D {
+  struct Cam2D : SimLifecycle<Camera2D> {
+    Cam2D() : SimLifecycle<Camera2D>("camera") {}
     Impl* m;
     sim::BilletFace face;
-    SimDevice d{"camera"};
     Trigger2D trigger;
     std::deque<Frame2D> queue;
     std::uint64_t next_id = 1;
     bool pending_software = false;
-    const std::string& name() const override { return d.devName(); }
-    Status open() override { d.open_ = true; return Status::kOk; }
-    Status close() override { d.open_ = d.started_ = false; return Status::kOk; }
-    Status start() override {
-      if (!d.open_) return Status::kNotOpen;
-      d.started_ = true;
-      return Status::kOk;
-    }
-    Status stop() override { d.started_ = false; return Status::kOk; }
     Status setTrigger(const Trigger2D& t) override {
       if (t.mode == Trigger2D::Mode::kEveryMm && !(t.every_mm > 0.0)) return Status::kInvalidArgument;
       trigger = t;
       return Status::kOk;
     }
     Status softwareTrigger() override {
-      const Status s = d.check();
+      const Status s = check();
       if (s != Status::kOk) return s;
       pending_software = true;
       return Status::kOk;
     }
     Result<Frame2D> grab(double timeout_s) override {
-      const Status s = d.check();
+      const Status s = check();
       if (s != Status::kOk) return Result<Frame2D>::failure(s, "camera not running");
       if (queue.empty() && timeout_s > 0) m->clock.waitUntil(m->twin.timeS() + timeout_s);
       if (queue.empty()) return Result<Frame2D>::failure(Status::kTimeout, "no frame");
@@ -169,25 +176,16 @@ struct SimLine::Impl {
   bool trigger_primed = false;
 
   // ---- 3D camera ----
-  struct Cam3D : Camera3D {
+  struct Cam3D : SimLifecycle<Camera3D> {
+    Cam3D() : SimLifecycle<Camera3D>("camera3d") {}
     Impl* m;
-    SimDevice d{"camera3d"};
     bool busy = false;
     double t_trigger = 0.0;
     std::int64_t count_at = 0;
     render::SceneState snapshot;
     std::uint64_t n = 0;
-    const std::string& name() const override { return d.devName(); }
-    Status open() override { d.open_ = true; return Status::kOk; }
-    Status close() override { d.open_ = d.started_ = false; return Status::kOk; }
-    Status start() override {
-      if (!d.open_) return Status::kNotOpen;
-      d.started_ = true;
-      return Status::kOk;
-    }
-    Status stop() override { d.started_ = false; return Status::kOk; }
     Status trigger() override {
-      const Status s = d.check();
+      const Status s = check();
       if (s != Status::kOk) return s;
       if (busy) return Status::kBusy;
       busy = true;
@@ -197,7 +195,7 @@ struct SimLine::Impl {
       return Status::kOk;
     }
     Result<Frame3D> fetch(double timeout_s) override {
-      const Status s = d.check();
+      const Status s = check();
       if (s != Status::kOk) return Result<Frame3D>::failure(s, "camera not running");
       if (!busy) return Result<Frame3D>::failure(Status::kInvalidArgument, "no acquisition triggered");
       const double ready = t_trigger + m->cfg.acquisition_s;
@@ -230,23 +228,14 @@ struct SimLine::Impl {
   Cam3D cam3d;
 
   // ---- encoders ----
-  struct Enc : Encoder {
+  struct Enc : SimLifecycle<Encoder> {
+    Enc() : SimLifecycle<Encoder>("encoder") {}
     Impl* m;
     int k = 0;
-    SimDevice d{"encoder"};
     CounterUnwrapper unwrap;
-    const std::string& name() const override { return d.devName(); }
-    Status open() override { d.open_ = true; return Status::kOk; }
-    Status close() override { d.open_ = d.started_ = false; return Status::kOk; }
-    Status start() override {
-      if (!d.open_) return Status::kNotOpen;
-      d.started_ = true;
-      return Status::kOk;
-    }
-    Status stop() override { d.started_ = false; return Status::kOk; }
     std::int64_t value() { return unwrap.update(m->twin.encoderCount(k)); }
     Result<EncoderSample> read() override {
-      const Status s = d.check();
+      const Status s = check();
       if (s != Status::kOk) return Result<EncoderSample>::failure(s, "encoder not running");
       return Result<EncoderSample>::success({value(), m->twin.timeS()});
     }
@@ -255,20 +244,11 @@ struct SimLine::Impl {
   Enc e1, e2;
 
   // ---- manipulator ----
-  struct Manip : Manipulator {
+  struct Manip : SimLifecycle<Manipulator> {
+    Manip() : SimLifecycle<Manipulator>("manipulator") {}
     Impl* m;
-    SimDevice d{"manipulator"};
-    const std::string& name() const override { return d.devName(); }
-    Status open() override { d.open_ = true; return Status::kOk; }
-    Status close() override { d.open_ = d.started_ = false; return Status::kOk; }
-    Status start() override {
-      if (!d.open_) return Status::kNotOpen;
-      d.started_ = true;
-      return Status::kOk;
-    }
-    Status stop() override { d.started_ = false; return Status::kOk; }
     Status moveTo(const Eigen::Vector3d& target, double speed) override {
-      const Status s = d.check();
+      const Status s = check();
       if (s != Status::kOk) return s;
       if (m->twin.manipulatorStatus() == sim::ManipulatorStatus::kMoving) m->twin.stopMotion();
       if (m->twin.manipulatorStatus() == sim::ManipulatorStatus::kFault) m->twin.clearFault();
@@ -276,19 +256,19 @@ struct SimLine::Impl {
       return why.empty() ? Status::kOk : Status::kInvalidArgument;
     }
     Status penDown() override {
-      const Status s = d.check();
+      const Status s = check();
       if (s != Status::kOk) return s;
       m->twin.penDown(-1);
       return Status::kOk;
     }
     Status penUp() override {
-      const Status s = d.check();
+      const Status s = check();
       if (s != Status::kOk) return s;
       m->twin.penUp();
       return Status::kOk;
     }
     Result<ManipulatorState> state() override {
-      const Status s = d.check();
+      const Status s = check();
       if (s != Status::kOk) return Result<ManipulatorState>::failure(s, "manipulator not running");
       switch (m->twin.manipulatorStatus()) {
         case sim::ManipulatorStatus::kIdle: return Result<ManipulatorState>::success(ManipulatorState::kIdle);
@@ -304,20 +284,11 @@ struct SimLine::Impl {
   Manip manip;
 
   // ---- I/O ----
-  struct Io : IoBus {
+  struct Io : SimLifecycle<IoBus> {
+    Io() : SimLifecycle<IoBus>("io") {}
     Impl* m;
-    SimDevice d{"io"};
-    const std::string& name() const override { return d.devName(); }
-    Status open() override { d.open_ = true; return Status::kOk; }
-    Status close() override { d.open_ = d.started_ = false; return Status::kOk; }
-    Status start() override {
-      if (!d.open_) return Status::kNotOpen;
-      d.started_ = true;
-      return Status::kOk;
-    }
-    Status stop() override { d.started_ = false; return Status::kOk; }
     Result<bool> photoEye(const std::string& station) override {
-      const Status s = d.check();
+      const Status s = check();
       if (s != Status::kOk) return Result<bool>::failure(s, "io not running");
       double y = 0.0;
       if (station == "detection") {
@@ -336,7 +307,7 @@ struct SimLine::Impl {
       }
       return Result<bool>::success(false);
     }
-    Status setAlarm(const std::string&, bool) override { return d.check(); }
+    Status setAlarm(const std::string&, bool) override { return check(); }
   };
   Io io;
 
@@ -346,14 +317,14 @@ struct SimLine::Impl {
     cam_a.m = cam_b.m = this;
     cam_a.face = sim::BilletFace::kA;
     cam_b.face = sim::BilletFace::kB;
-    cam_a.d = SimDevice("camera_a");
-    cam_b.d = SimDevice("camera_b");
+    cam_a.dev_name = "camera_a";
+    cam_b.dev_name = "camera_b";
     cam3d.m = this;
     e1.m = e2.m = this;
     e1.k = 0;
     e2.k = 1;
-    e1.d = SimDevice("e1");
-    e2.d = SimDevice("e2");
+    e1.dev_name = "e1";
+    e2.dev_name = "e2";
     manip.m = this;
     io.m = this;
     geom_a = mtCameraGeometry(cfg.camera_a, sim::BilletFace::kA, cfg.layout);
@@ -396,7 +367,7 @@ struct SimLine::Impl {
     if (twin.billetCount() == 0) return;
     const render::SceneState s = scene();
     for (Cam2D* cam : {&cam_a, &cam_b}) {
-      if (!cam->d.open_ || !cam->d.started_ || cam->trigger.mode != Trigger2D::Mode::kEveryMm) continue;
+      if (!cam->open_ || !cam->started_ || cam->trigger.mode != Trigger2D::Mode::kEveryMm) continue;
       const auto t0 = std::chrono::steady_clock::now();
       const render::MtCameraConfig& mc = cam->face == sim::BilletFace::kA ? cfg.camera_a : cfg.camera_b;
       const render::MtImage img = renderer.render(s, mc, seed * 1000003 + cam->next_id * 2 + (cam == &cam_b));
