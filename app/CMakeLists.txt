@@ -18,6 +18,8 @@ add_executable(billetmark
   cmd_calibrate.cpp
   cmd_detect.cpp
   cmd_run.cpp
+  cmd_sweep.cpp
+  run_support.cpp
   cmd_sim.cpp
   cmd_locate.cpp
   cmd_synth_cloud.cpp

@@ -1,7 +1,5 @@
 // billetmark run / fig9: the line end to end in the twin, through the HAL's sim backend, with
 // the calibration found by the procedure of Section 6.1 in the twin.
-#include <unistd.h>
-
 #include <algorithm>
 #include <chrono>
 #include <map>
@@ -19,6 +17,7 @@
 #include "json_out.hpp"
 #include "scenarios/config_error.hpp"
 #include "scenarios/scenario.hpp"
+#include "run_support.hpp"
 #include "trial.hpp"
 
 namespace billetmark::app {
@@ -64,6 +63,7 @@ TrialSpec specFrom(const scenarios::Scenario& s) {
                          : s.latency == "fixed_ms" ? line::LatencyModel::kFixed
                                                     : line::LatencyModel::kMeasured;
   t.controller.fixed_latency_s = s.fixed_latency_ms * 1e-3;
+  t.controller.latency_quantum_s = s.latency_quantum_ms * 1e-3;
   t.controller.chalk_offset_m = s.chalk_offset_m;
   t.line.twin.line.chalk_y_m = t.line.camera3d.T_world_camera.translation().y() + s.chalk_offset_m;
   t.controller.pen_lead_s = t.line.twin.manipulator.pen_time_s;
@@ -76,49 +76,6 @@ TrialSpec specFrom(const scenarios::Scenario& s) {
   t.controller.projection.outer_edge_inset_m = (2.0 - std::sqrt(2.0)) * s.corner_radius_mm * 1e-3;
   t.controller.projection.face_width_m = s.billet_width_mm * 1e-3;
   return t;
-}
-
-double quantile(std::vector<double> v, double q) {
-  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
-  std::sort(v.begin(), v.end());
-  const double pos = q * (v.size() - 1);
-  const size_t i = static_cast<size_t>(std::floor(pos));
-  const size_t j = std::min(v.size() - 1, i + 1);
-  return v[i] + (pos - i) * (v[j] - v[i]);
-}
-
-struct Summary {
-  int flaws = 0, detected = 0, marked = 0, fallback = 0, unmarked = 0, fully = 0, false_det = 0;
-  double mean_dev_mm = 0, p95_dev_mm = 0, max_dev_mm = 0;
-  std::map<std::string, int> branches;
-  std::map<std::string, std::vector<double>> latency_ms;
-};
-
-Summary summarize(const std::vector<TrialResult>& trials) {
-  Summary s;
-  std::vector<double> devs;
-  for (const auto& t : trials) {
-    s.false_det += static_cast<int>(t.false_detections.size());
-    for (const auto& f : t.flaws) {
-      ++s.flaws;
-      if (f.record) {
-        ++s.detected;
-        if (!f.record->fusion_branch.empty()) ++s.branches[f.record->fusion_branch];
-        for (const auto& l : f.record->latencies) s.latency_ms[l.step].push_back(l.ms);
-      }
-      if (f.outcome == "marked") ++s.marked;
-      if (f.outcome == "marked_fallback") ++s.fallback;
-      if (f.outcome == "unmarked") ++s.unmarked;
-      if (f.deviation.fully_covered) ++s.fully;
-      if (std::isfinite(f.deviation.mean_abs_dev_m)) devs.push_back(f.deviation.mean_abs_dev_m * 1e3);
-      s.max_dev_mm = std::max(s.max_dev_mm, f.deviation.max_abs_dev_m * 1e3);
-    }
-  }
-  double sum = 0;
-  for (double d : devs) sum += d;
-  s.mean_dev_mm = devs.empty() ? std::numeric_limits<double>::quiet_NaN() : sum / devs.size();
-  s.p95_dev_mm = quantile(devs, 0.95);
-  return s;
 }
 
 Json vecMm(const std::optional<Eigen::Vector3d>& v) {
@@ -176,31 +133,6 @@ Json flawJson(const FlawResult& f, int trial) {
   j["fully_covered"] = d.fully_covered;
   j["start_offset_mm"] = num(d.start_offset_m);
   j["end_offset_mm"] = num(d.end_offset_m);
-  return j;
-}
-
-Json summaryJson(const Summary& s, int trials) {
-  auto num = [](double v) { return std::isfinite(v) ? Json(rounded(v, 1e-4)) : Json(nullptr); };
-  Json j;
-  j["trials"] = trials;
-  j["flaws"] = s.flaws;
-  j["detected"] = s.detected;
-  j["false_detections"] = s.false_det;
-  j["marked"] = s.marked;
-  j["marked_fallback"] = s.fallback;
-  j["unmarked"] = s.unmarked;
-  j["fully_covered"] = s.fully;
-  j["mean_dev_mm"] = num(s.mean_dev_mm);
-  j["p95_dev_mm"] = num(s.p95_dev_mm);
-  j["max_dev_mm"] = num(s.max_dev_mm);
-  Json br = Json::object();
-  for (const auto& [k, v] : s.branches) br[k] = v;
-  j["fusion_branches"] = br;
-  Json lat = Json::object();
-  for (const auto& [k, v] : s.latency_ms) {
-    lat[k] = {{"median_ms", num(quantile(v, 0.5))}, {"p95_ms", num(quantile(v, 0.95))}, {"max_ms", num(*std::max_element(v.begin(), v.end()))}};
-  }
-  j["latency"] = lat;
   return j;
 }
 
@@ -277,45 +209,6 @@ void writeFlawsCsv(const fs::path& path, const std::vector<TrialResult>& trials,
   }
 }
 
-std::string csvText(std::string s) {
-  std::replace(s.begin(), s.end(), '"', '\'');
-  std::replace(s.begin(), s.end(), ',', ';');
-  return s;
-}
-
-/// Runs gnuplot on a script; a missing gnuplot is a clear error, not a crash.
-void gnuplot(const fs::path& script) {
-  const std::string cmd = "gnuplot " + script.string() + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) throw CliError("cannot run gnuplot (install gnuplot-nox)");
-  std::string out;
-  char buf[256];
-  while (fgets(buf, sizeof buf, p)) out += buf;
-  const int rc = pclose(p);
-  if (rc != 0) throw CliError("gnuplot failed on " + script.string() + ": " + out);
-}
-
-struct Progress {
-  bool on;
-  int total;
-  std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
-  void update(int done, const std::string& what) const {
-    if (!on) return;
-    const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    const double eta = done > 0 ? el / done * (total - done) : 0.0;
-    const int w = 30, fill = total ? w * done / total : w;
-    std::cerr << "\r[" << std::string(static_cast<size_t>(fill), '#') << std::string(static_cast<size_t>(w - fill), '.')
-              << "] " << done << "/" << total << " " << what << "  ETA " << static_cast<int>(eta) << " s   " << std::flush;
-    if (done == total) std::cerr << "\n";
-  }
-};
-
-bool progressWanted() {
-  const char* ci = std::getenv("CI");
-  return isatty(STDERR_FILENO) && !(ci && std::string(ci) == "true");
-}
-
-
 struct RunOptions {
   std::string scenario;
   std::vector<std::string> sets;
@@ -323,17 +216,8 @@ struct RunOptions {
   std::string out_dir;
   std::string mode;
   int sample_every = 10;
+  int jobs = 0;
 };
-
-Json calibrationJson(const CalibrationOutcome& c) {
-  return {{"points", c.points},
-          {"flagged", c.flagged},
-          {"rms_mm", rounded(c.rms_mm, 1e-4)},
-          {"R", mat(c.cam3d_to_manip.R)},
-          {"t_mm", vec(c.cam3d_to_manip.t, 1e3, 1e-3)},
-          {"audit_angle_to_truth_deg", rounded(c.angle_to_truth_deg, 1e-4)},
-          {"audit_translation_to_truth_mm", rounded(c.translation_to_truth_mm, 1e-3)}};
-}
 
 int runCommand(const RunOptions& o) {
   scenarios::Scenario sc = scenarios::loadScenario(o.scenario, o.sets);
@@ -350,7 +234,7 @@ int runCommand(const RunOptions& o) {
   TrialSpec spec = specFrom(sc);
   const std::string err = spec.validate();
   if (!err.empty()) throw CliError(sc.origin + ": " + err);
-  Progress progress{progressWanted(), trials};
+  Progress progress(trials);
   const CalibrationOutcome cal = calibrateInTwin(spec.line, spec.controller.chalk_offset_m, sc.seed,
                                                  sc.calibration_points, sc.picking_error_mm * 1e-3);
   if (!cal.error.empty()) throw CliError(cal.error);
@@ -360,13 +244,12 @@ int runCommand(const RunOptions& o) {
   first.controller.sample_dir = o.sample_every > 0 ? (dir / "samples").string() : std::string();
   first.controller.sample_every = o.sample_every;
   int done = 0;
-  std::vector<TrialResult> results;
-  for (int i = 0; i < trials; ++i) {
-    TrialResult r = runTrial(i == 0 ? first : spec, cal, sc.seed * 1000 + static_cast<std::uint64_t>(i));
-    if (!r.error.empty()) throw CliError("trial " + std::to_string(i) + ": " + r.error);
-    results.push_back(std::move(r));
-    progress.update(++done, sc.mode);
-  }
+  std::vector<TrialResult> results = runParallel<TrialResult>(
+      trials, o.jobs,
+      [&](int i) { return runTrial(i == 0 ? first : spec, cal, sc.seed * 1000 + static_cast<std::uint64_t>(i)); },
+      [&](int, const TrialResult&) { progress.update(++done, sc.mode); });
+  for (size_t i = 0; i < results.size(); ++i)
+    if (!results[i].error.empty()) throw CliError("trial " + std::to_string(i) + ": " + results[i].error);
   const Summary s = summarize(results);
   Json report;
   report["scenario"] = sc.name;
@@ -433,7 +316,7 @@ int runCommand(const RunOptions& o) {
        << "plot '" << (dir / "deviation.dat").string() << "' using 1:($2<0?NaN:$2) with points pt 7 ps 1.2 title 'mean |d|', "
        << "'' using 1:($3<0?NaN:$3) with points pt 2 ps 1.2 title 'max |d|'\n";
   }
-  if (s.detected > 0 && std::isfinite(s.mean_dev_mm)) gnuplot(dir / "deviation.gp");
+  if (s.detected > 0 && std::isfinite(s.mean_dev_mm)) gnuplot((dir / "deviation.gp").string());
   std::cout << "scenario " << sc.name << " (" << sc.mode << "), " << trials << " trial(s), " << s.flaws << " flaw(s): "
             << s.marked << " marked, " << s.fallback << " marked_fallback, " << s.unmarked << " unmarked; "
             << s.fully << " fully covered; mean |d| " << std::fixed << std::setprecision(3) << s.mean_dev_mm
@@ -451,6 +334,7 @@ struct Fig9Options {
   std::string scenario;
   std::vector<std::string> sets;
   int trials = 10;
+  int jobs = 0;
   std::string out_dir;
 };
 
@@ -464,27 +348,30 @@ int fig9Command(const Fig9Options& o) {
   base.random_flaws = 1;
   const std::string err = base.validate();
   if (!err.empty()) throw CliError(sc.origin + ": " + err);
-  Progress progress{progressWanted(), 2 * o.trials};
+  Progress progress(2 * o.trials);
   const CalibrationOutcome cal = calibrateInTwin(base.line, base.controller.chalk_offset_m, sc.seed,
                                                  sc.calibration_points, sc.picking_error_mm * 1e-3);
   if (!cal.error.empty()) throw CliError(cal.error);
-  std::vector<TrialResult> with, without;
+  // One flaw per trial, faces alternating A, B; the same seed with and without relocalization.
+  // Job 2i is trial i with relocalization, 2i + 1 the same trial without.
   int done = 0;
-  for (int i = 0; i < o.trials; ++i) {
-    // One flaw per trial, faces alternating A, B; the same seed with and without relocalization.
-    TrialSpec t = base;
-    t.face_mode = i % 2 == 0 ? 1 : 2;
-    const std::uint64_t seed = sc.seed * 1000 + static_cast<std::uint64_t>(i);
-    t.controller.mode = line::RelocMode::kFused;
-    TrialResult a = runTrial(t, cal, seed);
-    if (!a.error.empty()) throw CliError("trial " + std::to_string(i) + ": " + a.error);
-    progress.update(++done, "with relocalization");
-    t.controller.mode = line::RelocMode::kNone;
-    TrialResult b = runTrial(t, cal, seed);
-    if (!b.error.empty()) throw CliError("trial " + std::to_string(i) + ": " + b.error);
-    progress.update(++done, "without relocalization");
-    with.push_back(std::move(a));
-    without.push_back(std::move(b));
+  const std::vector<TrialResult> all = runParallel<TrialResult>(
+      2 * o.trials, o.jobs,
+      [&](int job) {
+        const int i = job / 2;
+        TrialSpec t = base;
+        t.face_mode = i % 2 == 0 ? 1 : 2;
+        t.controller.mode = job % 2 == 0 ? line::RelocMode::kFused : line::RelocMode::kNone;
+        return runTrial(t, cal, sc.seed * 1000 + static_cast<std::uint64_t>(i));
+      },
+      [&](int job, const TrialResult&) {
+        progress.update(++done, job % 2 == 0 ? "with relocalization" : "without relocalization");
+      });
+  std::vector<TrialResult> with, without;
+  for (int job = 0; job < 2 * o.trials; ++job) {
+    const TrialResult& r = all[static_cast<size_t>(job)];
+    if (!r.error.empty()) throw CliError("trial " + std::to_string(job / 2) + ": " + r.error);
+    (job % 2 == 0 ? with : without).push_back(r);
   }
   {
     std::ofstream csv(dir / "fig9.csv");
@@ -535,8 +422,8 @@ int fig9Command(const Fig9Options& o) {
        << chalk_half << " - 0.5 with lines dt 2 lc rgb 'black' title 'covered while |d| is below this (1 mm flaw, 8 mm chalk)'\n"
        << "unset multiplot\n";
   }
-  gnuplot(dir / "fig9_png.gp");
-  gnuplot(dir / "fig9_svg.gp");
+  gnuplot((dir / "fig9_png.gp").string());
+  gnuplot((dir / "fig9_svg.gp").string());
   const Summary sw = summarize(with), sn = summarize(without);
   auto block = [&](const Summary& s) {
     auto num = [](double v) { return std::isfinite(v) ? Json(rounded(v, 1e-4)) : Json(nullptr); };
@@ -572,6 +459,7 @@ Command addRunCommand(CLI::App& app) {
   app.add_option("--samples-every", o->sample_every,
                  "Write every N-th 2D frame and every 3D frame of the first trial to OUT/samples (0: none)")
       ->capture_default_str();
+  app.add_option("--jobs", o->jobs, "Trials run at once (0: one per core)")->capture_default_str();
   app.add_option("--out", o->out_dir, "Output directory")->required();
   return [o] { return runCommand(*o); };
 }
@@ -583,6 +471,7 @@ Command addFig9Command(CLI::App& app) {
       ->check(CLI::ExistingFile);
   app.add_option("--set", o->sets, "Override a scenario key: key.path=value (repeatable)");
   app.add_option("--trials", o->trials, "Number of trials")->capture_default_str();
+  app.add_option("--jobs", o->jobs, "Trials run at once (0: one per core)")->capture_default_str();
   app.add_option("--out", o->out_dir, "Output directory")->required();
   return [o] { return fig9Command(*o); };
 }

@@ -76,26 +76,42 @@ int runSim(const SimOptions& o) {
   };
   for (auto face : {sim::BilletFace::kA, sim::BilletFace::kB}) {
     const render::MtImage img = line.capture2d(face, sc.seed);
+    if (!img.error.empty() && img.error.find("sees no part of any billet") != std::string::npos) {
+      std::cerr << "sim: no billet under 2D camera " << sim::toString(face) << " at " << o.at_m
+                << " m of travel: no frame written\n";
+      continue;
+    }
     if (!img.error.empty()) throw CliError(std::string("2D camera ") + sim::toString(face) + ": " + img.error);
     const fs::path p = dir / (std::string("mt_") + sim::toString(face) + ".png");
     check(render::writeMtPng(p.string(), img), p);
   }
   const render::DepthCapture c = line.capture3d(sc.seed);
-  if (!c.error.empty()) throw CliError("3D camera: " + c.error);
-  check(render::writeZ16Png((dir / "depth_z16.png").string(), c), dir / "depth_z16.png");
-  check(render::writeIntensityPng((dir / "intensity.png").string(), c), dir / "intensity.png");
-  const pipeline::PointCloud cloud = pipeline::cloudFromZ16(
-      c.depth_z16, c.intrinsics.width, c.intrinsics.height, c.depth_scale_m,
-      {c.intrinsics.fx_px, c.intrinsics.fy_px, c.intrinsics.cx_px, c.intrinsics.cy_px});
-  writeCloud((dir / "cloud.pcd").string(), cloud);
-  written.push_back("cloud.pcd");
+  const bool have3d = c.error.empty();
+  if (!have3d) {
+    // No billet under the 3D camera at this moment is not an error of the scenario.
+    if (c.error.find("sees no part of any billet") == std::string::npos) throw CliError("3D camera: " + c.error);
+    std::cerr << "sim: no billet under the 3D camera at " << o.at_m
+              << " m of travel: no depth frame or cloud written (its camera is at y = "
+              << spec.line.camera3d.T_world_camera.translation().y() << " m)\n";
+  } else {
+    check(render::writeZ16Png((dir / "depth_z16.png").string(), c), dir / "depth_z16.png");
+    check(render::writeIntensityPng((dir / "intensity.png").string(), c), dir / "intensity.png");
+    const pipeline::PointCloud cloud = pipeline::cloudFromZ16(
+        c.depth_z16, c.intrinsics.width, c.intrinsics.height, c.depth_scale_m,
+        {c.intrinsics.fx_px, c.intrinsics.fy_px, c.intrinsics.cx_px, c.intrinsics.cy_px});
+    writeCloud((dir / "cloud.pcd").string(), cloud);
+    written.push_back("cloud.pcd");
+  }
   std::vector<render::VtkCameraMarker> cams;
   cams.push_back({"C3", spec.line.camera3d.T_world_camera, spec.line.camera3d.intrinsics, 0.3});
   cams.push_back({"CA", spec.line.camera_a.T_world_camera, spec.line.camera_a.intrinsics, 0.2});
   cams.push_back({"CB", spec.line.camera_b.T_world_camera, spec.line.camera_b.intrinsics, 0.2});
   render::VtkExportOptions vo;
   vo.cloud_stride = 2;
-  check(render::writeVtkScene((dir / "scene.vtm").string(), line.scene(), {&c}, cams, vo), dir / "scene.vtm");
+  check(render::writeVtkScene((dir / "scene.vtm").string(), line.scene(),
+                              have3d ? std::vector<const render::DepthCapture*>{&c}
+                                     : std::vector<const render::DepthCapture*>{},
+                              cams, vo), dir / "scene.vtm");
 
   // Ground truth at that moment.
   Json truth;

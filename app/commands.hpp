@@ -13,6 +13,8 @@ Command addCalibrateCommand(CLI::App& app);
 Command addDetectCommand(CLI::App& app);
 Command addRunCommand(CLI::App& app);
 Command addFig9Command(CLI::App& app);
+Command addSweepCommand(CLI::App& app);
+Command addMergeCommand(CLI::App& app);
 Command addSimCommand(CLI::App& app);
 Command addLocateCommand(CLI::App& app);
 Command addSynthCloudCommand(CLI::App& app);

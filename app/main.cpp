@@ -28,6 +28,10 @@ int main(int argc, char** argv) {
   add("run", "Run the line in the twin on a scenario: report.json, flaws.csv, plots", addRunCommand);
   add("fig9", "The paper's Fig. 9: deviation with and without 3D relocalization, same seeds",
       addFig9Command);
+  add("sweep", "Deviation and coverage against one scenario parameter, per mode (--shard i/N)",
+      addSweepCommand);
+  add("merge", "Combine the shards of a sweep into what one machine would have written",
+      addMergeCommand);
   add("sim", "Write the twin's frames, cloud and VTK scene at one moment of a scenario", addSimCommand);
   add("synth-cloud", "Write a synthetic 3D camera frame of a billet at a chosen pose",
       addSynthCloudCommand);

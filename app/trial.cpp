@@ -75,6 +75,11 @@ std::string TrialSpec::validate() const {
   if (!c.empty()) s << c << "; ";
   if (billets < 1) s << "billets must be >= 1; ";
   if (!(gap_m >= 0.05)) s << "gap_m must be >= 0.05 (the photo-eyes need a gap between billets); ";
+  const double pitch = line.twin.line.roller_pitch_m;
+  if (!(billet.length_m >= 3.0 * pitch)) {
+    s << "billet.length_m " << billet.length_m << " is shorter than three roller pitches (" << 3.0 * pitch
+      << " m): it would tip between the rollers; ";
+  }
   if (flaws.empty() && random_flaws < 0) s << "flaws.count must be >= 0; ";
   if (!(flaw_min_length_m > 0.0 && flaw_max_length_m >= flaw_min_length_m)) s << "flaws.length range invalid; ";
   if (!(flaw_max_length_m < billet.length_m - 0.2)) s << "flaws.max_length_m must fit on the billet; ";
@@ -314,13 +319,32 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
   const double speed = std::max(1e-3, spec.line.twin.line.roller_surface_speed_m_s);
   const double travel = (spec.line.twin.line.chalk_y_m - spec.head_start_y_m) +
                         spec.billets * (g.length_m + spec.gap_m) + 0.5;
-  const std::string run_err = ctl.run(travel / speed);
+  // Until every tail is past the chalk station (a billet slowed by the perturbations takes
+  // longer), within twice the nominal time.
+  const double chalk_y = spec.line.twin.line.chalk_y_m;
+  auto tailY = [&](int b) {
+    return spec.head_start_y_m - b * (g.length_m + spec.gap_m) + twin.billetTravel(b) - g.length_m;
+  };
+  auto line_empty = [&] {
+    for (int b = 0; b < spec.billets; ++b)
+      if (tailY(b) < chalk_y + 0.5) return false;
+    return true;
+  };
+  const std::string run_err = ctl.run(2.0 * travel / speed + 60.0, line_empty);
   if (!run_err.empty()) {
     res.error = run_err;
     return res;
   }
   res.sim_time_s = simline.clock().nowS();
-  res.alarms = ctl.alarms();
+  for (int b = 0; b < spec.billets; ++b) {
+    if (tailY(b) < chalk_y + 0.5) {
+      std::ostringstream a;
+      a << "billet " << b << " did not clear the chalk station: its tail is at y = " << tailY(b) << " m after "
+        << res.sim_time_s << " s (stalled on the roller table?)";
+      res.alarms.push_back(a.str());
+    }
+  }
+  for (const auto& a : ctl.alarms()) res.alarms.push_back(a);
   for (const auto& p : ctl.frameProblems()) res.alarms.push_back(p);
 
   // Chalk strokes, each assigned to the flaw pressed during it, on the billet's surface.

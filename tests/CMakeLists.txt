@@ -36,6 +36,13 @@ add_test(NAME cli_end_to_end
           bash ${CMAKE_CURRENT_SOURCE_DIR}/app/cli_end_to_end.sh ${CMAKE_CURRENT_SOURCE_DIR}/data
           ${CMAKE_CURRENT_BINARY_DIR}/cli_work)
 
+# sweep on one machine and over two shards, merged: the same tables (eight short trials).
+add_test(NAME scenario_sweep_shards
+  COMMAND ${CMAKE_COMMAND} -E env BILLETMARK=$<TARGET_FILE:billetmark>
+          bash ${CMAKE_CURRENT_SOURCE_DIR}/app/sweep_shards.sh ${PROJECT_SOURCE_DIR}/scenarios
+          ${CMAKE_CURRENT_BINARY_DIR}/sweep_work)
+set_tests_properties(scenario_sweep_shards PROPERTIES LABELS scenario TIMEOUT 900)
+
 # Suites of the twin and of its sensors live beside their sources' folders.
 include(sim/tests.cmake OPTIONAL)
 include(render/tests.cmake OPTIONAL)

@@ -179,6 +179,7 @@ std::string ControllerConfig::validate() const {
   if (!(tick_s > 0.0 && tick_s <= 0.1)) s << "line.tick_s must be in (0, 0.1]; ";
   if (!(line_samples >= 2)) s << "line.line_samples must be >= 2; ";
   if (!(fixed_latency_s >= 0.0)) s << "line.fixed_latency_s must be >= 0; ";
+  if (!(latency_quantum_s >= 0.0)) s << "latency.quantum_ms must be >= 0; ";
   if (!(press_depth_m >= 0.0)) s << "line.press_depth_m must be >= 0; ";
   if (!(tool_axis_m.norm() > 0.5)) s << "line.tool_axis_m must be a direction; ";
   std::string out = s.str();
@@ -408,7 +409,11 @@ struct LineController::Impl {
           });
           RelocOutput out = fut.get();
           double latency_s = 0.0;
-          if (cfg.latency == LatencyModel::kMeasured) latency_s = out.cpu_ms * 1e-3;
+          if (cfg.latency == LatencyModel::kMeasured) {
+            latency_s = out.cpu_ms * 1e-3;
+            const double q = cfg.latency_quantum_s > 0.0 ? std::max(cfg.latency_quantum_s, cfg.tick_s) : 0.0;
+            if (q > 0.0) latency_s = std::ceil(latency_s / q - 1e-9) * q;
+          }
           if (cfg.latency == LatencyModel::kFixed) latency_s = cfg.fixed_latency_s;
           dev.clock->charge(latency_s);
           for (auto& l : out.latencies) {
@@ -635,7 +640,9 @@ LineController::LineController(ControllerConfig config, LineDevices devices)
 }
 LineController::~LineController() = default;
 
-std::string LineController::run(double t_end_s) {
+std::string LineController::run(double t_end_s) { return run(t_end_s, {}); }
+
+std::string LineController::run(double t_end_s, const std::function<bool()>& done) {
   Impl& m = *impl_;
   const std::string err = m.cfg.validate();
   if (!err.empty()) return err;
@@ -649,7 +656,7 @@ std::string LineController::run(double t_end_s) {
       return "device " + d->name() + " could not be opened and started";
     }
   }
-  while (m.dev.clock->nowS() < t_end_s) {
+  while (m.dev.clock->nowS() < t_end_s && !(done && done())) {
     const double now = m.dev.clock->nowS();
     m.pollDetection();
     m.poll3dStation();

@@ -11,6 +11,7 @@
 // with the reason; none disappears.
 
 #include <Eigen/Core>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -73,6 +74,10 @@ struct ControllerConfig {
   double tick_s = 0.005;           ///< longest wait of the event loop, s
   LatencyModel latency = LatencyModel::kMeasured;
   double fixed_latency_s = 0.8;    ///< for LatencyModel::kFixed
+  /// kMeasured: the CPU time is rounded up to a multiple of this (and of tick_s) before it is
+  /// charged, so that the timeline, and with it the report, does not change with the machine's
+  /// load unless a step's time crosses a quantum. 0: charged as measured.
+  double latency_quantum_s = 0.25;
   double press_depth_m = 0.004;    ///< the chalk's target lies this far into the surface, m
                                    ///< (the compliant holder takes it up)
   Eigen::Vector3d tool_axis_m = -Eigen::Vector3d::UnitZ();  ///< pressing direction in M
@@ -131,6 +136,9 @@ class LineController {
   /// Runs the event loop until the clock reaches t_end_s, then settles what is still pending
   /// (unmarked: "run ended"). Returns "" or why the devices could not be started.
   std::string run(double t_end_s);
+  /// The same, ending early at the first tick where `done()` is true (a harness that knows
+  /// when the line is empty).
+  std::string run(double t_end_s, const std::function<bool()>& done);
 
   const std::vector<FlawRecord>& flaws() const;
   /// Operator alarms raised (unmarked flaws, device faults), in order.

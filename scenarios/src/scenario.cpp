@@ -155,6 +155,7 @@ const std::map<std::string, Field>& schema() {
       {"mode", choice(&Scenario::mode, {"none", "projection", "descriptor", "fused", "line"})},
       {"latency.model", choice(&Scenario::latency, {"measured", "zero", "fixed_ms"})},
       {"latency.fixed_ms", number(&Scenario::fixed_latency_ms, 0, 60000)},
+      {"latency.quantum_ms", number(&Scenario::latency_quantum_ms, 0, 10000)},
       {"line.speed_m_s", number(&Scenario::speed_m_s, 0.01, 5.0)},
       {"line.chalk_offset_m", number(&Scenario::chalk_offset_m, 0.3, 20.0)},
       {"billet.length_m", number(&Scenario::billet_length_m, 3.0, 20.0)},

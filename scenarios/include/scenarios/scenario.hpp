@@ -31,6 +31,7 @@ struct Scenario {
   std::string mode = "fused";         ///< none, projection, descriptor, fused, line
   std::string latency = "measured";   ///< measured, zero, fixed_ms
   double fixed_latency_ms = 800.0;
+  double latency_quantum_ms = 250.0;  ///< measured latency rounded up to this (determinism)
 
   // line
   double speed_m_s = 0.2;

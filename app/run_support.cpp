@@ -1,0 +1,132 @@
+// What run, fig9 and sweep share (run_support.hpp).
+#include "run_support.hpp"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <limits>
+
+#include "cli_error.hpp"
+
+namespace billetmark::app {
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+  std::sort(v.begin(), v.end());
+  const double pos = q * (v.size() - 1);
+  const size_t i = static_cast<size_t>(std::floor(pos));
+  const size_t j = std::min(v.size() - 1, i + 1);
+  return v[i] + (pos - i) * (v[j] - v[i]);
+}
+
+Summary summarize(const std::vector<TrialResult>& trials) {
+  Summary s;
+  std::vector<double> devs;
+  for (const auto& t : trials) {
+    s.false_det += static_cast<int>(t.false_detections.size());
+    for (const auto& f : t.flaws) {
+      ++s.flaws;
+      if (f.record) {
+        ++s.detected;
+        if (!f.record->fusion_branch.empty()) ++s.branches[f.record->fusion_branch];
+        for (const auto& l : f.record->latencies) s.latency_ms[l.step].push_back(l.ms);
+      }
+      if (f.outcome == "marked") ++s.marked;
+      if (f.outcome == "marked_fallback") ++s.fallback;
+      if (f.outcome == "unmarked") ++s.unmarked;
+      if (f.deviation.fully_covered) ++s.fully;
+      if (std::isfinite(f.deviation.mean_abs_dev_m)) devs.push_back(f.deviation.mean_abs_dev_m * 1e3);
+      s.max_dev_mm = std::max(s.max_dev_mm, f.deviation.max_abs_dev_m * 1e3);
+    }
+  }
+  double sum = 0;
+  for (double d : devs) sum += d;
+  s.mean_dev_mm = devs.empty() ? std::numeric_limits<double>::quiet_NaN() : sum / devs.size();
+  s.p95_dev_mm = quantile(devs, 0.95);
+  return s;
+}
+
+Json summaryJson(const Summary& s, int trials) {
+  auto num = [](double v) { return std::isfinite(v) ? Json(rounded(v, 1e-4)) : Json(nullptr); };
+  Json j;
+  j["trials"] = trials;
+  j["flaws"] = s.flaws;
+  j["detected"] = s.detected;
+  j["false_detections"] = s.false_det;
+  j["marked"] = s.marked;
+  j["marked_fallback"] = s.fallback;
+  j["unmarked"] = s.unmarked;
+  j["fully_covered"] = s.fully;
+  j["mean_dev_mm"] = num(s.mean_dev_mm);
+  j["p95_dev_mm"] = num(s.p95_dev_mm);
+  j["max_dev_mm"] = num(s.max_dev_mm);
+  Json br = Json::object();
+  for (const auto& [k, v] : s.branches) br[k] = v;
+  j["fusion_branches"] = br;
+  Json lat = Json::object();
+  for (const auto& [k, v] : s.latency_ms) {
+    lat[k] = {{"median_ms", num(quantile(v, 0.5))},
+              {"p95_ms", num(quantile(v, 0.95))},
+              {"max_ms", num(*std::max_element(v.begin(), v.end()))}};
+  }
+  j["latency"] = lat;
+  return j;
+}
+
+Json calibrationJson(const CalibrationOutcome& c) {
+  return {{"points", c.points},
+          {"flagged", c.flagged},
+          {"rms_mm", rounded(c.rms_mm, 1e-4)},
+          {"R", mat(c.cam3d_to_manip.R)},
+          {"t_mm", vec(c.cam3d_to_manip.t, 1e3, 1e-3)},
+          {"audit_angle_to_truth_deg", rounded(c.angle_to_truth_deg, 1e-4)},
+          {"audit_translation_to_truth_mm", rounded(c.translation_to_truth_mm, 1e-3)}};
+}
+
+void gnuplot(const std::string& script) {
+  const std::string cmd = "gnuplot '" + script + "' 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) throw CliError("cannot run gnuplot (install gnuplot-nox)");
+  std::string out;
+  char buf[256];
+  while (fgets(buf, sizeof buf, p)) out += buf;
+  const int rc = pclose(p);
+  if (rc != 0) throw CliError("gnuplot failed on " + script + ": " + out);
+}
+
+std::string csvText(std::string s) {
+  std::replace(s.begin(), s.end(), '"', '\'');
+  std::replace(s.begin(), s.end(), ',', ';');
+  std::replace(s.begin(), s.end(), '\n', ' ');
+  return s;
+}
+
+Progress::Progress(int total) : on_(wanted()), total_(total), t0_(std::chrono::steady_clock::now()) {}
+
+bool Progress::wanted() {
+  const char* ci = std::getenv("CI");
+  return isatty(STDERR_FILENO) && !(ci && std::string(ci) == "true");
+}
+
+void Progress::update(int done, const std::string& what) {
+  if (!on_) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count();
+  const double eta = done > 0 ? el / done * (total_ - done) : 0.0;
+  const int w = 30, fill = total_ ? w * done / total_ : w;
+  std::cerr << "\r[" << std::string(static_cast<size_t>(fill), '#')
+            << std::string(static_cast<size_t>(w - fill), '.') << "] " << done << "/" << total_ << " "
+            << what << "  ETA " << static_cast<int>(eta) << " s   " << std::flush;
+  if (done == total_) std::cerr << "\n";
+}
+
+int workerThreads(int jobs, int count) {
+  int n = jobs > 0 ? jobs : static_cast<int>(std::thread::hardware_concurrency());
+  return std::max(1, std::min(n, count));
+}
+
+}  // namespace billetmark::app

@@ -1,0 +1,109 @@
+#pragma once
+// What `run`, `fig9` and `sweep` share: a scenario turned into a trial, the summary of trials,
+// trials run in parallel over the cores, a progress bar, gnuplot.
+
+#include <chrono>
+#include <exception>
+#include <functional>
+#include <map>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "json_out.hpp"
+#include "trial.hpp"
+
+namespace billetmark::scenarios {
+struct Scenario;
+}
+
+namespace billetmark::app {
+
+/// Linear-interpolated quantile (q in [0, 1]); NaN for an empty set.
+double quantile(std::vector<double> v, double q);
+
+struct Summary {
+  int flaws = 0, detected = 0, marked = 0, fallback = 0, unmarked = 0, fully = 0, false_det = 0;
+  double mean_dev_mm = 0, p95_dev_mm = 0, max_dev_mm = 0;
+  std::map<std::string, int> branches;
+  std::map<std::string, std::vector<double>> latency_ms;
+};
+
+Summary summarize(const std::vector<TrialResult>& trials);
+Json summaryJson(const Summary& s, int trials);
+Json calibrationJson(const CalibrationOutcome& c);
+
+/// Runs gnuplot on a script; a missing gnuplot or a failing script is a CliError.
+void gnuplot(const std::string& script);
+
+/// A CSV cell: no commas, no double quotes.
+std::string csvText(std::string s);
+
+/// A one-line progress bar with ETA on stderr, only when stderr is a terminal and CI is not
+/// set (`CI=true`). Safe to update from several threads.
+class Progress {
+ public:
+  explicit Progress(int total);
+  static bool wanted();
+  void update(int done, const std::string& what);
+  bool on() const { return on_; }
+
+ private:
+  bool on_;
+  int total_;
+  std::chrono::steady_clock::time_point t0_;
+  std::mutex mutex_;
+};
+
+/// Worker threads for `jobs` (0: the machine's cores), at most `count`.
+int workerThreads(int jobs, int count);
+
+/// Runs job(0) .. job(count - 1) on `threads` threads; result i lands at index i whatever the
+/// order they finish in, so the outcome does not depend on the number of threads. `done(i, r)`
+/// is called for each, one at a time. An exception from a job is rethrown (the first by index)
+/// once every thread has stopped.
+template <class R>
+std::vector<R> runParallel(int count, int threads, const std::function<R(int)>& job,
+                           const std::function<void(int, const R&)>& done);
+
+template <class R>
+std::vector<R> runParallel(int count, int threads, const std::function<R(int)>& job,
+                           const std::function<void(int, const R&)>& done) {
+  std::vector<R> results(static_cast<size_t>(count > 0 ? count : 0));
+  std::vector<std::exception_ptr> errors(results.size());
+  std::mutex mutex;
+  int next = 0;
+  auto worker = [&] {
+    for (;;) {
+      int i;
+      {
+        std::lock_guard<std::mutex> lock(mutex);
+        if (next >= count) return;
+        i = next++;
+      }
+      try {
+        R r = job(i);
+        std::lock_guard<std::mutex> lock(mutex);
+        results[static_cast<size_t>(i)] = std::move(r);
+        if (done) done(i, results[static_cast<size_t>(i)]);
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(mutex);
+        errors[static_cast<size_t>(i)] = std::current_exception();
+      }
+    }
+  };
+  const int n = workerThreads(threads, count);
+  if (n <= 1) {
+    worker();
+  } else {
+    std::vector<std::thread> pool;
+    for (int t = 0; t < n; ++t) pool.emplace_back(worker);
+    for (auto& t : pool) t.join();
+  }
+  for (auto& e : errors)
+    if (e) std::rethrow_exception(e);
+  return results;
+}
+
+}  // namespace billetmark::app
