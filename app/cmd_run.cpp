@@ -17,6 +17,7 @@
 #include "json_out.hpp"
 #include "scenarios/config_error.hpp"
 #include "scenarios/scenario.hpp"
+#include "scenarios/site_file.hpp"
 #include "run_support.hpp"
 #include "trial.hpp"
 
@@ -71,7 +72,9 @@ TrialSpec specFrom(const scenarios::Scenario& s) {
   // Glow along the rounded corners reaches onto the face: the edge margin covers the radius.
   t.controller.detection.edge_margin_mm = s.corner_radius_mm + 2.5;
   t.controller.detection.max_width_mm = s.detection_max_width_mm;
-  t.controller.detection.track_face_edges = false;  // measured: no better on the twin (README)
+  // x_2d from the face's centre between the corners' glow: the billet's shift across and up at
+  // the detection station stays out of it (README, 'Where the deviation comes from').
+  t.controller.detection.track_face_edges = s.track_face_edges;
   t.controller.detection.edge_glow_inset_mm = (1.0 - 1.0 / std::sqrt(2.0)) * s.corner_radius_mm;
   t.controller.projection.outer_edge_inset_m = (2.0 - std::sqrt(2.0)) * s.corner_radius_mm * 1e-3;
   t.controller.projection.face_width_m = s.billet_width_mm * 1e-3;
@@ -217,6 +220,7 @@ struct RunOptions {
   std::string mode;
   int sample_every = 10;
   int jobs = 0;
+  std::string site;
 };
 
 int runCommand(const RunOptions& o) {
@@ -234,6 +238,14 @@ int runCommand(const RunOptions& o) {
   TrialSpec spec = specFrom(sc);
   const std::string err = spec.validate();
   if (!err.empty()) throw CliError(sc.origin + ": " + err);
+  if (!o.site.empty()) {
+    spec.site = scenarios::loadSiteFile(o.site);
+    // Every device is made once here, so that a wrong site file stops before any trial runs.
+    hal::SimLine probe(spec.line, sc.seed);
+    hal::AssembledDevices devices;
+    const std::string site_err = hal::builtinRegistry().assemble(spec.site, &probe, devices);
+    if (!site_err.empty()) throw CliError(site_err);
+  }
   Progress progress(trials);
   const CalibrationOutcome cal = calibrateInTwin(spec.line, spec.controller.chalk_offset_m, sc.seed,
                                                  sc.calibration_points, sc.picking_error_mm * 1e-3);
@@ -257,6 +269,12 @@ int runCommand(const RunOptions& o) {
   report["seed"] = sc.seed;
   report["mode"] = sc.mode;
   report["line_speed_m_s"] = sc.speed_m_s;
+  {
+    Json devs = Json::object();
+    for (hal::Role r : hal::kAllRoles) devs[hal::toString(r)] = spec.site.choice(r).backend;
+    report["site"] = {{"name", spec.site.name}, {"file", spec.site.origin}, {"clock", spec.site.clock},
+                      {"devices", devs}};
+  }
   report["calibration"] = calibrationJson(cal);
   report["flaws"] = Json::array();
   for (size_t t = 0; t < results.size(); ++t)
@@ -460,6 +478,8 @@ Command addRunCommand(CLI::App& app) {
                  "Write every N-th 2D frame and every 3D frame of the first trial to OUT/samples (0: none)")
       ->capture_default_str();
   app.add_option("--jobs", o->jobs, "Trials run at once (0: one per core)")->capture_default_str();
+  app.add_option("--site", o->site, "Site file: the backend of each device (default: every device sim)")
+      ->check(CLI::ExistingFile);
   app.add_option("--out", o->out_dir, "Output directory")->required();
   return [o] { return runCommand(*o); };
 }

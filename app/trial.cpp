@@ -313,8 +313,15 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
     cam->face_max_x2d_mm = g.width_m * 1e3;
     cam->saturation_level = mc.format == render::PixelFormat::kMono8 ? 0 : (1 << mc.bit_depth) - 1;
   }
-  line::LineDevices dev{&simline.clock(), &simline.cameraA(), &simline.cameraB(), &simline.camera3d(),
-                        &simline.e1(), &simline.e2(), &simline.manipulator(), &simline.io()};
+  // The devices by the site's choice of backend (the twin's own unless it says otherwise).
+  hal::AssembledDevices devices;
+  const std::string dev_err = hal::builtinRegistry().assemble(spec.site, &simline, devices);
+  if (!dev_err.empty()) {
+    res.error = dev_err;
+    return res;
+  }
+  line::LineDevices dev{devices.clock, devices.camera_a, devices.camera_b, devices.camera3d,
+                        devices.e1,    devices.e2,       devices.manipulator, devices.io};
   line::LineController ctl(cc, dev);
   const double speed = std::max(1e-3, spec.line.twin.line.roller_surface_speed_m_s);
   const double travel = (spec.line.twin.line.chalk_y_m - spec.head_start_y_m) +

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "hal/registry.hpp"
 #include "hal/sim_line.hpp"
 #include "line/controller.hpp"
 #include "line/metrics.hpp"
@@ -15,6 +16,7 @@ namespace billetmark::app {
 
 struct TrialSpec {
   hal::SimLineConfig line;                  ///< twin and sensors
+  hal::SiteConfig site;                     ///< backend of each device (all `sim` by default)
   line::ControllerConfig controller;        ///< mode, pipeline parameters (calibration set here)
   sim::BilletGeometry billet;
   int billets = 1;                          ///< back to back, gap_m apart

@@ -92,7 +92,7 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
   return out;
 }
 
-enum class Stage { kWaitCapture, kCapturing, kComputing, kScheduled, kPressing, kDone };
+enum class Stage { kWaitCapture, kCapturing, kRelocalizing, kComputing, kScheduled, kPressing, kDone };
 
 struct BilletTrack {
   int index = 0;
@@ -112,6 +112,8 @@ struct Work {
   std::vector<double> points_along_m;
   double ready_s = 0.0;
   double capture_started_s = 0.0;
+  std::optional<RelocOutput> pending;  ///< computed, usable from pending_ready_s
+  double pending_ready_s = 0.0;
   bool fallback_none = false;
   bool pen_down = false;
 };
@@ -399,7 +401,8 @@ struct LineController::Impl {
           }
           const bool want_desc = cfg.mode == RelocMode::kDescriptor || cfg.mode == RelocMode::kFused ||
                                  cfg.mode == RelocMode::kLine;
-          // Relocalization on a worker thread; its CPU time is charged to the clock.
+          // Relocalization on a worker thread. Its result is usable once the CPU time it took
+          // has passed on the clock (the latency model); meanwhile the loop goes on marking.
           const double x2d = r.detection.x2d_mm * 1e-3;
           const pipeline::Face face = r.detection.face;
           const auto& d2d = r.detection.descriptor;
@@ -407,19 +410,31 @@ struct LineController::Impl {
             return relocalize(*f.value, face, x2d, w.next_capture == 0 ? d2d : std::nullopt,
                               want_desc && w.next_capture == 0, cfg);
           });
-          RelocOutput out = fut.get();
+          w.pending = fut.get();
           double latency_s = 0.0;
           if (cfg.latency == LatencyModel::kMeasured) {
-            latency_s = out.cpu_ms * 1e-3;
+            latency_s = w.pending->cpu_ms * 1e-3;
             const double q = cfg.latency_quantum_s > 0.0 ? std::max(cfg.latency_quantum_s, cfg.tick_s) : 0.0;
             if (q > 0.0) latency_s = std::ceil(latency_s / q - 1e-9) * q;
           }
           if (cfg.latency == LatencyModel::kFixed) latency_s = cfg.fixed_latency_s;
-          dev.clock->charge(latency_s);
-          for (auto& l : out.latencies) {
+          w.pending_ready_s = now + latency_s;
+          for (auto& l : w.pending->latencies) {
             r.latencies.push_back({l.step + (w.next_capture ? "_" + std::to_string(w.next_capture) : ""), l.ms});
           }
           r.latencies.push_back({"acquisition", (now - w.capture_started_s) * 1e3});
+          w.stage = Stage::kRelocalizing;
+        } else if (now - w.capture_started_s > cfg.acquisition_timeout_s) {
+          camera3d_busy = false;
+          w.fallback_none = true;
+          r.reason = std::string("3D acquisition failed: ") + hal::toString(f.status) + " " + f.message;
+          w.stage = Stage::kScheduled;
+        }
+      }
+      if (w.stage == Stage::kRelocalizing && now >= w.pending_ready_s - 1e-9) {
+        {
+          const RelocOutput out = std::move(*w.pending);
+          w.pending.reset();
           if (!out.ok) {
             w.fallback_none = true;
             r.reason = out.message;
@@ -451,19 +466,15 @@ struct LineController::Impl {
             w.points_cam.push_back(p);
             w.points_along_m.push_back(w.capture_along_m[w.next_capture]);
             ++w.next_capture;
-            w.ready_s = dev.clock->nowS();
+            w.ready_s = now;
             w.stage = w.next_capture < w.capture_along_m.size() ? Stage::kWaitCapture : Stage::kComputing;
           }
-        } else if (now - w.capture_started_s > cfg.acquisition_timeout_s) {
-          camera3d_busy = false;
-          w.fallback_none = true;
-          r.reason = std::string("3D acquisition failed: ") + hal::toString(f.status) + " " + f.message;
-          w.stage = Stage::kScheduled;
         }
       }
       // Deadline: when the start is about to reach the chalk and the relocalized point is not
       // there yet, mark from the static calibration rather than not at all.
-      if (past && (w.stage == Stage::kWaitCapture || w.stage == Stage::kCapturing)) {
+      if (past && (w.stage == Stage::kWaitCapture || w.stage == Stage::kCapturing ||
+                   w.stage == Stage::kRelocalizing)) {
         const double press_at = r.detection.start_mm * 1e-3 + cfg.chalk_offset_m - cfg.overdraw_m;
         if (*past + cfg.pen_lead_s * lineSpeed() + 0.05 >= press_at) {
           if (w.stage == Stage::kCapturing && camera3d_owner == wi) camera3d_busy = false;

@@ -37,7 +37,8 @@ enum class RelocMode {
 const char* toString(RelocMode m);
 bool parseRelocMode(const std::string& s, RelocMode& out);
 
-/// How the pipeline's CPU time is charged to the clock before its result may be used.
+/// When a relocalization result may be used: after the CPU time it took (measured),
+/// at once (zero), or after a fixed time.
 enum class LatencyModel { kMeasured, kZero, kFixed };
 const char* toString(LatencyModel m);
 
@@ -74,9 +75,9 @@ struct ControllerConfig {
   double tick_s = 0.005;           ///< longest wait of the event loop, s
   LatencyModel latency = LatencyModel::kMeasured;
   double fixed_latency_s = 0.8;    ///< for LatencyModel::kFixed
-  /// kMeasured: the CPU time is rounded up to a multiple of this (and of tick_s) before it is
-  /// charged, so that the timeline, and with it the report, does not change with the machine's
-  /// load unless a step's time crosses a quantum. 0: charged as measured.
+  /// kMeasured: the CPU time is rounded up to a multiple of this (and of tick_s) before the
+  /// result is usable, so that the timeline, and with it the report, does not change with the
+  /// machine's load unless a step's time crosses a quantum. 0: as measured.
   double latency_quantum_s = 0.25;
   double press_depth_m = 0.004;    ///< the chalk's target lies this far into the surface, m
                                    ///< (the compliant holder takes it up)

@@ -1,6 +1,23 @@
 #include "hal/devices.hpp"
 
+#include <chrono>
+#include <thread>
+
 namespace billetmark::hal {
+
+namespace {
+std::int64_t steadyNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+}  // namespace
+
+SteadyClock::SteadyClock() : t0_ns_(steadyNs()) {}
+double SteadyClock::nowS() const { return (steadyNs() - t0_ns_) * 1e-9; }
+void SteadyClock::waitUntil(double t_s) {
+  const double dt = t_s - nowS();
+  if (dt > 0) std::this_thread::sleep_for(std::chrono::duration<double>(dt));
+}
 
 const char* toString(Status s) {
   switch (s) {

@@ -137,7 +137,6 @@ struct SimLine::Impl {
         m->afterStep();
       }
     }
-    void charge(double s) override { waitUntil(m->twin.timeS() + s); }
   } clock;
 
   // ---- 2D cameras ----

@@ -330,6 +330,53 @@ FaceGrid sampleImage(const cv::Mat& image, const FaceToImage& map, int cols, int
                                  std::hypot(map.dcol_dalong, map.drow_dalong)});
   const int sub = std::clamp(static_cast<int>(std::ceil(scale * pitch_mm)), 1, 16);
   const double cc = g.centreCol(), cr = g.centreRow();
+  if (map.dcol_dalong == 0.0 && map.drow_dacross == 0.0) {
+    // Axis-aligned (a 2D camera's frame): the taps' columns depend on the sample's column only
+    // and their rows on its row; the same taps as below, computed once.
+    std::vector<int> tap_col(static_cast<size_t>(cols) * sub), tap_row(static_cast<size_t>(rows) * sub);
+    for (int c = 0; c < cols; ++c)
+      for (int si = 0; si < sub; ++si) {
+        const double a = (c - cc + (si + 0.5) / sub - 0.5) * pitch_mm;
+        tap_col[static_cast<size_t>(c) * sub + si] = static_cast<int>(std::lround(map.col0 + map.dcol_dacross * a));
+      }
+    for (int r = 0; r < rows; ++r)
+      for (int sj = 0; sj < sub; ++sj) {
+        const double l = (r - cr + (sj + 0.5) / sub - 0.5) * pitch_mm;
+        tap_row[static_cast<size_t>(r) * sub + sj] = static_cast<int>(std::lround(map.row0 + map.drow_dalong * l));
+      }
+    auto run = [&](auto tag) {
+      using T = decltype(tag);
+      for (int r = 0; r < rows; ++r) {
+        for (int c = 0; c < cols; ++c) {
+          double sum = 0.0;
+          bool inside = true;
+          for (int sj = 0; sj < sub && inside; ++sj) {
+            const int py = tap_row[static_cast<size_t>(r) * sub + sj];
+            if (py < 0 || py >= image.rows) {
+              inside = false;
+              break;
+            }
+            const T* row = image.ptr<T>(py);
+            for (int si = 0; si < sub; ++si) {
+              const int px = tap_col[static_cast<size_t>(c) * sub + si];
+              if (px < 0 || px >= image.cols) {
+                inside = false;
+                break;
+              }
+              sum += row[px];
+            }
+          }
+          if (inside) g.values[static_cast<size_t>(r) * cols + c] = static_cast<float>(sum / (sub * sub));
+        }
+      }
+    };
+    switch (image.depth()) {
+      case CV_8U: run(static_cast<unsigned char>(0)); break;
+      case CV_16U: run(static_cast<std::uint16_t>(0)); break;
+      default: run(0.0f); break;
+    }
+    return g;
+  }
   for (int r = 0; r < rows; ++r) {
     for (int c = 0; c < cols; ++c) {
       double sum = 0.0;

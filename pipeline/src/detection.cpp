@@ -66,8 +66,10 @@ struct Track {
   /// Robust line x = a + b * along: least squares, then again without the points more than
   /// three robust sigmas (at least a pixel) off it; a crossing scratch or a clump on the line
   /// does not bend it.
-  void fit(double& a, double& b) const {
-    if (fit_n == pts.size()) {
+  void fit(double& a, double& b, bool exact = true) const {
+    // While linking, a long line's fit is refreshed every 1/32 of its length (refitting at
+    // every strip makes linking quadratic in the line's length); results use the exact fit.
+    if (fit_n == pts.size() || (!exact && fit_n > 0 && pts.size() < fit_n + std::max<size_t>(1, fit_n / 32))) {
       a = fit_a;
       b = fit_b;
       return;
@@ -92,6 +94,7 @@ struct Track {
       b = (n >= 2 && std::abs(den) > 1e-9) ? (n * s_ax - s_a * s_x) / den : 0.0;
       a = (s_x - b * s_a) / n - b * a_ref;
       std::vector<double> res;
+      res.reserve(pts.size());
       for (const auto& p : pts) res.push_back(std::abs(p.x_px - (a + b * p.along_mm)));
       std::vector<double> tmp = res;
       const double cut = std::max(1.0, 3.0 * kMadToSigma * medianOf(tmp));
@@ -101,9 +104,9 @@ struct Track {
     fit_a = a;
     fit_b = b;
   }
-  double slopePxPerMm() const {
+  double slopePxPerMm(bool exact = true) const {
     double a, b;
-    fit(a, b);
+    fit(a, b, exact);
     return b;
   }
   double xAt(double along) const {
@@ -121,7 +124,7 @@ struct Track {
       as.push_back(pts[i].along_mm);
     }
     const double x0 = medianOf(xs), a0 = medianOf(as);
-    const double b = pts.size() >= 10 ? std::clamp(slopePxPerMm(), -max_slope_px_per_mm,
+    const double b = pts.size() >= 10 ? std::clamp(slopePxPerMm(false), -max_slope_px_per_mm,
                                                     max_slope_px_per_mm)
                                       : 0.0;
     return x0 + b * (along - a0);
@@ -295,11 +298,12 @@ struct FlawDetector::Impl {
   int rowOf(int k) const { return cam.rows_toward_tail ? k : cam.height_px - 1 - k; }
   double toX2d(double col) const {
     if (edges_valid) {
-      // Eq. 4's x_2d / L measured between the face's edges as seen (the billet may have moved
-      // across since the camera was calibrated).
-      const double inset = cfg.edge_glow_inset_mm;
-      const double a = cam.face_min_x2d_mm + inset, b = cam.face_max_x2d_mm - inset;
-      return a + (col - edge_col_min) / (edge_col_max - edge_col_min) * (b - a);
+      // Eq. 4's x_2d from the face's centre as seen, midway between the glow of its two corners
+      // (the billet may have moved across or up since the camera was calibrated). The midpoint
+      // does not depend on how far inside the edges the glow peaks; the scale is calibrated.
+      const double centre_mm = 0.5 * (cam.face_min_x2d_mm + cam.face_max_x2d_mm);
+      const double centre_col = 0.5 * (edge_col_min + edge_col_max);
+      return centre_mm + (cam.flip_columns ? (centre_col - col) : (col - centre_col)) * cam.mm_per_px;
     }
     return (cam.flip_columns ? (cam.x_origin_px - col) : (col - cam.x_origin_px)) * cam.mm_per_px;
   }
@@ -375,9 +379,10 @@ struct FlawDetector::Impl {
   }
   double toCol(double x2d) const {
     if (edges_valid) {
-      const double inset = cfg.edge_glow_inset_mm;
-      const double a = cam.face_min_x2d_mm + inset, b = cam.face_max_x2d_mm - inset;
-      return edge_col_min + (x2d - a) / (b - a) * (edge_col_max - edge_col_min);
+      const double centre_mm = 0.5 * (cam.face_min_x2d_mm + cam.face_max_x2d_mm);
+      const double centre_col = 0.5 * (edge_col_min + edge_col_max);
+      const double d = (x2d - centre_mm) / cam.mm_per_px;
+      return cam.flip_columns ? centre_col - d : centre_col + d;
     }
     return nominalCol(x2d);
   }
@@ -779,7 +784,7 @@ struct FlawDetector::Impl {
           const double d_along = along - t.lastAlong();
           // A tilted object (a scratch) does not bridge gaps: what follows it is something else.
           if (t.pts.size() >= 2 && d_along > 1.5 * stripMm() &&
-              std::abs(t.slopePxPerMm() * cam.mm_per_px) > tan_tol) {
+              std::abs(t.slopePxPerMm(false) * cam.mm_per_px) > tan_tol) {
             continue;
           }
           // The slope carries a line over a gap; the tolerance grows only over the first strips,

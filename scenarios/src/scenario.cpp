@@ -126,6 +126,19 @@ Field choice(std::string Scenario::*m, std::vector<std::string> allowed) {
   }};
 }
 
+Field boolean(bool Scenario::*m) {
+  return {[=](Scenario& s, const Leaf& l, const std::string& key) {
+    const std::string v = l.node.IsScalar() ? l.node.as<std::string>() : std::string();
+    if (v == "true") {
+      s.*m = true;
+    } else if (v == "false") {
+      s.*m = false;
+    } else {
+      throw ConfigError(where(l, key) + ": expected true or false, got '" + v + "'");
+    }
+  }};
+}
+
 Field vec3(std::vector<double> Scenario::*m, double lo, double hi) {
   return {[=](Scenario& s, const Leaf& l, const std::string& key) {
     if (!l.node.IsSequence() || l.node.size() != 3) throw ConfigError(where(l, key) + ": expected [x, y, z]");
@@ -187,6 +200,7 @@ const std::map<std::string, Field>& schema() {
       {"sensors.intensity_gain", number(&Scenario::intensity_gain, 0.05, 20)},
       {"sensors.mt_gain_db", number(&Scenario::mt_gain_db, -20, 30)},
       {"detection.max_width_mm", number(&Scenario::detection_max_width_mm, 0.5, 30)},
+      {"detection.track_face_edges", boolean(&Scenario::track_face_edges)},
       {"calibration.points", integer(&Scenario::calibration_points, 4, 40)},
       {"calibration.picking_error_mm", number(&Scenario::picking_error_mm, 0, 100)},
       {"expect.p95_dev_mm_max", expectNumber(&ScenarioExpect::p95_dev_mm_max)},

@@ -50,9 +50,17 @@ class Clock {
   virtual double nowS() const = 0;
   /// Waits until nowS() >= t_s (the twin advances its physics to get there).
   virtual void waitUntil(double t_s) = 0;
-  /// Charges `seconds` of work to the clock (the twin's latency model; no-op on the plant,
-  /// where the work already took that long).
-  virtual void charge(double seconds) = 0;
+};
+
+/// Wall time since construction, for the plant (waits sleep).
+class SteadyClock : public Clock {
+ public:
+  SteadyClock();
+  double nowS() const override;
+  void waitUntil(double t_s) override;
+
+ private:
+  std::int64_t t0_ns_;
 };
 
 /// Common life cycle of every device.

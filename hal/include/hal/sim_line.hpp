@@ -2,8 +2,7 @@
 // The `sim` backend of every device: the twin (sim::Twin, Bullet) and its sensors
 // (render::Renderer, OSMesa) behind the HAL interfaces, on a clock that advances the physics.
 //
-// - Clock: virtual time; waitUntil steps the physics; charge(s) lets s of physics pass (the
-//   pipeline's CPU time, under the latency model).
+// - Clock: virtual time; waitUntil steps the physics.
 // - Camera2D A/B: a frame every trigger_every_mm of E1's travel, rendered at that instant, the
 //   E1 count latched with it.
 // - Camera3D: trigger() freezes the scene at exposure; fetch() returns it rendered once

@@ -68,11 +68,12 @@ struct DetectionConfig {
   double blank_max_fraction = 0.02;    ///< a frame whose maximum is below this share of full
                                        ///< scale is blank (lights off, lens cap)
   double saturated_fraction = 0.5;     ///< a frame with this share of saturated pixels is blind
-  bool track_face_edges = false;       ///< x_2d between the face's edges as seen (corner glow)
-                                       ///< instead of from the calibrated x_origin_px
+  bool track_face_edges = false;       ///< x_2d from the face's centre as seen (midway between
+                                       ///< the glow of its corners) instead of from the
+                                       ///< calibrated x_origin_px; the scale stays calibrated
   double edge_search_mm = 8.0;         ///< the glow is looked for this far around each edge
-  double edge_glow_inset_mm = 0.0;     ///< the glow's peak lies this far inside the sharp edge
-                                       ///< (a rounded corner: (1 - 1/sqrt 2) r)
+  double edge_glow_inset_mm = 0.0;     ///< where the glow is looked for: this far inside the
+                                       ///< sharp edge (a rounded corner: about (1 - 1/sqrt 2) r)
   bool compute_descriptors = true;     ///< D_2d at each flaw start (Eq. 2)
   DescriptorConfig descriptor;         ///< the descriptor computed at the flaw start
 

@@ -9,7 +9,11 @@
 namespace billetmark::pipeline {
 
 struct FusionConfig {
-  double h2_m = 0.004;        ///< Eq. 6 threshold on |P_proj - P_sif|, m
+  /// Eq. 6 threshold on |P_proj - P_sif|, m. The paper gives no value. The projection is good
+  /// to about 0.2 mm across in the twin and a descriptor match to about 0.5 mm, so a match
+  /// further than 1 mm from P_proj is more likely a wrong match than a better point
+  /// (README, 'Where the deviation comes from').
+  double h2_m = 0.001;
   std::string validate() const;
 };
 

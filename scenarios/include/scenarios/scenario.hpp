@@ -66,6 +66,7 @@ struct Scenario {
   double intensity_gain = 1.6;        ///< the 3D camera's own light (lighting change)
   double mt_gain_db = 0.0;            ///< the 2D cameras' gain
   double detection_max_width_mm = 6.0;  ///< 2D indications wider than this are not flaws
+  bool track_face_edges = true;       ///< x_2d from the face's centre as seen (corner glow)
   // calibration (Section 6.1 in the twin)
   int calibration_points = 8;
   double picking_error_mm = 0.0;
