@@ -9,7 +9,7 @@ billetmark_warnings(billetmark_line)
 # A trial of the line in the twin, and the calibration procedures run in the twin.
 add_library(billetmark_trial trial.cpp)
 target_include_directories(billetmark_trial PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(billetmark_trial PUBLIC billetmark::line billetmark::hal_sim)
+target_link_libraries(billetmark_trial PUBLIC billetmark::line billetmark::hal_sim billetmark::scenarios)
 billetmark_warnings(billetmark_trial)
 
 add_executable(billetmark

@@ -17,6 +17,7 @@
 #include "json_out.hpp"
 #include "scenarios/config_error.hpp"
 #include "scenarios/scenario.hpp"
+#include "scenarios/intrinsics_file.hpp"
 #include "scenarios/site_file.hpp"
 #include "run_support.hpp"
 #include "trial.hpp"
@@ -25,61 +26,6 @@ namespace billetmark::app {
 namespace {
 
 namespace fs = std::filesystem;
-
-TrialSpec specFrom(const scenarios::Scenario& s) {
-  TrialSpec t;
-  t.line.twin.line.roller_surface_speed_m_s = s.speed_m_s;
-  auto& p = t.line.twin.perturbations;
-  p.roller_height_sigma_m = s.roller_height_sigma_mm * 1e-3;
-  p.roller_lateral_sigma_m = s.roller_lateral_sigma_mm * 1e-3;
-  p.roller_eccentricity_sigma_m = s.roller_eccentricity_sigma_mm * 1e-3;
-  p.groove_asymmetry_sigma_rad = s.groove_asymmetry_sigma_deg * 3.14159265358979323846 / 180.0;
-  p.push_force_sigma_n = Eigen::Vector3d(s.push_force_sigma_n[0], s.push_force_sigma_n[1], s.push_force_sigma_n[2]);
-  p.push_torque_sigma_nm = Eigen::Vector3d(s.push_torque_sigma_nm[0], s.push_torque_sigma_nm[1], s.push_torque_sigma_nm[2]);
-  t.line.twin.max_run_time_s = 1e6;
-  t.line.trigger_every_mm = s.trigger_every_mm;
-  t.line.acquisition_s = s.acquisition_ms * 1e-3;
-  t.line.camera3d_fail_probability = s.camera3d_fail_probability;
-  t.line.camera2d_drop_probability = s.camera2d_drop_probability;
-  t.line.camera3d.noise_sigma_m = s.depth_noise_mm * 1e-3;
-  t.line.camera3d.intensity_gain = s.intensity_gain;
-  t.line.camera_a.gain_db = t.line.camera_b.gain_db = s.mt_gain_db;
-  t.billet.length_m = s.billet_length_m;
-  t.billet.width_m = s.billet_width_mm * 1e-3;
-  t.billet.bow_m = s.bow_mm * 1e-3;
-  t.billet.twist_rad_per_m = s.twist_deg_per_m * 3.14159265358979323846 / 180.0;
-  t.billet.corner_radius_m = s.corner_radius_mm * 1e-3;
-  t.billets = s.billets;
-  t.gap_m = s.gap_m;
-  t.random_flaws = s.flaws_per_billet;
-  t.face_mode = s.faces == "A" ? 1 : s.faces == "B" ? 2 : s.faces == "pairs" ? 3 : 0;
-  t.flaw_min_length_m = s.flaw_min_length_mm * 1e-3;
-  t.flaw_max_length_m = s.flaw_max_length_mm * 1e-3;
-  t.flaw_min_width_m = s.flaw_min_width_mm * 1e-3;
-  t.flaw_max_width_m = s.flaw_max_width_mm * 1e-3;
-  t.flaw_min_contrast = s.flaw_min_contrast;
-  t.flaw_max_contrast = s.flaw_max_contrast;
-  line::parseRelocMode(s.mode, t.controller.mode);
-  t.controller.latency = s.latency == "zero" ? line::LatencyModel::kZero
-                         : s.latency == "fixed_ms" ? line::LatencyModel::kFixed
-                                                    : line::LatencyModel::kMeasured;
-  t.controller.fixed_latency_s = s.fixed_latency_ms * 1e-3;
-  t.controller.latency_quantum_s = s.latency_quantum_ms * 1e-3;
-  t.controller.chalk_offset_m = s.chalk_offset_m;
-  t.line.twin.line.chalk_y_m = t.line.camera3d.T_world_camera.translation().y() + s.chalk_offset_m;
-  t.controller.pen_lead_s = t.line.twin.manipulator.pen_time_s;
-  t.controller.tool_axis_m = t.line.twin.manipulator.tool_axis_in_m;
-  // Glow along the rounded corners reaches onto the face: the edge margin covers the radius.
-  t.controller.detection.edge_margin_mm = s.corner_radius_mm + 2.5;
-  t.controller.detection.max_width_mm = s.detection_max_width_mm;
-  // x_2d from the face's centre between the corners' glow: the billet's shift across and up at
-  // the detection station stays out of it (README, 'Where the deviation comes from').
-  t.controller.detection.track_face_edges = s.track_face_edges;
-  t.controller.detection.edge_glow_inset_mm = (1.0 - 1.0 / std::sqrt(2.0)) * s.corner_radius_mm;
-  t.controller.projection.outer_edge_inset_m = (2.0 - std::sqrt(2.0)) * s.corner_radius_mm * 1e-3;
-  t.controller.projection.face_width_m = s.billet_width_mm * 1e-3;
-  return t;
-}
 
 Json vecMm(const std::optional<Eigen::Vector3d>& v) {
   if (!v) return nullptr;
@@ -235,7 +181,7 @@ int runCommand(const RunOptions& o) {
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec) throw CliError("cannot create " + dir.string() + ": " + ec.message());
-  TrialSpec spec = specFrom(sc);
+  TrialSpec spec = scenarioTrialSpec(sc);
   const std::string err = spec.validate();
   if (!err.empty()) throw CliError(sc.origin + ": " + err);
   if (!o.site.empty()) {
@@ -255,6 +201,7 @@ int runCommand(const RunOptions& o) {
   TrialSpec first = spec;
   first.controller.sample_dir = o.sample_every > 0 ? (dir / "samples").string() : std::string();
   first.controller.sample_every = o.sample_every;
+  first.scene_vtm = (dir / "scene.vtm").string();
   int done = 0;
   std::vector<TrialResult> results = runParallel<TrialResult>(
       trials, o.jobs,
@@ -262,6 +209,22 @@ int runCommand(const RunOptions& o) {
       [&](int, const TrialResult&) { progress.update(++done, sc.mode); });
   for (size_t i = 0; i < results.size(); ++i)
     if (!results[i].error.empty()) throw CliError("trial " + std::to_string(i) + ": " + results[i].error);
+  // The 3D frames among the samples get their intrinsics beside them, so that `billetmark
+  // locate --cloud samples/c3_..._z16.png` reads them as clouds.
+  if (o.sample_every > 0) {
+    scenarios::DepthIntrinsicsFile k;
+    const auto& ci = spec.line.camera3d.intrinsics;
+    k.intrinsics = {ci.fx_px, ci.fy_px, ci.cx_px, ci.cy_px};
+    k.width = ci.width;
+    k.height = ci.height;
+    k.depth_scale_m = spec.line.camera3d.depth_scale_m;
+    for (const auto& e : fs::directory_iterator(dir / "samples", ec)) {
+      const std::string n = e.path().filename().string();
+      if (n.rfind("c3_", 0) == 0 && n.size() > 8 && n.substr(n.size() - 8) == "_z16.png") {
+        scenarios::saveDepthIntrinsicsFile(fs::path(e.path()).replace_extension(".yaml").string(), k);
+      }
+    }
+  }
   const Summary s = summarize(results);
   Json report;
   report["scenario"] = sc.name;
@@ -362,7 +325,7 @@ int fig9Command(const Fig9Options& o) {
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec) throw CliError("cannot create " + dir.string() + ": " + ec.message());
-  TrialSpec base = specFrom(sc);
+  TrialSpec base = scenarioTrialSpec(sc);
   base.random_flaws = 1;
   const std::string err = base.validate();
   if (!err.empty()) throw CliError(sc.origin + ": " + err);
@@ -465,8 +428,6 @@ int fig9Command(const Fig9Options& o) {
 }
 
 }  // namespace
-
-TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) { return specFrom(s); }
 
 Command addRunCommand(CLI::App& app) {
   auto o = std::make_shared<RunOptions>();

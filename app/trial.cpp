@@ -10,6 +10,8 @@
 
 #include "pipeline/geometry.hpp"
 #include "render/billet_surface.hpp"
+#include "render/vtk_export.hpp"
+#include "scenarios/scenario.hpp"
 
 namespace billetmark::app {
 namespace {
@@ -415,10 +417,73 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
     res.strokes.push_back({st.billet_id, st.start_time_s, st.end_time_s, static_cast<int>(st.stroke.points.size()),
                            st.touching_steps, st.missed_steps, st.bottomed_out_steps});
   }
+  if (!spec.scene_vtm.empty()) {
+    std::vector<render::VtkCameraMarker> cams;
+    cams.push_back({"C3", spec.line.camera3d.T_world_camera, spec.line.camera3d.intrinsics, 0.3});
+    cams.push_back({"CA", spec.line.camera_a.T_world_camera, spec.line.camera_a.intrinsics, 0.2});
+    cams.push_back({"CB", spec.line.camera_b.T_world_camera, spec.line.camera_b.intrinsics, 0.2});
+    const std::string e = render::writeVtkScene(spec.scene_vtm, simline.scene(), {}, cams);
+    if (!e.empty()) res.alarms.push_back("VTK scene not written: " + e);
+  }
   res.render_s = simline.renderSeconds();
   res.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   res.peak_rss_mb = peakRssMb();
   return res;
+}
+
+TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
+  TrialSpec t;
+  t.line.twin.line.roller_surface_speed_m_s = s.speed_m_s;
+  auto& p = t.line.twin.perturbations;
+  p.roller_height_sigma_m = s.roller_height_sigma_mm * 1e-3;
+  p.roller_lateral_sigma_m = s.roller_lateral_sigma_mm * 1e-3;
+  p.roller_eccentricity_sigma_m = s.roller_eccentricity_sigma_mm * 1e-3;
+  p.groove_asymmetry_sigma_rad = s.groove_asymmetry_sigma_deg * 3.14159265358979323846 / 180.0;
+  p.push_force_sigma_n = Eigen::Vector3d(s.push_force_sigma_n[0], s.push_force_sigma_n[1], s.push_force_sigma_n[2]);
+  p.push_torque_sigma_nm = Eigen::Vector3d(s.push_torque_sigma_nm[0], s.push_torque_sigma_nm[1], s.push_torque_sigma_nm[2]);
+  t.line.twin.max_run_time_s = 1e6;
+  t.line.trigger_every_mm = s.trigger_every_mm;
+  t.line.acquisition_s = s.acquisition_ms * 1e-3;
+  t.line.camera3d_fail_probability = s.camera3d_fail_probability;
+  t.line.camera2d_drop_probability = s.camera2d_drop_probability;
+  t.line.camera3d.noise_sigma_m = s.depth_noise_mm * 1e-3;
+  t.line.camera3d.intensity_gain = s.intensity_gain;
+  t.line.camera_a.gain_db = t.line.camera_b.gain_db = s.mt_gain_db;
+  t.billet.length_m = s.billet_length_m;
+  t.billet.width_m = s.billet_width_mm * 1e-3;
+  t.billet.bow_m = s.bow_mm * 1e-3;
+  t.billet.twist_rad_per_m = s.twist_deg_per_m * 3.14159265358979323846 / 180.0;
+  t.billet.corner_radius_m = s.corner_radius_mm * 1e-3;
+  t.billets = s.billets;
+  t.gap_m = s.gap_m;
+  t.random_flaws = s.flaws_per_billet;
+  t.face_mode = s.faces == "A" ? 1 : s.faces == "B" ? 2 : s.faces == "pairs" ? 3 : 0;
+  t.flaw_min_length_m = s.flaw_min_length_mm * 1e-3;
+  t.flaw_max_length_m = s.flaw_max_length_mm * 1e-3;
+  t.flaw_min_width_m = s.flaw_min_width_mm * 1e-3;
+  t.flaw_max_width_m = s.flaw_max_width_mm * 1e-3;
+  t.flaw_min_contrast = s.flaw_min_contrast;
+  t.flaw_max_contrast = s.flaw_max_contrast;
+  line::parseRelocMode(s.mode, t.controller.mode);
+  t.controller.latency = s.latency == "zero" ? line::LatencyModel::kZero
+                         : s.latency == "fixed_ms" ? line::LatencyModel::kFixed
+                                                    : line::LatencyModel::kMeasured;
+  t.controller.fixed_latency_s = s.fixed_latency_ms * 1e-3;
+  t.controller.latency_quantum_s = s.latency_quantum_ms * 1e-3;
+  t.controller.chalk_offset_m = s.chalk_offset_m;
+  t.line.twin.line.chalk_y_m = t.line.camera3d.T_world_camera.translation().y() + s.chalk_offset_m;
+  t.controller.pen_lead_s = t.line.twin.manipulator.pen_time_s;
+  t.controller.tool_axis_m = t.line.twin.manipulator.tool_axis_in_m;
+  // Glow along the rounded corners reaches onto the face: the edge margin covers the radius.
+  t.controller.detection.edge_margin_mm = s.corner_radius_mm + 2.5;
+  t.controller.detection.max_width_mm = s.detection_max_width_mm;
+  // x_2d from the face's centre between the corners' glow: the billet's shift across and up at
+  // the detection station stays out of it (README, 'Where the deviation comes from').
+  t.controller.detection.track_face_edges = s.track_face_edges;
+  t.controller.detection.edge_glow_inset_mm = (1.0 - 1.0 / std::sqrt(2.0)) * s.corner_radius_mm;
+  t.controller.projection.outer_edge_inset_m = (2.0 - std::sqrt(2.0)) * s.corner_radius_mm * 1e-3;
+  t.controller.projection.face_width_m = s.billet_width_mm * 1e-3;
+  return t;
 }
 
 }  // namespace billetmark::app

@@ -29,6 +29,8 @@ struct TrialSpec {
   double flaw_min_width_m = 0.0005, flaw_max_width_m = 0.002;
   double flaw_min_contrast = 0.3, flaw_max_contrast = 0.8;
   double head_start_y_m = -0.3;             ///< where the first head starts, m
+  std::string scene_vtm;                    ///< when set: the VTK scene at the trial's end
+                                            ///< (billets, flaws, chalk traces, rollers, cameras)
   std::string validate() const;
 };
 

@@ -50,6 +50,13 @@ include(render/tests.cmake OPTIONAL)
 billetmark_test(test_line line/test_line.cpp)
 target_link_libraries(test_line PRIVATE billetmark::line)
 
+billetmark_test(test_trial app/test_trial.cpp)
+target_link_libraries(test_trial PRIVATE billetmark_trial billetmark::scenarios)
+target_compile_definitions(test_trial PRIVATE BILLETMARK_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/scenarios")
+
+billetmark_test(test_registry hal/test_registry.cpp)
+target_link_libraries(test_registry PRIVATE billetmark::hal_sim billetmark::scenarios)
+
 billetmark_test(test_scenario scenarios/test_scenario.cpp)
 target_link_libraries(test_scenario PRIVATE billetmark::scenarios)
 target_compile_definitions(test_scenario PRIVATE BILLETMARK_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/scenarios")

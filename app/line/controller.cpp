@@ -259,7 +259,7 @@ struct LineController::Impl {
         const double start = rec.detection.start_mm * 1e-3;
         const double len = rec.detection.length_mm * 1e-3;
         if (cfg.mode == RelocMode::kLine) {
-          for (int i = 0; i < static_cast<int>(cfg.line_samples); ++i) {
+          for (int i = 0; i < cfg.line_samples; ++i) {
             w.capture_along_m.push_back(start + len * i / (cfg.line_samples - 1));
           }
         } else if (cfg.mode != RelocMode::kNone) {

@@ -71,7 +71,7 @@ struct ControllerConfig {
   double overdraw_m = 0.005;       ///< the chalk starts this early and ends this late, m
   double pen_lead_s = 0.15;        ///< pen down is commanded this long before the start arrives
   double move_speed_m_s = 0.4;     ///< manipulator speed for moves to a flaw
-  double line_samples = 3;         ///< mode line: 3D frames along the flaw (start, ..., end)
+  int line_samples = 3;            ///< mode line: 3D frames along the flaw (start, ..., end)
   double tick_s = 0.005;           ///< longest wait of the event loop, s
   LatencyModel latency = LatencyModel::kMeasured;
   double fixed_latency_s = 0.8;    ///< for LatencyModel::kFixed
