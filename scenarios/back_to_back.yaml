@@ -9,4 +9,4 @@ flaws:
 expect:
   detected_min: 0.6
   marked_min: 0.6
-  p95_dev_mm_max: 1.5
+  p95_dev_mm_max: 1.0

@@ -4,4 +4,5 @@ name: fast_line_1ms
 line:
   speed_m_s: 1.0
 expect:
-  p95_dev_mm_max: 3.0
+  p95_dev_mm_max: 1.5
+  fully_covered_min: 0.5

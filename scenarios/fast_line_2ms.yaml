@@ -7,3 +7,4 @@ expect:
   marked_min: 0.5
   mean_dev_mm_max: 20.0
   p95_dev_mm_max: 20.0
+  fully_covered_min: 0.0

@@ -6,6 +6,7 @@ perturbations:
 expect:
   detected_min: 0.5
   marked_min: 0.5
-  mean_dev_mm_max: 2.5
-  p95_dev_mm_max: 3.0
-  false_detections_max: 8
+  mean_dev_mm_max: 1.2
+  p95_dev_mm_max: 2.5
+  false_detections_max: 2
+  fully_covered_min: 0.5

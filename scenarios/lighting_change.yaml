@@ -5,4 +5,4 @@ sensors:
   intensity_gain: 0.8
   mt_gain_db: 4.0
 expect:
-  p95_dev_mm_max: 2.5
+  p95_dev_mm_max: 1.2

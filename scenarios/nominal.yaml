@@ -23,11 +23,12 @@ perturbations:
 calibration:
   points: 8
   picking_error_mm: 0.0
-# expect: bounds this build meets on the twin (measured, with margin); the issue's targets are
-# stricter (README, 'Where the line stands').
+# expect: the issue's targets for the nominal line (p95 of the per-flaw mean |d| <= 1.0 mm, every
+# flaw fully covered), met on this build; the scenarios based on this file set their own.
 expect:
   detected_min: 0.75
   marked_min: 0.75
-  mean_dev_mm_max: 1.5
-  p95_dev_mm_max: 2.5
+  mean_dev_mm_max: 0.8
+  p95_dev_mm_max: 1.0
   false_detections_max: 0
+  fully_covered_min: 1.0

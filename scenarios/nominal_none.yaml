@@ -7,3 +7,4 @@ expect:
   fully_covered_max: 0.25
   mean_dev_mm_max: 2.5
   p95_dev_mm_max: 3.0
+  fully_covered_min: 0.0

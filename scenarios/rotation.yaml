@@ -6,6 +6,7 @@ name: rotation
 billet:
   twist_deg_per_m: 0.3
 expect:
-  mean_dev_mm_max: 5.0
-  p95_dev_mm_max: 6.0
+  mean_dev_mm_max: 2.5
+  p95_dev_mm_max: 4.0
   false_detections_max: 2
+  fully_covered_min: 0.5

@@ -8,3 +8,4 @@ expect:
   marked_min: 0.75
   p95_dev_mm_max: 2.5
   mean_dev_mm_max: 2.5
+  fully_covered_min: 0.5

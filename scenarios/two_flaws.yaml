@@ -8,4 +8,5 @@ flaws:
 expect:
   marked_min: 0.5
   unmarked_max: 1
-  p95_dev_mm_max: 2.0
+  p95_dev_mm_max: 1.0
+  fully_covered_min: 0.5

@@ -11,6 +11,7 @@ perturbations:
 expect:
   detected_min: 0.5
   marked_min: 0.25
-  mean_dev_mm_max: 12.0
-  p95_dev_mm_max: 12.0
+  mean_dev_mm_max: 3.0
+  p95_dev_mm_max: 5.0
   false_detections_max: 8
+  fully_covered_min: 0.5

@@ -9,5 +9,5 @@ perturbations:
   push_force_sigma_n: [75, 0, 40]
   push_torque_sigma_nm: [0, 20, 5]
 expect:
-  mean_dev_mm_max: 1.0
-  p95_dev_mm_max: 1.5
+  mean_dev_mm_max: 0.6
+  p95_dev_mm_max: 1.0

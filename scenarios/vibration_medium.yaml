@@ -9,6 +9,6 @@ perturbations:
   push_force_sigma_n: [300, 0, 160]
   push_torque_sigma_nm: [0, 80, 20]
 expect:
-  mean_dev_mm_max: 3.0
-  p95_dev_mm_max: 5.5
+  mean_dev_mm_max: 1.5
+  p95_dev_mm_max: 3.0
   false_detections_max: 2

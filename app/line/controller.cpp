@@ -549,9 +549,24 @@ struct LineController::Impl {
           }
           for (auto& t : r.targets_m) t += cfg.press_depth_m * cfg.tool_axis_m.normalized();
           const hal::Status s = dev.manipulator->moveTo(r.targets_m.front(), cfg.move_speed_m_s);
+          if (s == hal::Status::kBusy) {
+            // Still finishing the last move: try again next tick, while there is time.
+            manipulator_owner = -1;
+            const double press_at = start + cfg.chalk_offset_m - cfg.overdraw_m;
+            if (past && *past + cfg.pen_lead_s * lineSpeed() >= press_at + cfg.overdraw_m) {
+              unmark(w, "manipulator still busy with the previous move when the flaw reached the chalk");
+            }
+            continue;
+          }
           if (s != hal::Status::kOk) {
             manipulator_owner = -1;
-            unmark(w, std::string("manipulator refused the move: ") + hal::toString(s));
+            std::ostringstream why;
+            const Eigen::Vector3d& t = r.targets_m.front();
+            why << "manipulator refused the move to (" << t.x() * 1e3 << ", " << t.y() * 1e3 << ", " << t.z() * 1e3
+                << ") mm in M: " << hal::toString(s);
+            const auto st = dev.manipulator->state();
+            if (!st.message.empty()) why << " (" << st.message << ")";
+            unmark(w, why.str());
             continue;
           }
         }

@@ -252,7 +252,10 @@ struct SimLine::Impl {
       if (m->twin.manipulatorStatus() == sim::ManipulatorStatus::kMoving) m->twin.stopMotion();
       if (m->twin.manipulatorStatus() == sim::ManipulatorStatus::kFault) m->twin.clearFault();
       const std::string why = m->twin.moveTo(target, speed);
-      return why.empty() ? Status::kOk : Status::kInvalidArgument;
+      if (why.empty()) return Status::kOk;
+      if (why.rfind("busy", 0) == 0) return Status::kBusy;  // still braking from the last move
+      if (why.rfind("in fault", 0) == 0) return Status::kDeviceError;
+      return Status::kInvalidArgument;
     }
     Status penDown() override {
       const Status s = check();
@@ -272,7 +275,8 @@ struct SimLine::Impl {
       switch (m->twin.manipulatorStatus()) {
         case sim::ManipulatorStatus::kIdle: return Result<ManipulatorState>::success(ManipulatorState::kIdle);
         case sim::ManipulatorStatus::kMoving: return Result<ManipulatorState>::success(ManipulatorState::kMoving);
-        default: return Result<ManipulatorState>::success(ManipulatorState::kFault);
+        default:
+          return Result<ManipulatorState>{Status::kOk, m->twin.manipulatorState().fault, ManipulatorState::kFault};
       }
     }
     Status stopMotion() override {

@@ -636,8 +636,18 @@ int Twin::addBillet(const BilletGeometry& geometry, std::vector<FlawLine> flaws,
   }
   if (!std::isfinite(lift)) lift = 0.0;
   Eigen::Isometry3d T_W_B = Eigen::Isometry3d::Identity();
-  T_W_B.translation() = Eigen::Vector3d(0.0, head_y_m, im.config.line.pass_line_z_m + ridge_above_apex + lift +
-                                                           im.config.physics.initial_clearance_m);
+  // A twisted billet starts turned about its axis by half its twist, so that its sections lie
+  // within +-half the twist of the groove's and it settles onto the walls instead of landing on
+  // the corners of its far end (raised by what the turned sections need).
+  const double pre_roll = -0.5 * geometry.twist_rad_per_m * geometry.length_m;
+  if (pre_roll != 0.0) {
+    const Eigen::Vector3d c = centreAxisOffset(geometry);
+    T_W_B.linear() = Eigen::AngleAxisd(pre_roll, Eigen::Vector3d::UnitY()).toRotationMatrix();
+    T_W_B.translation() = c - T_W_B.linear() * c;
+    lift += geometry.width_m * std::sin(std::abs(pre_roll));
+  }
+  T_W_B.translation() += Eigen::Vector3d(0.0, head_y_m, im.config.line.pass_line_z_m + ridge_above_apex + lift +
+                                                            im.config.physics.initial_clearance_m);
   const btTransform T_W_body = toBt(T_W_B) * b->info.T_body_B.inverse();
   b->body->setWorldTransform(T_W_body);
   b->body->setInterpolationWorldTransform(T_W_body);

@@ -145,6 +145,7 @@ class Manipulator : public Device {
   virtual Status moveTo(const Eigen::Vector3d& target_m, double speed_m_s) = 0;
   virtual Status penDown() = 0;
   virtual Status penUp() = 0;
+  /// Idle, moving or in fault; in fault, the message says why.
   virtual Result<ManipulatorState> state() = 0;
   virtual Status stopMotion() = 0;
 };

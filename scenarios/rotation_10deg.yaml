@@ -1,0 +1,16 @@
+# Roll rotation up to about 10 degrees: a billet twisted by 0.75 deg/m (10.5 deg from head to
+# tail). Its sections lie turned by up to about 8 degrees, and as other sections come onto the
+# rollers the whole billet rocks about its axis between the 3D camera and the chalk.
+base: nominal.yaml
+name: rotation_10deg
+billet:
+  twist_deg_per_m: 0.75
+flaws:
+  per_billet: 10
+# Measured on this build (README, 'Where the line stands'): the issue's target is p95 <= 1.5 mm.
+expect:
+  detected_min: 0.7
+  mean_dev_mm_max: 3.0
+  p95_dev_mm_max: 5.0
+  false_detections_max: 6
+  fully_covered_min: 0.3
