@@ -56,6 +56,8 @@ Json flawJson(const FlawResult& f, int trial) {
     j["descriptor_distance"] = rounded(r.descriptor_distance, 1e-4);
     j["has_d2d"] = r.detection.descriptor.has_value();
     j["late"] = r.late;
+    j["refresh_shift_cam_mm"] = vecMm(r.refresh_shift_cam);
+    if (!r.refresh_note.empty()) j["refresh_note"] = r.refresh_note;
     Json lat = Json::object();
     for (const auto& l : r.latencies) lat[l.step + "_ms"] = rounded(l.ms, 1e-3);
     j["latencies"] = lat;

@@ -470,6 +470,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
                                                     : line::LatencyModel::kMeasured;
   t.controller.fixed_latency_s = s.fixed_latency_ms * 1e-3;
   t.controller.latency_quantum_s = s.latency_quantum_ms * 1e-3;
+  t.controller.pose_refresh = s.pose_refresh;
   t.controller.chalk_offset_m = s.chalk_offset_m;
   t.line.twin.line.chalk_y_m = t.line.camera3d.T_world_camera.translation().y() + s.chalk_offset_m;
   t.controller.pen_lead_s = t.line.twin.manipulator.pen_time_s;

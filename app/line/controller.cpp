@@ -23,8 +23,31 @@ double msSince(Clock::time_point t0) {
 }
 
 /// What the worker computes from one 3D frame for one flaw.
+/// The billet's frame at the camera's plane y_3d = 0: origin on the ridge, y along the ridge
+/// toward the head, z between the two faces' normals.
+struct BilletFrame {
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+};
+
+std::optional<BilletFrame> billetFrame(const pipeline::FaceExtractionResult& faces) {
+  if (!faces.ok()) return std::nullopt;
+  const Eigen::Vector3d d = faces.pose.ridge_direction.normalized();
+  Eigen::Vector3d up = faces.a.plane.normal.normalized() + faces.b.plane.normal.normalized();
+  up -= up.dot(d) * d;
+  if (!(up.norm() > 1e-6) || !d.allFinite()) return std::nullopt;
+  up.normalize();
+  BilletFrame f;
+  f.origin = faces.pose.ridge_at_y0;
+  f.R.col(0) = d.cross(up);
+  f.R.col(1) = d;
+  f.R.col(2) = up;
+  return f;
+}
+
 struct RelocOutput {
   bool ok = false;
+  std::optional<BilletFrame> frame;
   std::string message;
   std::optional<Eigen::Vector3d> p_proj, p_sif;
   pipeline::FusionResult fused;
@@ -52,6 +75,12 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
                   faces.message;
     out.cpu_ms = msSince(t0);
     return out;
+  }
+  if (cfg.pose_refresh) {
+    // The billet's frame for the refresh, from the same longer band as the refresh frame's.
+    pipeline::FaceExtractionConfig fc = cfg.face_extraction;
+    fc.crop_y_half_m = cfg.refresh_crop_half_m;
+    out.frame = billetFrame(pipeline::makeFaceExtractor(cfg.face_method, fc)->extract(cloud));
   }
   t1 = Clock::now();
   const pipeline::FaceFit& fit = faces.face(face);
@@ -92,6 +121,22 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
   return out;
 }
 
+/// The billet's frame alone (pose_refresh), with its CPU time.
+std::optional<BilletFrame> measureFrame(const hal::Frame3D& frame, const ControllerConfig& cfg, double& cpu_ms,
+                                        std::string& why) {
+  const auto t0 = Clock::now();
+  const pipeline::PinholeIntrinsics k{frame.intrinsics.fx_px, frame.intrinsics.fy_px,
+                                      frame.intrinsics.cx_px, frame.intrinsics.cy_px};
+  const pipeline::PointCloud cloud =
+      pipeline::cloudFromZ16(frame.depth, frame.width, frame.height, frame.depth_scale_m, k);
+  pipeline::FaceExtractionConfig fc = cfg.face_extraction;
+  fc.crop_y_half_m = cfg.refresh_crop_half_m;  // a longer band: the ridge's direction to 1.8 m
+  const pipeline::FaceExtractionResult faces = pipeline::makeFaceExtractor(cfg.face_method, fc)->extract(cloud);
+  cpu_ms = msSince(t0);
+  if (!faces.ok()) why = std::string("face extraction: ") + pipeline::toString(faces.status) + ": " + faces.message;
+  return billetFrame(faces);
+}
+
 enum class Stage { kWaitCapture, kCapturing, kRelocalizing, kComputing, kScheduled, kPressing, kDone };
 
 struct BilletTrack {
@@ -114,6 +159,11 @@ struct Work {
   double capture_started_s = 0.0;
   std::optional<RelocOutput> pending;  ///< computed, usable from pending_ready_s
   double pending_ready_s = 0.0;
+  std::optional<BilletFrame> frame0;   ///< the billet's frame at the first relocalization
+  enum class Refresh { kNone, kCapturing, kComputed, kDone } refresh = Refresh::kNone;
+  std::optional<BilletFrame> frame1;
+  double refresh_ready_s = 0.0;
+  bool retarget = false;               ///< a refreshed target not yet moved to
   bool fallback_none = false;
   bool pen_down = false;
 };
@@ -356,6 +406,133 @@ struct LineController::Impl {
     }
   }
 
+  /// When a result computed now may be used (the latency model).
+  double latencyFor(double cpu_ms) const {
+    double latency_s = 0.0;
+    if (cfg.latency == LatencyModel::kMeasured) {
+      latency_s = cpu_ms * 1e-3;
+      const double q = cfg.latency_quantum_s > 0.0 ? std::max(cfg.latency_quantum_s, cfg.tick_s) : 0.0;
+      if (q > 0.0) latency_s = std::ceil(latency_s / q - 1e-9) * q;
+    }
+    if (cfg.latency == LatencyModel::kFixed) latency_s = cfg.fixed_latency_s;
+    return latency_s;
+  }
+
+  /// pose_refresh: a second 3D frame shortly before each relocalized flaw's press, and the
+  /// chalk's target moved with the billet.
+  void stepRefresh(double now, std::int64_t e2) {
+    if (!cfg.pose_refresh || cfg.mode == RelocMode::kNone) return;
+    const double v = std::max(1e-3, lineSpeed());
+    for (size_t wi = 0; wi < work.size(); ++wi) {
+      Work& w = work[wi];
+      FlawRecord& r = records[w.record];
+      BilletTrack* b = billetByIndex(r.billet);
+      if (!b || w.fallback_none || !w.frame0 || w.points_cam.empty()) continue;
+      const auto past = pastCamera3d(*b, e2);
+      if (!past) continue;
+      const double press_at = r.detection.start_mm * 1e-3 + cfg.chalk_offset_m - cfg.overdraw_m;
+      const double to_press_s = (press_at - cfg.pen_lead_s * v - *past) / v;
+      if (w.refresh == Work::Refresh::kNone && w.stage == Stage::kScheduled && to_press_s <= cfg.refresh_lead_s) {
+        if (b->e1_tail && *past > static_cast<double>(*b->e1_tail - b->e1_head) / cpmE1() - 0.1) {
+          r.refresh_note = "no refresh: the section under the 3D camera is off the billet";
+          w.refresh = Work::Refresh::kDone;
+          continue;
+        }
+        if (camera3d_busy) continue;
+        // A flaw about to reach the camera needs it more.
+        bool wanted = false;
+        for (const Work& o : work) {
+          if (o.stage != Stage::kWaitCapture) continue;
+          const BilletTrack* ob = billetByIndex(records[o.record].billet);
+          const auto op = ob ? pastCamera3d(*ob, e2) : std::nullopt;
+          const double at = o.capture_along_m[o.next_capture];
+          const double to_arrive = op ? (at - *op) / v : -(at + 1.0) / v;  // not seen yet: far
+          if (to_arrive < cfg.refresh_lead_s && (op || at < 1.0)) wanted = true;
+        }
+        if (wanted) continue;
+        if (dev.camera3d->trigger() == hal::Status::kOk) {
+          camera3d_busy = true;
+          camera3d_owner = wi;
+          w.refresh = Work::Refresh::kCapturing;
+          w.refresh_ready_s = now;  // when the acquisition started, until it is fetched
+        }
+        continue;
+      }
+      if (w.refresh == Work::Refresh::kCapturing) {
+        auto f = dev.camera3d->fetch(0.0);
+        if (f.ok()) {
+          camera3d_busy = false;
+          double cpu_ms = 0.0;
+          std::string why;
+          w.frame1 = measureFrame(*f.value, cfg, cpu_ms, why);
+          r.latencies.push_back({"refresh", cpu_ms});
+          if (!w.frame1) {
+            r.refresh_note = "no refresh: " + why;
+            w.refresh = Work::Refresh::kDone;
+          } else {
+            w.refresh_ready_s = now + latencyFor(cpu_ms);
+            w.refresh = Work::Refresh::kComputed;
+          }
+        } else if (now - w.refresh_ready_s > cfg.acquisition_timeout_s) {
+          camera3d_busy = false;
+          r.refresh_note = "no refresh: the 3D frame was not acquired";
+          w.refresh = Work::Refresh::kDone;
+        }
+        continue;
+      }
+      if (w.refresh == Work::Refresh::kComputed && now >= w.refresh_ready_s - 1e-9) {
+        w.refresh = Work::Refresh::kDone;
+        if (w.stage != Stage::kScheduled) {
+          r.refresh_note = "no refresh: it came after the press";
+          continue;
+        }
+        // The billet moved rigidly: each point keeps its place in the billet's frame, and the
+        // transport to the chalk runs along the ridge as it lies now rather than then.
+        const BilletFrame& F0 = *w.frame0;
+        const BilletFrame& F1 = *w.frame1;
+        Eigen::Vector3d first_shift = Eigen::Vector3d::Zero();
+        for (size_t i = 0; i < w.points_cam.size(); ++i) {
+          Eigen::Vector3d& p = w.points_cam[i];
+          const Eigen::Vector3d q = F0.R.transpose() * (p - F0.origin);
+          const Eigen::Vector3d moved = F1.origin + F1.R * q + cfg.chalk_offset_m * (F1.R.col(1) - F0.R.col(1));
+          if (i == 0) first_shift = moved - p;
+          p = moved;
+        }
+        if (first_shift.norm() > cfg.refresh_max_shift_m) {
+          // Not a billet's motion: a wrong fit. Keep the relocalized point.
+          for (auto& p : w.points_cam) p -= first_shift;
+          std::ostringstream why;
+          why << "no refresh: the measured motion (" << first_shift.norm() * 1e3 << " mm) is beyond "
+              << cfg.refresh_max_shift_m * 1e3 << " mm";
+          r.refresh_note = why.str();
+          continue;
+        }
+        r.refresh_shift_cam = first_shift;
+        if (!r.targets_m.empty()) {
+          r.targets_m.clear();
+          for (const auto& p : w.points_cam) r.targets_m.push_back(cfg.cam3d_to_manip.apply(p));
+          for (auto& t : r.targets_m) t += cfg.press_depth_m * cfg.tool_axis_m.normalized();
+          w.retarget = manipulator_owner == static_cast<int>(wi);
+        }
+      }
+    }
+    // A refreshed target of the flaw that holds the manipulator: moved to once the arm is still.
+    for (size_t wi = 0; wi < work.size(); ++wi) {
+      Work& w = work[wi];
+      if (!w.retarget) continue;
+      FlawRecord& r = records[w.record];
+      if (w.stage != Stage::kScheduled || manipulator_owner != static_cast<int>(wi)) {
+        w.retarget = false;
+        r.refresh_note = "refresh measured, but the arm was already marking";
+        r.refresh_shift_cam.reset();
+        continue;
+      }
+      const auto st = dev.manipulator->state();
+      if (!st.ok() || *st.value != hal::ManipulatorState::kIdle) continue;
+      if (dev.manipulator->moveTo(r.targets_m.front(), cfg.move_speed_m_s) == hal::Status::kOk) w.retarget = false;
+    }
+  }
+
   void stepWork(double now, std::int64_t e2) {
     for (size_t wi = 0; wi < work.size(); ++wi) {
       Work& w = work[wi];
@@ -411,14 +588,7 @@ struct LineController::Impl {
                               want_desc && w.next_capture == 0, cfg);
           });
           w.pending = fut.get();
-          double latency_s = 0.0;
-          if (cfg.latency == LatencyModel::kMeasured) {
-            latency_s = w.pending->cpu_ms * 1e-3;
-            const double q = cfg.latency_quantum_s > 0.0 ? std::max(cfg.latency_quantum_s, cfg.tick_s) : 0.0;
-            if (q > 0.0) latency_s = std::ceil(latency_s / q - 1e-9) * q;
-          }
-          if (cfg.latency == LatencyModel::kFixed) latency_s = cfg.fixed_latency_s;
-          w.pending_ready_s = now + latency_s;
+          w.pending_ready_s = now + latencyFor(w.pending->cpu_ms);
           for (auto& l : w.pending->latencies) {
             r.latencies.push_back({l.step + (w.next_capture ? "_" + std::to_string(w.next_capture) : ""), l.ms});
           }
@@ -462,6 +632,7 @@ struct LineController::Impl {
             if (w.next_capture == 0) {
               r.method = method;
               r.p_cam = p;
+              w.frame0 = out.frame;
             }
             w.points_cam.push_back(p);
             w.points_along_m.push_back(w.capture_along_m[w.next_capture]);
@@ -691,6 +862,7 @@ std::string LineController::run(double t_end_s, const std::function<bool()>& don
     if (e2) {
       m.updateSpeed(now, *e2);
       m.stepWork(now, *e2);
+      m.stepRefresh(now, *e2);
       m.stepMarking(m.dev.clock->nowS(), *e2);
     }
     m.dev.clock->waitUntil(std::max(m.dev.clock->nowS(), now + m.cfg.tick_s));

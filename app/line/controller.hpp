@@ -79,6 +79,15 @@ struct ControllerConfig {
   /// result is usable, so that the timeline, and with it the report, does not change with the
   /// machine's load unless a step's time crosses a quantum. 0: as measured.
   double latency_quantum_s = 0.25;
+  /// Beyond the paper (opt-in): shortly before the chalk, a second 3D frame of the billet's
+  /// section then under the camera measures how the billet has moved since the flaw was
+  /// relocalized (its ridge line and faces: across, height, roll, yaw), and the chalk's target
+  /// is moved with it. Skipped when the camera is needed for a flaw arriving, when the section
+  /// is off the billet, or when the result would come too late.
+  bool pose_refresh = false;
+  double refresh_lead_s = 2.5;     ///< the refresh frame is taken this long before the press
+  double refresh_max_shift_m = 0.01;  ///< a larger measured motion is a wrong fit, not used
+  double refresh_crop_half_m = 0.15;  ///< the billet's frame is fitted over +-this along y_3d
   double press_depth_m = 0.004;    ///< the chalk's target lies this far into the surface, m
                                    ///< (the compliant holder takes it up)
   Eigen::Vector3d tool_axis_m = -Eigen::Vector3d::UnitZ();  ///< pressing direction in M
@@ -106,6 +115,10 @@ struct FlawRecord {
   std::string fusion_branch;     ///< Eq. 6 branch when fused
   std::optional<Eigen::Vector3d> p_proj_cam, p_sif_cam, p_cam;  ///< camera frame, m
   std::vector<Eigen::Vector3d> targets_m;  ///< chalk targets in M (line mode: several)
+  /// pose_refresh: the billet's motion since the relocalization, moved into the targets (camera
+  /// frame, m), or why there was none.
+  std::optional<Eigen::Vector3d> refresh_shift_cam;
+  std::string refresh_note;
   double descriptor_distance = 0.0;
   Outcome outcome = Outcome::kPending;
   std::string reason;            ///< for fallbacks and unmarked flaws

@@ -201,6 +201,7 @@ const std::map<std::string, Field>& schema() {
       {"sensors.mt_gain_db", number(&Scenario::mt_gain_db, -20, 30)},
       {"detection.max_width_mm", number(&Scenario::detection_max_width_mm, 0.5, 30)},
       {"detection.track_face_edges", boolean(&Scenario::track_face_edges)},
+      {"line.pose_refresh", boolean(&Scenario::pose_refresh)},
       {"calibration.points", integer(&Scenario::calibration_points, 4, 40)},
       {"calibration.picking_error_mm", number(&Scenario::picking_error_mm, 0, 100)},
       {"expect.p95_dev_mm_max", expectNumber(&ScenarioExpect::p95_dev_mm_max)},

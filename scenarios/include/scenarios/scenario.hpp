@@ -67,6 +67,7 @@ struct Scenario {
   double mt_gain_db = 0.0;            ///< the 2D cameras' gain
   double detection_max_width_mm = 6.0;  ///< 2D indications wider than this are not flaws
   bool track_face_edges = true;       ///< x_2d from the face's centre as seen (corner glow)
+  bool pose_refresh = false;          ///< a second 3D frame before the chalk (beyond the paper)
   // calibration (Section 6.1 in the twin)
   int calibration_points = 8;
   double picking_error_mm = 0.0;
