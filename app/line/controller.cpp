@@ -232,6 +232,10 @@ std::string ControllerConfig::validate() const {
   if (!(line_samples >= 2)) s << "line.line_samples must be >= 2; ";
   if (!(fixed_latency_s >= 0.0)) s << "line.fixed_latency_s must be >= 0; ";
   if (!(latency_quantum_s >= 0.0)) s << "latency.quantum_ms must be >= 0; ";
+  if (!(refresh_lead_s > refresh_min_s && refresh_min_s >= 0.0)) s << "line.refresh_lead_s must be > refresh_min_s >= 0; ";
+  if (!(refresh_guard_s >= 0.0)) s << "line.refresh_guard_s must be >= 0; ";
+  if (!(refresh_max_shift_m > 0.0)) s << "line.refresh_max_shift_m must be > 0; ";
+  if (!(refresh_crop_half_m > 0.0)) s << "line.refresh_crop_half_m must be > 0; ";
   if (!(press_depth_m >= 0.0)) s << "line.press_depth_m must be >= 0; ";
   if (!(tool_axis_m.norm() > 0.5)) s << "line.tool_axis_m must be a direction; ";
   std::string out = s.str();
@@ -447,9 +451,15 @@ struct LineController::Impl {
           const auto op = ob ? pastCamera3d(*ob, e2) : std::nullopt;
           const double at = o.capture_along_m[o.next_capture];
           const double to_arrive = op ? (at - *op) / v : -(at + 1.0) / v;  // not seen yet: far
-          if (to_arrive < cfg.refresh_lead_s && (op || at < 1.0)) wanted = true;
+          if (to_arrive < cfg.refresh_guard_s && (op || at < 1.0)) wanted = true;
         }
-        if (wanted) continue;
+        if (wanted && to_press_s > cfg.refresh_min_s) continue;
+        if (wanted || to_press_s < cfg.refresh_min_s) {
+          r.refresh_note = wanted ? "no refresh: the 3D camera was needed for arriving flaws"
+                                  : "no refresh: the 3D camera was busy until too late";
+          w.refresh = Work::Refresh::kDone;
+          continue;
+        }
         if (dev.camera3d->trigger() == hal::Status::kOk) {
           camera3d_busy = true;
           camera3d_owner = wi;

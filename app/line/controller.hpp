@@ -86,6 +86,8 @@ struct ControllerConfig {
   /// is off the billet, or when the result would come too late.
   bool pose_refresh = false;
   double refresh_lead_s = 2.5;     ///< the refresh frame is taken this long before the press
+  double refresh_min_s = 1.3;      ///< ... and not later than this (acquisition, fit, move)
+  double refresh_guard_s = 1.0;    ///< no refresh frame when a flaw reaches the camera sooner
   double refresh_max_shift_m = 0.01;  ///< a larger measured motion is a wrong fit, not used
   double refresh_crop_half_m = 0.15;  ///< the billet's frame is fitted over +-this along y_3d
   double press_depth_m = 0.004;    ///< the chalk's target lies this far into the surface, m
