@@ -21,3 +21,9 @@ add_executable(bench_render bench_render.cpp)
 target_include_directories(bench_render PRIVATE ${PROJECT_SOURCE_DIR}/tests/render)
 target_link_libraries(bench_render PRIVATE billetmark::render benchmark::benchmark)
 billetmark_warnings(bench_render)
+
+# Raw bytes of a fixed set of frames, for before/after comparisons of renderer changes.
+add_executable(render_dump render_dump.cpp)
+target_include_directories(render_dump PRIVATE ${PROJECT_SOURCE_DIR}/tests/render)
+target_link_libraries(render_dump PRIVATE billetmark::render)
+billetmark_warnings(render_dump)
