@@ -698,10 +698,13 @@ struct DepthModelParams {
   std::uint32_t drop_below = 0, outlier_from = 0, wet_below = 0, fly_below = 0;
   float outlier_min = 0.0f, outlier_span = 0.0f, qk = 0.0f, sk = 0.0f, wet_factor = 1.0f;
   float inv_scale = 1.0f, jump = 0.0f;
+  float nearf = 0.0f, zmin = 0.0f, zmax = 0.0f;  ///< linearization: z = near / d within [zmin, zmax]
   bool flying = false;
   std::uint8_t flag_mask = 0;
   int width = 0, height = 0;
-  const float* ideal = nullptr;
+  const float* rq = nullptr;  ///< rq[k] = 1 / (qk k) for 0 < k < rq_size (the quantization levels)
+  int rq_size = 0;
+  float* ideal = nullptr;     ///< written: the linearized depth buffer
   const std::uint8_t* flags = nullptr;
   const float* dbuf = nullptr;
   std::uint16_t* z16 = nullptr;
@@ -710,115 +713,216 @@ struct DepthModelParams {
   DepthSurface* truth_surface = nullptr;
 };
 
-/// Rows [r0, r1) of the error model, in DepthCameraConfig's documented order. Parameters by value
-/// into locals, pointers restrict: the byte stores must not make the compiler reload them.
-void depthModelRows(const DepthModelParams p, int r0, int r1) {
-  const std::uint64_t key = p.key;
-  const detail::GaussianTable& gauss = *p.gauss;
-  const std::uint32_t drop_below = p.drop_below, outlier_from = p.outlier_from, wet_below = p.wet_below,
-                      fly_below = p.fly_below;
-  const float outlier_min = p.outlier_min, outlier_span = p.outlier_span, qk = p.qk, sk = p.sk,
-              wet_factor = p.wet_factor, inv_scale = p.inv_scale, jump = p.jump;
-  const bool flying = p.flying;
-  const std::uint8_t flag_mask = p.flag_mask;
-  const int W = p.width, H = p.height;
-  const float* __restrict ideal = p.ideal;
-  const std::uint8_t* __restrict flags = p.flags;
-  std::uint16_t* __restrict z16 = p.z16;
-  std::uint8_t* __restrict effects = p.effects;
-  if (p.truth_depth != nullptr) {
-    for (std::size_t i = static_cast<std::size_t>(r0) * W; i < static_cast<std::size_t>(r1) * W; ++i) {
-      p.truth_depth[i] = ideal[i];
-      p.truth_surface[i] = p.dbuf[i] > 0.0f ? static_cast<DepthSurface>(flags[i] & 7u) : DepthSurface::kNone;
-    }
+/// Reversed depth d to metres: z = near / d; no surface (d = 0) and out-of-range depths become NaN.
+/// The vector and scalar paths give the same bits for every d.
+inline void linearizeRow(const float* __restrict d, float* __restrict z, int n, float nearf, float zmin,
+                         float zmax) {
+  const float nanf = std::numeric_limits<float>::quiet_NaN();
+  int i = 0;
+#if defined(__SSE2__)
+  const __m128 vnear = _mm_set1_ps(nearf);
+  const __m128 vmin = _mm_set1_ps(zmin);
+  const __m128 vmax = _mm_set1_ps(zmax);
+  const __m128 vnan = _mm_set1_ps(nanf);
+  for (; i + 4 <= n; i += 4) {
+    const __m128 x = _mm_div_ps(vnear, _mm_loadu_ps(d + i));  // d = 0 gives +inf: out of range
+    const __m128 ok = _mm_and_ps(_mm_cmpge_ps(x, vmin), _mm_cmple_ps(x, vmax));
+    _mm_storeu_ps(z + i, _mm_or_ps(_mm_and_ps(ok, x), _mm_andnot_ps(ok, vnan)));
   }
-  for (int v = r0; v < r1; ++v) {
-    const std::size_t row = static_cast<std::size_t>(v) * W;
-    const float* zr = ideal + row;
-    const float* zu = v > 0 ? zr - W : nullptr;
-    const float* zd = v + 1 < H ? zr + W : nullptr;
-    for (int u = 0; u < W; ++u) {
-      const std::size_t i = row + u;
-      const float z0 = zr[u];
-      if (!(z0 == z0)) {  // NaN: nothing in range
-        z16[i] = 0;
-        if (effects) effects[i] = 0;
-        continue;
-      }
-      const std::uint8_t f = flags[i] & flag_mask;
-      const std::uint64_t h = detail::hashAt(key, i);
-      std::uint8_t eff = 0;
-      float z = z0;
-      std::uint16_t result = 0;
-      do {
-        if (flying) {
-          float lo = z0;
-          float hi = z0;
-          // NaN neighbours fail both comparisons and are ignored.
-          auto take = [&](float zj) {
-            lo = zj < lo ? zj : lo;
-            hi = zj > hi ? zj : hi;
-          };
-          if (u > 0) take(zr[u - 1]);
-          if (u + 1 < W) take(zr[u + 1]);
-          if (zu) take(zu[u]);
-          if (zd) take(zd[u]);
-          if (hi - lo > jump) {
-            const std::uint64_t b = detail::mix64(h ^ 0xA0761D6478BD642Full);
-            if ((b & 0xFFFFu) < fly_below) {
-              z = lo + static_cast<float>((b >> 16) & 0xFFFFu) * (1.0f / 65536.0f) * (hi - lo);
-              eff |= kDepthFlying;
-            }
-          }
-        }
-        if (f & 8u) {
-          eff = kDepthGrazingDropout;
-          break;
-        }
-        if (f & 16u) {
-          eff = kDepthShadowDropout;
-          break;
-        }
-        const bool wet = (f & 32u) != 0;
-        if (sk > 0.0f) {
-          float sigma = sk * z * z;
-          if (wet) sigma *= wet_factor;
-          z += sigma * gauss(static_cast<std::uint32_t>(h));
-        }
-        const std::uint32_t sel = static_cast<std::uint32_t>((h >> 32) & 0xFFFFFFu);
-        if (sel < drop_below) {
-          eff |= kDepthDropout;
-          break;
-        }
-        if (wet) {
-          eff |= kDepthWet;
-          const std::uint64_t b = detail::mix64(h ^ 0xE7037ED1A0B428DBull);
-          if ((b & 0xFFFFu) < wet_below) {
-            eff |= kDepthWetDropout;
-            break;
-          }
-        }
-        if (sel >= outlier_from) {
-          const std::uint64_t b = detail::mix64(h ^ 0x8EBC6AF09C88C6E3ull);
-          z = outlier_min + static_cast<float>(b >> 48) * (1.0f / 65536.0f) * outlier_span;
-          eff |= kDepthOutlier;
-        }
-        if (qk > 0.0f && z > 0.0f) {
-          // Disparity 1 / z on a grid of qk = step / z_ref^2: the levels are z = 1 / (qk n), their
-          // spacing step * (z / z_ref)^2.
-          const float n = static_cast<float>(static_cast<std::int32_t>(1.0f / (qk * z) + 0.5f));
-          z = n > 0.0f ? 1.0f / (qk * n) : z;
-        }
-        const float q = z * inv_scale + 0.5f;
-        result = (q >= 1.0f && q < 65536.0f) ? static_cast<std::uint16_t>(q) : 0;
-      } while (false);
-      z16[i] = result;
-      if (effects) effects[i] = eff;
-    }
+#endif
+  for (; i < n; ++i) {
+    const float x = d[i] > 0.0f ? nearf / d[i] : nanf;
+    z[i] = (x >= zmin && x <= zmax) ? x : nanf;
   }
 }
 
-// ---- ground truth ---------------------------------------------------------------------------
+/// One pixel of the error model, every effect, in DepthCameraConfig's documented order: the
+/// reference the common path below must match bit for bit. zu, zd: the rows above and below or null.
+inline void depthModelPixel(const DepthModelParams& p, const float* zr, const float* zu, const float* zd,
+                            int u, std::size_t i) {
+  const float z0 = zr[u];
+  if (!(z0 == z0)) {  // NaN: nothing in range
+    p.z16[i] = 0;
+    if (p.effects) p.effects[i] = 0;
+    return;
+  }
+  const int W = p.width;
+  const float qk = p.qk, sk = p.sk;
+  const std::uint8_t f = p.flags[i] & p.flag_mask;
+  const std::uint64_t h = detail::hashAt(p.key, i);
+  std::uint8_t eff = 0;
+  float z = z0;
+  std::uint16_t result = 0;
+  do {
+    if (p.flying) {
+      float lo = z0;
+      float hi = z0;
+      // NaN neighbours fail both comparisons and are ignored.
+      auto take = [&](float zj) {
+        lo = zj < lo ? zj : lo;
+        hi = zj > hi ? zj : hi;
+      };
+      if (u > 0) take(zr[u - 1]);
+      if (u + 1 < W) take(zr[u + 1]);
+      if (zu) take(zu[u]);
+      if (zd) take(zd[u]);
+      if (hi - lo > p.jump) {
+        const std::uint64_t b = detail::mix64(h ^ 0xA0761D6478BD642Full);
+        if ((b & 0xFFFFu) < p.fly_below) {
+          z = lo + static_cast<float>((b >> 16) & 0xFFFFu) * (1.0f / 65536.0f) * (hi - lo);
+          eff |= kDepthFlying;
+        }
+      }
+    }
+    if (f & 8u) {
+      eff = kDepthGrazingDropout;
+      break;
+    }
+    if (f & 16u) {
+      eff = kDepthShadowDropout;
+      break;
+    }
+    const bool wet = (f & 32u) != 0;
+    if (sk > 0.0f) {
+      float sigma = sk * z * z;
+      if (wet) sigma *= p.wet_factor;
+      z += sigma * (*p.gauss)(static_cast<std::uint32_t>(h));
+    }
+    const std::uint32_t sel = static_cast<std::uint32_t>((h >> 32) & 0xFFFFFFu);
+    if (sel < p.drop_below) {
+      eff |= kDepthDropout;
+      break;
+    }
+    if (wet) {
+      eff |= kDepthWet;
+      const std::uint64_t b = detail::mix64(h ^ 0xE7037ED1A0B428DBull);
+      if ((b & 0xFFFFu) < p.wet_below) {
+        eff |= kDepthWetDropout;
+        break;
+      }
+    }
+    if (sel >= p.outlier_from) {
+      const std::uint64_t b = detail::mix64(h ^ 0x8EBC6AF09C88C6E3ull);
+      z = p.outlier_min + static_cast<float>(b >> 48) * (1.0f / 65536.0f) * p.outlier_span;
+      eff |= kDepthOutlier;
+    }
+    if (qk > 0.0f && z > 0.0f) {
+      // Disparity 1 / z on a grid of qk = step / z_ref^2: the levels are z = 1 / (qk n), their
+      // spacing step * (z / z_ref)^2.
+      const float n = static_cast<float>(static_cast<std::int32_t>(1.0f / (qk * z) + 0.5f));
+      z = n > 0.0f ? 1.0f / (qk * n) : z;
+    }
+    const float q = z * p.inv_scale + 0.5f;
+    result = (q >= 1.0f && q < 65536.0f) ? static_cast<std::uint16_t>(q) : 0;
+  } while (false);
+  p.z16[i] = result;
+  if (p.effects) p.effects[i] = eff;
+}
+
+/// One row of the error model: every pixel through the common path (a return with noise and
+/// quantization, no effect), branch-light, listing the pixels where anything else may happen (no
+/// return, a flag, a depth edge, a dropout or outlier draw); those then go through
+/// depthModelPixel. Same bits as depthModelPixel on every pixel: the same operations in the same
+/// order, the second division a table of the same quotients.
+template <bool kFlying, bool kEffects>
+void depthModelRow(const DepthModelParams& p, const float* __restrict zr, const float* zu, const float* zd,
+                   std::size_t row, int* __restrict special) {
+  const std::uint64_t key = p.key;
+  const detail::GaussianTable& gauss = *p.gauss;
+  const std::uint32_t drop_below = p.drop_below, outlier_from = p.outlier_from;
+  const float qk = p.qk, sk = p.sk, inv_scale = p.inv_scale, jump = p.jump;
+  const std::uint8_t flag_mask = p.flag_mask;
+  const int W = p.width;
+  const float* __restrict rq = p.rq;
+  const int rq_size = p.rq_size;
+  const std::uint8_t* __restrict flags = p.flags + row;
+  std::uint16_t* __restrict z16 = p.z16 + row;
+  std::uint8_t* __restrict effects = p.effects + (kEffects ? row : 0);
+  // Neighbours that are missing are the pixel itself: neutral for the span.
+  const float* __restrict up = zu ? zu : zr;
+  const float* __restrict dn = zd ? zd : zr;
+  int ns = 0;
+  special[ns] = 0;  // the first and last columns: always through depthModelPixel
+  ns += W > 0;
+  for (int u = 1; u + 1 < W; ++u) {
+    const float z0 = zr[u];
+    const std::uint64_t h = detail::hashAt(key, row + u);
+    const std::uint32_t sel = static_cast<std::uint32_t>((h >> 32) & 0xFFFFFFu);
+    bool odd = !(z0 == z0) | ((flags[u] & flag_mask) != 0) | (sel < drop_below) | (sel >= outlier_from);
+    if (kFlying) {
+      float lo = z0;
+      float hi = z0;
+      auto take = [&](float zj) {
+        lo = zj < lo ? zj : lo;
+        hi = zj > hi ? zj : hi;
+      };
+      take(zr[u - 1]);
+      take(zr[u + 1]);
+      take(up[u]);
+      take(dn[u]);
+      odd = odd | (hi - lo > jump);
+    }
+    float z = z0;
+    if (sk > 0.0f) {
+      float sigma = sk * z * z;
+      z += sigma * gauss(static_cast<std::uint32_t>(h));
+    }
+    if (qk > 0.0f && z > 0.0f) {
+      const std::int32_t k = static_cast<std::int32_t>(1.0f / (qk * z) + 0.5f);
+      if (k > 0 && k < rq_size)
+        z = rq[k];
+      else if (k > 0)
+        z = 1.0f / (qk * static_cast<float>(k));
+    }
+    const float q = z * inv_scale + 0.5f;
+    z16[u] = (q >= 1.0f && q < 65536.0f) ? static_cast<std::uint16_t>(q) : 0;
+    if (kEffects) effects[u] = 0;
+    special[ns] = u;
+    ns += odd;
+  }
+  if (W > 1) special[ns++] = W - 1;
+  for (int j = 0; j < ns; ++j) depthModelPixel(p, zr, zu, zd, special[j], row + special[j]);
+}
+
+/// Rows [r0, r1): linearization (this thread's rows into p.ideal, the neighbouring rows of the
+/// other threads into halo rows of its own), the truth images, the error model.
+void depthModelRows(const DepthModelParams p, int r0, int r1) {
+  const int W = p.width, H = p.height;
+  if (r0 >= r1 || W <= 0) return;
+  std::vector<float> halo_up(static_cast<std::size_t>(W)), halo_dn(static_cast<std::size_t>(W));
+  std::vector<int> special(static_cast<std::size_t>(W) + 1);
+  auto lin = [&](int v, float* dst) {
+    linearizeRow(p.dbuf + static_cast<std::size_t>(v) * W, dst, W, p.nearf, p.zmin, p.zmax);
+  };
+  auto own = [&](int v) {
+    const std::size_t row = static_cast<std::size_t>(v) * W;
+    lin(v, p.ideal + row);
+    if (p.truth_depth != nullptr) {
+      for (std::size_t i = row; i < row + W; ++i) {
+        p.truth_depth[i] = p.ideal[i];
+        p.truth_surface[i] =
+            p.dbuf[i] > 0.0f ? static_cast<DepthSurface>(p.flags[i] & 7u) : DepthSurface::kNone;
+      }
+    }
+  };
+  if (r0 > 0) lin(r0 - 1, halo_up.data());
+  if (r1 < H) lin(r1, halo_dn.data());
+  own(r0);
+  for (int v = r0; v < r1; ++v) {
+    if (v + 1 < r1) own(v + 1);
+    const std::size_t row = static_cast<std::size_t>(v) * W;
+    const float* zr = p.ideal + row;
+    const float* zu = v == 0 ? nullptr : v == r0 ? halo_up.data() : zr - W;
+    const float* zd = v + 1 == H ? nullptr : v + 1 == r1 ? halo_dn.data() : zr + W;
+    if (p.flying) {
+      if (p.effects) depthModelRow<true, true>(p, zr, zu, zd, row, special.data());
+      else depthModelRow<true, false>(p, zr, zu, zd, row, special.data());
+    } else {
+      if (p.effects) depthModelRow<false, true>(p, zr, zu, zd, row, special.data());
+      else depthModelRow<false, false>(p, zr, zu, zd, row, special.data());
+    }
+  }
+}
 
 /// Flaw centre lines in the image. `project(p_world, n_world, px)` is true when the point faces
 /// the camera and lands inside the image.
@@ -931,6 +1035,8 @@ struct Renderer::Impl {
   std::vector<float> fbuf;
   std::vector<std::uint8_t> flags;
   std::vector<float> ideal;
+  std::vector<float> rq;  ///< the depth quantization levels for rq_qk (DepthModelParams::rq)
+  float rq_qk = 0.0f;
 
   Impl() { status = gl.error(); }
 
@@ -1705,30 +1811,7 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
   const float nearf = static_cast<float>(kDepthNearM);
   const float zmin = static_cast<float>(cam.min_range_m);
   const float zmax = static_cast<float>(cam.max_range_m);
-  const float nanf = std::numeric_limits<float>::quiet_NaN();
   const int threads = cam.worker_threads;
-  parallelFor(H, threads, [&](int r0, int r1) {
-    std::size_t i = static_cast<std::size_t>(r0) * W;
-    const std::size_t e = static_cast<std::size_t>(r1) * W;
-    const float* __restrict d = fbuf.data();
-    float* __restrict z = ideal.data();
-#if defined(__SSE2__)
-    // Reversed depth: z = near / d; no surface (d = 0) and out-of-range depths become NaN.
-    const __m128 vnear = _mm_set1_ps(nearf);
-    const __m128 vmin = _mm_set1_ps(zmin);
-    const __m128 vmax = _mm_set1_ps(zmax);
-    const __m128 vnan = _mm_set1_ps(nanf);
-    for (; i + 4 <= e; i += 4) {
-      const __m128 x = _mm_div_ps(vnear, _mm_loadu_ps(d + i));  // d = 0 gives +inf: out of range
-      const __m128 ok = _mm_and_ps(_mm_cmpge_ps(x, vmin), _mm_cmple_ps(x, vmax));
-      _mm_storeu_ps(z + i, _mm_or_ps(_mm_and_ps(ok, x), _mm_andnot_ps(ok, vnan)));
-    }
-#endif
-    for (; i < e; ++i) {
-      const float x = d[i] > 0.0f ? nearf / d[i] : nanf;
-      z[i] = (x >= zmin && x <= zmax) ? x : nanf;
-    }
-  });
   DepthModelParams mp;
   mp.key = detail::streamKey(seed, kStreamDepthModel);
   mp.gauss = &detail::GaussianTable::instance();
@@ -1751,6 +1834,23 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
   mp.jump = static_cast<float>(cam.flying_jump_threshold_m);
   mp.flag_mask = static_cast<std::uint8_t>((cam.grazing_dropout_enabled ? 8u : 0u) |
                                            (cam.shadow_dropout_enabled ? 16u : 0u) | 32u);
+  mp.nearf = nearf;
+  mp.zmin = zmin;
+  mp.zmax = zmax;
+  if (mp.qk > 0.0f) {
+    // The quantization levels 1 / (qk k) for every k a depth down to half the nearest
+    // return (noise, outliers) can round to; beyond, the division itself.
+    const double zlow = 0.5 * std::min(cam.min_range_m, cam.outlier_min_depth_m);
+    const int size = static_cast<int>(std::min(1.0 / (static_cast<double>(mp.qk) * zlow) + 2.0, 1048576.0));
+    if (rq_qk != mp.qk || static_cast<int>(rq.size()) != size) {
+      rq.resize(static_cast<std::size_t>(size));
+      rq[0] = 0.0f;
+      for (int k2 = 1; k2 < size; ++k2) rq[k2] = 1.0f / (mp.qk * static_cast<float>(k2));
+      rq_qk = mp.qk;
+    }
+    mp.rq = rq.data();
+    mp.rq_size = size;
+  }
   mp.width = W;
   mp.height = H;
   mp.ideal = ideal.data();
