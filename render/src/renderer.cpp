@@ -690,6 +690,154 @@ void chalkDecals(const BilletInstance& b, const sim::ChalkStroke& stroke, std::u
   }
 }
 
+// ---- the MT draw: where the billet certainly hides the rollers and the floor -------------------
+
+/// A rectangle of pixels [x0, x1) x [y0, y1) (window coordinates: pixel (u, v) is window (u, v)).
+struct PixelRect {
+  int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+  bool empty() const { return x1 <= x0 || y1 <= y0; }
+};
+
+/// Pixels that front-facing billet triangles certainly cover and where every roller and floor
+/// triangle is certainly behind the billet: drawing the rollers and the floor there changes
+/// nothing (the billet is drawn first, the depth test rejects them). Empty when that cannot be
+/// shown. Conservative: coverage from the triangles' spans on each pixel row's centre line, spans
+/// merged only where they meet exactly (a shared edge; a crack or T-junction ends the run), a
+/// pixel of margin; depth from the vertices' w (the interpolated depth lies between the vertices'),
+/// any triangle with a vertex at or before the near plane counting as in front everywhere.
+PixelRect billetHidesBand(const std::vector<GpuVertex>& verts, const std::vector<std::uint32_t>& idx,
+                          std::size_t billet_end, std::size_t others_end, int W, int H, double near) {
+  struct P {
+    double x, y, w;
+  };
+  auto win = [&](std::uint32_t i, P& q) {
+    const GpuVertex& v = verts[i];
+    const double w = v.clip[3];
+    if (!(w > near)) return false;
+    q = {(v.clip[0] / w + 1.0) * 0.5 * W, (v.clip[1] / w + 1.0) * 0.5 * H, w};
+    return std::isfinite(q.x) && std::isfinite(q.y);
+  };
+  // Spans of front-facing (clockwise in window coordinates) billet triangles on each row centre.
+  std::vector<std::vector<std::pair<double, double>>> spans(static_cast<std::size_t>(H));
+  for (std::size_t t = 0; t + 2 < billet_end; t += 3) {
+    P q[3];
+    if (!win(idx[t], q[0]) || !win(idx[t + 1], q[1]) || !win(idx[t + 2], q[2])) continue;
+    const double area = (q[1].x - q[0].x) * (q[2].y - q[0].y) - (q[2].x - q[0].x) * (q[1].y - q[0].y);
+    if (!(area < 0.0)) continue;  // culled (or degenerate)
+    const double ylo = std::min({q[0].y, q[1].y, q[2].y});
+    const double yhi = std::max({q[0].y, q[1].y, q[2].y});
+    const int r0 = std::max(0, static_cast<int>(std::ceil(ylo - 0.5)));
+    const int r1 = std::min(H - 1, static_cast<int>(std::floor(yhi - 0.5)));
+    for (int r = r0; r <= r1; ++r) {
+      const double yc = r + 0.5;
+      double lo = kInf, hi = -kInf;
+      int crossings = 0;
+      for (int e = 0; e < 3; ++e) {
+        // Each edge in a canonical order, so the two triangles of a shared edge get the same x.
+        P a = q[e], b = q[(e + 1) % 3];
+        if (a.y > b.y || (a.y == b.y && a.x > b.x)) std::swap(a, b);
+        if (!(a.y <= yc && yc <= b.y) || a.y == b.y) continue;
+        const double x = a.x + (yc - a.y) * (b.x - a.x) / (b.y - a.y);
+        lo = std::min(lo, x);
+        hi = std::max(hi, x);
+        ++crossings;
+      }
+      if (crossings >= 2 && hi > lo) spans[static_cast<std::size_t>(r)].push_back({lo, hi});
+    }
+  }
+  // Per row, the merged run of spans that contains the most pixels: [ceil(L + 0.5), floor(R - 1.5)]
+  // keeps a pixel's margin on either side of the pixel centres.
+  std::vector<int> L(static_cast<std::size_t>(H), 1), R(static_cast<std::size_t>(H), 0);
+  for (int r = 0; r < H; ++r) {
+    auto& sp = spans[static_cast<std::size_t>(r)];
+    if (sp.empty()) continue;
+    std::sort(sp.begin(), sp.end());
+    double best = 0.0, cl = sp[0].first, cr = sp[0].second;
+    auto close = [&] {
+      if (cr - cl > best) {
+        best = cr - cl;
+        L[static_cast<std::size_t>(r)] = static_cast<int>(std::ceil(cl + 0.5));
+        R[static_cast<std::size_t>(r)] = static_cast<int>(std::floor(cr - 1.5));
+      }
+    };
+    for (std::size_t j = 1; j < sp.size(); ++j) {
+      if (sp[j].first <= cr) {
+        cr = std::max(cr, sp[j].second);
+      } else {
+        close();
+        cl = sp[j].first;
+        cr = sp[j].second;
+      }
+    }
+    close();
+  }
+  // The longest run of rows with a common column range at least a quarter of the image wide.
+  const int min_w = W / 4;
+  PixelRect best;
+  for (int r = 0; r < H;) {
+    int x0 = L[static_cast<std::size_t>(r)], x1 = R[static_cast<std::size_t>(r)];
+    if (x1 - x0 < min_w) {
+      ++r;
+      continue;
+    }
+    int e = r + 1;
+    while (e < H && std::max(x0, L[static_cast<std::size_t>(e)]) + min_w <= std::min(x1, R[static_cast<std::size_t>(e)])) {
+      x0 = std::max(x0, L[static_cast<std::size_t>(e)]);
+      x1 = std::min(x1, R[static_cast<std::size_t>(e)]);
+      ++e;
+    }
+    if (static_cast<long>(e - r) * (x1 - x0) > static_cast<long>(best.y1 - best.y0) * (best.x1 - best.x0))
+      best = {std::max(x0, 0), r, std::min(x1 + 1, W), e};
+    r = e;
+  }
+  if (best.empty()) return {};
+  // Depth: the billet's farthest vertex over the triangles that reach the rectangle against the
+  // nearest vertex of any roller or floor triangle that may reach it.
+  auto reaches = [&](const P* q) {
+    const double xlo = std::min({q[0].x, q[1].x, q[2].x}), xhi = std::max({q[0].x, q[1].x, q[2].x});
+    const double ylo = std::min({q[0].y, q[1].y, q[2].y}), yhi = std::max({q[0].y, q[1].y, q[2].y});
+    return xhi >= best.x0 - 1.0 && xlo <= best.x1 + 1.0 && yhi >= best.y0 - 1.0 && ylo <= best.y1 + 1.0;
+  };
+  double billet_far = 0.0;
+  for (std::size_t t = 0; t + 2 < billet_end; t += 3) {
+    P q[3];
+    if (!win(idx[t], q[0]) || !win(idx[t + 1], q[1]) || !win(idx[t + 2], q[2])) continue;
+    if (reaches(q)) billet_far = std::max({billet_far, q[0].w, q[1].w, q[2].w});
+  }
+  // A roller or floor triangle's nearest point over the rectangle (grown by a pixel): the
+  // triangle clipped to it in window coordinates, where 1 / w is affine.
+  const double cx0 = best.x0 - 1.0, cx1 = best.x1 + 1.0, cy0 = best.y0 - 1.0, cy1 = best.y1 + 1.0;
+  double others_near = kInf;
+  std::vector<std::array<double, 3>> poly, next;
+  for (std::size_t t = billet_end; t + 2 < others_end; t += 3) {
+    P q[3];
+    if (!win(idx[t], q[0]) || !win(idx[t + 1], q[1]) || !win(idx[t + 2], q[2])) return {};
+    if (!reaches(q)) continue;
+    poly.clear();
+    for (const P& v : q) poly.push_back({v.x, v.y, 1.0 / v.w});
+    for (int side = 0; side < 4 && !poly.empty(); ++side) {
+      const int axis = side / 2;
+      const double lim = side == 0 ? cx0 : side == 1 ? cx1 : side == 2 ? cy0 : cy1;
+      auto inside = [&](const std::array<double, 3>& a) { return side % 2 == 0 ? a[axis] >= lim : a[axis] <= lim; };
+      next.clear();
+      for (std::size_t j = 0; j < poly.size(); ++j) {
+        const auto& a = poly[j];
+        const auto& b = poly[(j + 1) % poly.size()];
+        const bool ia = inside(a), ib = inside(b);
+        if (ia) next.push_back(a);
+        if (ia != ib) {
+          const double f = (lim - a[axis]) / (b[axis] - a[axis]);
+          next.push_back({a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2])});
+        }
+      }
+      poly.swap(next);
+    }
+    for (const auto& a : poly) others_near = std::min(others_near, 1.0 / a[2]);
+  }
+  if (!(others_near > billet_far * 1.001 + 1e-4)) return {};
+  return best;
+}
+
 // ---- the 3D camera's error model (CPU) -------------------------------------------------------
 
 struct DepthModelParams {
@@ -1319,6 +1467,12 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
   const double read_var = cam.read_noise_enabled ? cam.read_noise_e * cam.read_noise_e : 0.0;
   const float radiance[3] = {static_cast<float>(app.steel_uv_radiance), static_cast<float>(app.roller_uv_radiance),
                              static_cast<float>(app.floor_uv_radiance)};
+  // BILLETMARK_NO_BAND: draw the rollers and the floor everywhere (for comparisons).
+  const PixelRect hidden = std::getenv("BILLETMARK_NO_BAND") != nullptr
+                               ? PixelRect{}
+                               : billetHidesBand(verts, idx, surface_end[0], surface_end[2], W, H, cam.near_clip_m);
+  if (clock.on())
+    std::fprintf(stderr, "MT hidden band x [%d, %d) y [%d, %d)\n", hidden.x0, hidden.x1, hidden.y0, hidden.y1);
   std::size_t first = 0;
   for (int sk = 0; sk < 3; ++sk) {
     const GLuint p = gl.mt_surface[sk];
@@ -1331,7 +1485,23 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
     glUniform1ui(gl.uniform(p, "u_noise_key"), detail::seed32(detail::streamKey(seed, kStreamMtSurface)));
     glUniform1f(gl.uniform(p, "u_shot"), cam.shot_noise_enabled ? 1.0f : 0.0f);
     glUniform1f(gl.uniform(p, "u_read_var"), static_cast<float>(read_var));
-    gl.drawRange(first, surface_end[static_cast<std::size_t>(sk)] - first);
+    const std::size_t count = surface_end[static_cast<std::size_t>(sk)] - first;
+    if (sk == 0 || hidden.empty()) {
+      gl.drawRange(first, count);
+    } else {
+      // Around the band the billet certainly hides: below, above, left and right of it.
+      glEnable(GL_SCISSOR_TEST);
+      const PixelRect parts[4] = {{0, 0, W, hidden.y0},
+                                  {0, hidden.y1, W, H},
+                                  {0, hidden.y0, hidden.x0, hidden.y1},
+                                  {hidden.x1, hidden.y0, W, hidden.y1}};
+      for (const PixelRect& r : parts) {
+        if (r.empty()) continue;
+        glScissor(r.x0, r.y0, r.x1 - r.x0, r.y1 - r.y0);
+        gl.drawRange(first, count);
+      }
+      glDisable(GL_SCISSOR_TEST);
+    }
     first = surface_end[static_cast<std::size_t>(sk)];
   }
   if (clock.on()) {
