@@ -168,7 +168,7 @@ GLuint GlBackend::buildProgram(const char* name, const std::string& vs, const st
 
 bool GlBackend::buildPrograms() {
   const std::string vs = shaderVertex();
-  for (int k = 0; k < 3; ++k) {
+  for (int k = 0; k < 4; ++k) {
     mt_surface[k] = buildProgram("mt_surface", vs, shaderMtSurface(k));
     d3_surface[k] = buildProgram("depth_surface", vs, shaderDepthSurface(k));
     if (mt_surface[k] == 0 || d3_surface[k] == 0) return false;

@@ -53,10 +53,10 @@ class GlBackend {
   void drawRange(std::size_t first_index, std::size_t count);
 
   // Programs, one per surface or decal kind (llvmpipe executes both sides of a branch).
-  GLuint mt_surface[3] = {0, 0, 0};   ///< billet, roller, floor
+  GLuint mt_surface[4] = {0, 0, 0, 0};   ///< billet, roller, floor, billet without ground patches
   GLuint mt_decal[7] = {0, 0, 0, 0, 0, 0, 0};  ///< by decal kind 1..6
   GLuint d3_shadow = 0;
-  GLuint d3_surface[3] = {0, 0, 0};   ///< billet, roller, floor
+  GLuint d3_surface[4] = {0, 0, 0, 0};   ///< billet, roller, floor, billet without ground patches
   GLuint d3_decal[4] = {0, 0, 0, 0};  ///< chalk, crack, wet flag, wet darkening
   RenderTarget mt;
   RenderTarget d3;

@@ -1183,6 +1183,7 @@ struct Renderer::Impl {
   std::vector<float> fbuf;
   std::vector<std::uint8_t> flags;
   std::vector<float> ideal;
+  std::vector<std::uint32_t> scratch_idx;
   std::vector<float> rq;  ///< the depth quantization levels for rq_qk (DepthModelParams::rq)
   float rq_qk = 0.0f;
 
@@ -1266,6 +1267,31 @@ struct Renderer::Impl {
       verts.push_back(v);
     }
     idx = mesh.indices;
+  }
+
+  /// Reorders the billet's triangles (idx [0, surface_end[0])): first those whose vertices all
+  /// have their ground-patch field below the soft edge of the ground threshold `threshold`
+  /// (TextureUniforms::tex0[2]), where the texture's ground weight is exactly 0 and the program
+  /// without ground patches gives the same bits; returns where the others begin.
+  std::size_t partitionPlainBillet(float threshold) {
+    const float below = threshold - 0.03f - 1e-3f;
+    std::vector<std::uint32_t>& tri = scratch_idx;
+    tri.clear();
+    std::size_t w = 0;
+    for (std::size_t t = 0; t + 2 < surface_end[0]; t += 3) {
+      const bool plain = verts[idx[t]].local[1] < below && verts[idx[t + 1]].local[1] < below &&
+                         verts[idx[t + 2]].local[1] < below;
+      if (plain) {
+        idx[w] = idx[t];
+        idx[w + 1] = idx[t + 1];
+        idx[w + 2] = idx[t + 2];
+        w += 3;
+      } else {
+        tri.insert(tri.end(), {idx[t], idx[t + 1], idx[t + 2]});
+      }
+    }
+    std::copy(tri.begin(), tri.end(), idx.begin() + static_cast<std::ptrdiff_t>(w));
+    return w;
   }
 
   void renderMt(const SceneState& scene, const MtCameraConfig& cam, std::uint64_t seed, MtImage& out);
@@ -1447,6 +1473,8 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
     out.error = gl.error();
     return;
   }
+  const TextureUniforms tu = textureUniforms(app, mtMillimetresPerPixel(cam, cam.uv_aim_distance_m) * 1e-3);
+  const std::size_t plain_end = partitionPlainBillet(tu.tex0[2]);
   gl.upload(verts, idx);
   glBindFramebuffer(GL_FRAMEBUFFER, gl.mt.fbo);
   glViewport(0, 0, W, H);
@@ -1463,7 +1491,6 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
   glDisable(GL_BLEND);
   glDisable(GL_COLOR_LOGIC_OP);
 
-  const TextureUniforms tu = textureUniforms(app, mtMillimetresPerPixel(cam, cam.uv_aim_distance_m) * 1e-3);
   const double read_var = cam.read_noise_enabled ? cam.read_noise_e * cam.read_noise_e : 0.0;
   const float radiance[3] = {static_cast<float>(app.steel_uv_radiance), static_cast<float>(app.roller_uv_radiance),
                              static_cast<float>(app.floor_uv_radiance)};
@@ -1472,10 +1499,17 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
                                ? PixelRect{}
                                : billetHidesBand(verts, idx, surface_end[0], surface_end[2], W, H, cam.near_clip_m);
   if (clock.on())
-    std::fprintf(stderr, "MT hidden band x [%d, %d) y [%d, %d)\n", hidden.x0, hidden.x1, hidden.y0, hidden.y1);
+    std::fprintf(stderr, "MT hidden band x [%d, %d) y [%d, %d), %zu of %zu billet triangles without ground\n",
+                 hidden.x0, hidden.x1, hidden.y0, hidden.y1, plain_end / 3, surface_end[0] / 3);
+  // The billet without ground patches (program 3), the rest of it, the rollers, the floor.
+  const int kinds[4] = {3, 0, 1, 2};
+  const std::size_t ends[4] = {plain_end, surface_end[0], surface_end[1], surface_end[2]};
   std::size_t first = 0;
-  for (int sk = 0; sk < 3; ++sk) {
-    const GLuint p = gl.mt_surface[sk];
+  for (int part = 0; part < 4; ++part) {
+    const int sk = kinds[part] == 3 ? 0 : kinds[part];
+    const GLuint p = gl.mt_surface[kinds[part]];
+    const std::size_t count = ends[part] - first;
+    if (count == 0) continue;
     glUseProgram(p);
     glUniform1i(gl.uniform(p, "u_from_projector"), 0);
     glUniform4fv(gl.uniform(p, "u_tex0"), 1, tu.tex0);
@@ -1485,7 +1519,6 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
     glUniform1ui(gl.uniform(p, "u_noise_key"), detail::seed32(detail::streamKey(seed, kStreamMtSurface)));
     glUniform1f(gl.uniform(p, "u_shot"), cam.shot_noise_enabled ? 1.0f : 0.0f);
     glUniform1f(gl.uniform(p, "u_read_var"), static_cast<float>(read_var));
-    const std::size_t count = surface_end[static_cast<std::size_t>(sk)] - first;
     if (sk == 0 || hidden.empty()) {
       gl.drawRange(first, count);
     } else {
@@ -1502,7 +1535,7 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
       }
       glDisable(GL_SCISSOR_TEST);
     }
-    first = surface_end[static_cast<std::size_t>(sk)];
+    first = ends[part];
   }
   if (clock.on()) {
     glFinish();
@@ -1847,6 +1880,8 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
     out.error = gl.error();
     return;
   }
+  const TextureUniforms tu = textureUniforms(app, fp_nominal);
+  const std::size_t plain_end = partitionPlainBillet(tu.tex0[2]);
   gl.upload(verts, idx);
   const GLfloat clear_depth = 0.0f;
   glDisable(GL_BLEND);
@@ -1881,7 +1916,6 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
   glClearBufferfv(GL_DEPTH, 0, &clear_depth);
   glActiveTexture(GL_TEXTURE0);
   glBindTexture(GL_TEXTURE_2D, gl.shadow.depth);
-  const TextureUniforms tu = textureUniforms(app, fp_nominal);
   const float gain = static_cast<float>(cam.intensity_gain * 255.0);
   auto common = [&](GLuint p) {
     glUseProgram(p);
@@ -1899,14 +1933,19 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
   };
   const float albedo[3] = {static_cast<float>(app.steel_albedo), static_cast<float>(app.roller_albedo),
                            static_cast<float>(app.floor_albedo)};
+  // The billet without ground patches (program 3), the rest of it, the rollers, the floor.
+  const int kinds[4] = {3, 0, 1, 2};
+  const std::size_t ends[4] = {plain_end, surface_end[0], surface_end[1], surface_end[2]};
   std::size_t first = 0;
-  for (int sk = 0; sk < 3; ++sk) {
-    const GLuint p = gl.d3_surface[sk];
+  for (int part = 0; part < 4; ++part) {
+    const int sk = kinds[part] == 3 ? 0 : kinds[part];
+    const GLuint p = gl.d3_surface[kinds[part]];
+    if (ends[part] == first) continue;
     common(p);
     glUniform1f(gl.uniform(p, "u_albedo"), albedo[sk]);
     glUniform1f(gl.uniform(p, "u_cos_grazing"), static_cast<float>(std::cos(cam.grazing_angle_rad)));
-    gl.drawRange(first, surface_end[static_cast<std::size_t>(sk)] - first);
-    first = surface_end[static_cast<std::size_t>(sk)];
+    gl.drawRange(first, ends[part] - first);
+    first = ends[part];
   }
 
   const auto crack = decal_range[kDecalCrack];

@@ -99,12 +99,15 @@ float surfaceTexture(vec2 s, uint seed, vec2 gdir, float ground_field) {
   float n = 0.65 * vnoise(q1, seed) + 0.35 * vnoise(q2, seed ^ 0x68e31da4u);
   float scale = smoothstep(0.25, 0.75, n);
   float t = 1.0 + u_tex0.y * (0.5 - scale);
-  // Spot-ground patches: bare metal with grinding streaks.
+#ifndef NO_GROUND
+  // Spot-ground patches: bare metal with grinding streaks. NO_GROUND: triangles whose vertices
+  // all lie below the ground threshold's soft edge, where ground = 0 and mix() returns t.
   float ground = smoothstep(u_tex0.z - 0.03, u_tex0.z + 0.03, ground_field);
   float w = dot(s, gdir) * u_tex1.x;
   float st = vnoise1(w, seed ^ 0x1b56c4e9u);
   float bare = 1.0 + 0.3 * u_tex0.y + u_tex0.w * (st - 0.5) * 2.0;
   t = mix(t, bare, ground);
+#endif
   t += u_tex1.y * (vnoise(s * u_tex1.z, seed ^ 0x2545f491u) - 0.5) * 2.0;
   return max(t, 0.0);
 }
@@ -311,14 +314,19 @@ std::string withDefine(const std::string& source, const std::string& define) {
 
 std::string shaderVertex() { return kVertex; }
 std::string shaderShadow() { return kShadow; }
-std::string shaderMtSurface(int surf) {
-  return withDefine(std::string(kCommon) + kMtSurface, "#define SURF " + std::to_string(surf));
+namespace {
+/// SURF for surface kind `surf` (3: the billet without ground patches, SURF 0 and NO_GROUND).
+std::string surfDefine(int surf) {
+  return surf == 3 ? std::string("#define SURF 0\n#define NO_GROUND 1") : "#define SURF " + std::to_string(surf);
 }
+}  // namespace
+
+std::string shaderMtSurface(int surf) { return withDefine(std::string(kCommon) + kMtSurface, surfDefine(surf)); }
 std::string shaderMtDecal(int kind) {
   return withDefine(std::string(kCommon) + kMtDecal, "#define DECAL " + std::to_string(kind));
 }
 std::string shaderDepthSurface(int surf) {
-  return withDefine(std::string(kCommon) + kDepthCommon + kDepthSurface, "#define SURF " + std::to_string(surf));
+  return withDefine(std::string(kCommon) + kDepthCommon + kDepthSurface, surfDefine(surf));
 }
 std::string shaderDepthDecal(int mode) {
   return withDefine(std::string(kCommon) + kDepthCommon + kDepthDecal, "#define MODE " + std::to_string(mode));
