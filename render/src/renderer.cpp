@@ -705,8 +705,16 @@ struct PixelRect {
 /// merged only where they meet exactly (a shared edge; a crack or T-junction ends the run), a
 /// pixel of margin; depth from the vertices' w (the interpolated depth lies between the vertices'),
 /// any triangle with a vertex at or before the near plane counting as in front everywhere.
+/// Scratch storage of billetHidesBand, kept between frames.
+struct BandScratch {
+  std::vector<std::vector<std::pair<double, double>>> spans;
+  std::vector<int> L, R;
+  std::vector<std::array<double, 3>> poly, next;
+};
+
 PixelRect billetHidesBand(const std::vector<GpuVertex>& verts, const std::vector<std::uint32_t>& idx,
-                          std::size_t billet_end, std::size_t others_end, int W, int H, double near) {
+                          std::size_t billet_end, std::size_t others_end, int W, int H, double near,
+                          BandScratch& scratch) {
   struct P {
     double x, y, w;
   };
@@ -718,7 +726,9 @@ PixelRect billetHidesBand(const std::vector<GpuVertex>& verts, const std::vector
     return std::isfinite(q.x) && std::isfinite(q.y);
   };
   // Spans of front-facing (clockwise in window coordinates) billet triangles on each row centre.
-  std::vector<std::vector<std::pair<double, double>>> spans(static_cast<std::size_t>(H));
+  auto& spans = scratch.spans;
+  spans.resize(static_cast<std::size_t>(H));
+  for (auto& sp : spans) sp.clear();
   for (std::size_t t = 0; t + 2 < billet_end; t += 3) {
     P q[3];
     if (!win(idx[t], q[0]) || !win(idx[t + 1], q[1]) || !win(idx[t + 2], q[2])) continue;
@@ -728,16 +738,26 @@ PixelRect billetHidesBand(const std::vector<GpuVertex>& verts, const std::vector
     const double yhi = std::max({q[0].y, q[1].y, q[2].y});
     const int r0 = std::max(0, static_cast<int>(std::ceil(ylo - 0.5)));
     const int r1 = std::min(H - 1, static_cast<int>(std::floor(yhi - 0.5)));
+    // Each edge in a canonical order (by y, then x), so the two triangles of a shared edge get
+    // the same x on every row.
+    struct Edge {
+      double ax, ay, by, slope;
+    } edges[3];
+    int ne = 0;
+    for (int e = 0; e < 3; ++e) {
+      P a = q[e], b = q[(e + 1) % 3];
+      if (a.y > b.y || (a.y == b.y && a.x > b.x)) std::swap(a, b);
+      if (a.y == b.y) continue;
+      edges[ne++] = {a.x, a.y, b.y, (b.x - a.x) / (b.y - a.y)};
+    }
     for (int r = r0; r <= r1; ++r) {
       const double yc = r + 0.5;
       double lo = kInf, hi = -kInf;
       int crossings = 0;
-      for (int e = 0; e < 3; ++e) {
-        // Each edge in a canonical order, so the two triangles of a shared edge get the same x.
-        P a = q[e], b = q[(e + 1) % 3];
-        if (a.y > b.y || (a.y == b.y && a.x > b.x)) std::swap(a, b);
-        if (!(a.y <= yc && yc <= b.y) || a.y == b.y) continue;
-        const double x = a.x + (yc - a.y) * (b.x - a.x) / (b.y - a.y);
+      for (int e = 0; e < ne; ++e) {
+        const Edge& g = edges[e];
+        if (!(g.ay <= yc && yc <= g.by)) continue;
+        const double x = g.ax + (yc - g.ay) * g.slope;
         lo = std::min(lo, x);
         hi = std::max(hi, x);
         ++crossings;
@@ -747,7 +767,10 @@ PixelRect billetHidesBand(const std::vector<GpuVertex>& verts, const std::vector
   }
   // Per row, the merged run of spans that contains the most pixels: [ceil(L + 0.5), floor(R - 1.5)]
   // keeps a pixel's margin on either side of the pixel centres.
-  std::vector<int> L(static_cast<std::size_t>(H), 1), R(static_cast<std::size_t>(H), 0);
+  std::vector<int>& L = scratch.L;
+  std::vector<int>& R = scratch.R;
+  L.assign(static_cast<std::size_t>(H), 1);
+  R.assign(static_cast<std::size_t>(H), 0);
   for (int r = 0; r < H; ++r) {
     auto& sp = spans[static_cast<std::size_t>(r)];
     if (sp.empty()) continue;
@@ -808,7 +831,8 @@ PixelRect billetHidesBand(const std::vector<GpuVertex>& verts, const std::vector
   // triangle clipped to it in window coordinates, where 1 / w is affine.
   const double cx0 = best.x0 - 1.0, cx1 = best.x1 + 1.0, cy0 = best.y0 - 1.0, cy1 = best.y1 + 1.0;
   double others_near = kInf;
-  std::vector<std::array<double, 3>> poly, next;
+  auto& poly = scratch.poly;
+  auto& next = scratch.next;
   for (std::size_t t = billet_end; t + 2 < others_end; t += 3) {
     P q[3];
     if (!win(idx[t], q[0]) || !win(idx[t + 1], q[1]) || !win(idx[t + 2], q[2])) return {};
@@ -1184,6 +1208,7 @@ struct Renderer::Impl {
   std::vector<std::uint8_t> flags;
   std::vector<float> ideal;
   std::vector<std::uint32_t> scratch_idx;
+  BandScratch band_scratch;
   std::vector<float> rq;  ///< the depth quantization levels for rq_qk (DepthModelParams::rq)
   float rq_qk = 0.0f;
 
@@ -1497,7 +1522,7 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
   // BILLETMARK_NO_BAND: draw the rollers and the floor everywhere (for comparisons).
   const PixelRect hidden = std::getenv("BILLETMARK_NO_BAND") != nullptr
                                ? PixelRect{}
-                               : billetHidesBand(verts, idx, surface_end[0], surface_end[2], W, H, cam.near_clip_m);
+                               : billetHidesBand(verts, idx, surface_end[0], surface_end[2], W, H, cam.near_clip_m, band_scratch);
   if (clock.on())
     std::fprintf(stderr, "MT hidden band x [%d, %d) y [%d, %d), %zu of %zu billet triangles without ground\n",
                  hidden.x0, hidden.x1, hidden.y0, hidden.y1, plain_end / 3, surface_end[0] / 3);
