@@ -992,13 +992,16 @@ inline void depthModelPixel(const DepthModelParams& p, const float* zr, const fl
 }
 
 /// One row of the error model: every pixel through the common path (a return with noise and
-/// quantization, no effect), branch-light, listing the pixels where anything else may happen (no
-/// return, a flag, a depth edge, a dropout or outlier draw); those then go through
-/// depthModelPixel. Same bits as depthModelPixel on every pixel: the same operations in the same
-/// order, the second division a table of the same quotients.
+/// quantization, no effect), branch-light, marking the pixels where anything else may happen (no
+/// return, a flag, a depth edge, a dropout or outlier draw, a quantization level outside the
+/// table); those then go through depthModelPixel. Same bits as depthModelPixel on every pixel:
+/// the same operations in the same order (the vector path lane by lane: IEEE single precision,
+/// truncating conversions, no fused multiply-add), the second division a table of the same
+/// quotients. g, odd: scratch of the row's width.
 template <bool kFlying, bool kEffects>
 void depthModelRow(const DepthModelParams& p, const float* __restrict zr, const float* zu, const float* zd,
-                   std::size_t row, int* __restrict special) {
+                   std::size_t row, int* __restrict special, float* __restrict g,
+                   std::uint8_t* __restrict odd) {
   const std::uint64_t key = p.key;
   const detail::GaussianTable& gauss = *p.gauss;
   const std::uint32_t drop_below = p.drop_below, outlier_from = p.outlier_from;
@@ -1013,14 +1016,71 @@ void depthModelRow(const DepthModelParams& p, const float* __restrict zr, const 
   // Neighbours that are missing are the pixel itself: neutral for the span.
   const float* __restrict up = zu ? zu : zr;
   const float* __restrict dn = zd ? zd : zr;
-  int ns = 0;
-  special[ns] = 0;  // the first and last columns: always through depthModelPixel
-  ns += W > 0;
+  // The per-pixel draws: selection (dropout, outlier) and the noise's Gaussian.
   for (int u = 1; u + 1 < W; ++u) {
-    const float z0 = zr[u];
-    const std::uint64_t h = detail::hashAt(key, row + u);
+    std::uint64_t h = detail::hashAt(key, row + u);
+#if defined(__GNUC__)
+    asm volatile("" : "+r"(h));  // keeps this loop scalar: GCC's SSE2 64-bit multiplies are slower
+#endif
     const std::uint32_t sel = static_cast<std::uint32_t>((h >> 32) & 0xFFFFFFu);
-    bool odd = !(z0 == z0) | ((flags[u] & flag_mask) != 0) | (sel < drop_below) | (sel >= outlier_from);
+    odd[u] = static_cast<std::uint8_t>(((flags[u] & flag_mask) != 0) | (sel < drop_below) | (sel >= outlier_from));
+    g[u] = gauss(static_cast<std::uint32_t>(h));
+  }
+  int u = 1;
+#if defined(__SSE2__)
+  {
+    const __m128 vsk = _mm_set1_ps(sk), vqk = _mm_set1_ps(qk), vone = _mm_set1_ps(1.0f),
+                 vhalf = _mm_set1_ps(0.5f), vscale = _mm_set1_ps(inv_scale), vjump = _mm_set1_ps(jump),
+                 vtop = _mm_set1_ps(65536.0f), vzero = _mm_setzero_ps();
+    const __m128i vsize = _mm_set1_epi32(rq_size), vizero = _mm_setzero_si128(),
+                  vbias = _mm_set1_epi32(32768), vflip = _mm_set1_epi16(static_cast<short>(0x8000));
+    alignas(16) std::int32_t kk[4];
+    for (; u + 5 <= W; u += 4) {
+      const __m128 z0 = _mm_loadu_ps(zr + u);
+      __m128 bad = _mm_cmpunord_ps(z0, z0);
+      if (kFlying) {
+        __m128 lo = z0, hi = z0;
+        // take(zj): lo = zj < lo ? zj : lo (minps), hi = zj > hi ? zj : hi (maxps), in the same order.
+        auto take = [&](const __m128 zj) {
+          lo = _mm_min_ps(zj, lo);
+          hi = _mm_max_ps(zj, hi);
+        };
+        take(_mm_loadu_ps(zr + u - 1));
+        take(_mm_loadu_ps(zr + u + 1));
+        take(_mm_loadu_ps(up + u));
+        take(_mm_loadu_ps(dn + u));
+        bad = _mm_or_ps(bad, _mm_cmpgt_ps(_mm_sub_ps(hi, lo), vjump));
+      }
+      __m128 z = z0;
+      if (sk > 0.0f) z = _mm_add_ps(z, _mm_mul_ps(_mm_mul_ps(_mm_mul_ps(vsk, z), z), _mm_loadu_ps(g + u)));
+      if (qk > 0.0f) {
+        const __m128i k = _mm_cvttps_epi32(_mm_add_ps(_mm_div_ps(vone, _mm_mul_ps(vqk, z)), vhalf));
+        const __m128i ok = _mm_and_si128(_mm_and_si128(_mm_cmpgt_epi32(k, vizero), _mm_cmplt_epi32(k, vsize)),
+                                         _mm_castps_si128(_mm_cmpgt_ps(z, vzero)));
+        bad = _mm_or_ps(bad, _mm_castsi128_ps(_mm_andnot_si128(ok, _mm_set1_epi32(-1))));
+        _mm_store_si128(reinterpret_cast<__m128i*>(kk), _mm_and_si128(k, ok));
+        const __m128 lev = _mm_setr_ps(rq[kk[0]], rq[kk[1]], rq[kk[2]], rq[kk[3]]);
+        const __m128 okf = _mm_castsi128_ps(ok);
+        z = _mm_or_ps(_mm_and_ps(okf, lev), _mm_andnot_ps(okf, z));
+      }
+      const __m128 q = _mm_add_ps(_mm_mul_ps(z, vscale), vhalf);
+      const __m128i in = _mm_castps_si128(_mm_and_ps(_mm_cmpge_ps(q, vone), _mm_cmplt_ps(q, vtop)));
+      const __m128i qi = _mm_and_si128(_mm_cvttps_epi32(q), in);
+      // [0, 65535] to uint16 with SSE2's signed pack: offset, pack, flip the top bit back.
+      const __m128i packed = _mm_xor_si128(_mm_packs_epi32(_mm_sub_epi32(qi, vbias), vizero), vflip);
+      _mm_storel_epi64(reinterpret_cast<__m128i*>(z16 + u), packed);
+      if (kEffects) std::memset(effects + u, 0, 4);
+      const int m = _mm_movemask_ps(bad);
+      odd[u] |= static_cast<std::uint8_t>(m & 1);
+      odd[u + 1] |= static_cast<std::uint8_t>((m >> 1) & 1);
+      odd[u + 2] |= static_cast<std::uint8_t>((m >> 2) & 1);
+      odd[u + 3] |= static_cast<std::uint8_t>((m >> 3) & 1);
+    }
+  }
+#endif
+  for (; u + 1 < W; ++u) {
+    const float z0 = zr[u];
+    bool bad = !(z0 == z0);
     if (kFlying) {
       float lo = z0;
       float hi = z0;
@@ -1032,25 +1092,32 @@ void depthModelRow(const DepthModelParams& p, const float* __restrict zr, const 
       take(zr[u + 1]);
       take(up[u]);
       take(dn[u]);
-      odd = odd | (hi - lo > jump);
+      bad = bad | (hi - lo > jump);
     }
     float z = z0;
     if (sk > 0.0f) {
       float sigma = sk * z * z;
-      z += sigma * gauss(static_cast<std::uint32_t>(h));
+      z += sigma * g[u];
     }
-    if (qk > 0.0f && z > 0.0f) {
-      const std::int32_t k = static_cast<std::int32_t>(1.0f / (qk * z) + 0.5f);
+    if (qk > 0.0f) {
+      const std::int32_t k = z > 0.0f ? static_cast<std::int32_t>(1.0f / (qk * z) + 0.5f) : 0;
       if (k > 0 && k < rq_size)
         z = rq[k];
-      else if (k > 0)
-        z = 1.0f / (qk * static_cast<float>(k));
+      else
+        bad = true;
     }
     const float q = z * inv_scale + 0.5f;
     z16[u] = (q >= 1.0f && q < 65536.0f) ? static_cast<std::uint16_t>(q) : 0;
     if (kEffects) effects[u] = 0;
-    special[ns] = u;
-    ns += odd;
+    odd[u] |= static_cast<std::uint8_t>(bad);
+  }
+  // The first and last columns, and the marked pixels: the full model.
+  int ns = 0;
+  special[ns] = 0;
+  ns += W > 0;
+  for (int v = 1; v + 1 < W; ++v) {
+    special[ns] = v;
+    ns += odd[v];
   }
   if (W > 1) special[ns++] = W - 1;
   for (int j = 0; j < ns; ++j) depthModelPixel(p, zr, zu, zd, special[j], row + special[j]);
@@ -1063,6 +1130,8 @@ void depthModelRows(const DepthModelParams p, int r0, int r1) {
   if (r0 >= r1 || W <= 0) return;
   std::vector<float> halo_up(static_cast<std::size_t>(W)), halo_dn(static_cast<std::size_t>(W));
   std::vector<int> special(static_cast<std::size_t>(W) + 1);
+  std::vector<float> g(static_cast<std::size_t>(W));
+  std::vector<std::uint8_t> odd(static_cast<std::size_t>(W));
   auto lin = [&](int v, float* dst) {
     linearizeRow(p.dbuf + static_cast<std::size_t>(v) * W, dst, W, p.nearf, p.zmin, p.zmax);
   };
@@ -1087,11 +1156,11 @@ void depthModelRows(const DepthModelParams p, int r0, int r1) {
     const float* zu = v == 0 ? nullptr : v == r0 ? halo_up.data() : zr - W;
     const float* zd = v + 1 == H ? nullptr : v + 1 == r1 ? halo_dn.data() : zr + W;
     if (p.flying) {
-      if (p.effects) depthModelRow<true, true>(p, zr, zu, zd, row, special.data());
-      else depthModelRow<true, false>(p, zr, zu, zd, row, special.data());
+      if (p.effects) depthModelRow<true, true>(p, zr, zu, zd, row, special.data(), g.data(), odd.data());
+      else depthModelRow<true, false>(p, zr, zu, zd, row, special.data(), g.data(), odd.data());
     } else {
-      if (p.effects) depthModelRow<false, true>(p, zr, zu, zd, row, special.data());
-      else depthModelRow<false, false>(p, zr, zu, zd, row, special.data());
+      if (p.effects) depthModelRow<false, true>(p, zr, zu, zd, row, special.data(), g.data(), odd.data());
+      else depthModelRow<false, false>(p, zr, zu, zd, row, special.data(), g.data(), odd.data());
     }
   }
 }
