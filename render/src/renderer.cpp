@@ -794,8 +794,8 @@ PixelRect billetHidesBand(const std::vector<GpuVertex>& verts, const std::vector
     }
     close();
   }
-  // The longest run of rows with a common column range at least a quarter of the image wide.
-  const int min_w = W / 4;
+  // The largest run of rows with a common column range at least an eighth of the image wide.
+  const int min_w = W / 8;
   PixelRect best;
   for (int r = 0; r < H;) {
     int x0 = L[static_cast<std::size_t>(r)], x1 = R[static_cast<std::size_t>(r)];
@@ -814,52 +814,77 @@ PixelRect billetHidesBand(const std::vector<GpuVertex>& verts, const std::vector
     r = e;
   }
   if (best.empty()) return {};
-  // Depth: the billet's farthest vertex over the triangles that reach the rectangle against the
-  // nearest vertex of any roller or floor triangle that may reach it.
-  auto reaches = [&](const P* q) {
-    const double xlo = std::min({q[0].x, q[1].x, q[2].x}), xhi = std::max({q[0].x, q[1].x, q[2].x});
-    const double ylo = std::min({q[0].y, q[1].y, q[2].y}), yhi = std::max({q[0].y, q[1].y, q[2].y});
-    return xhi >= best.x0 - 1.0 && xlo <= best.x1 + 1.0 && yhi >= best.y0 - 1.0 && ylo <= best.y1 + 1.0;
-  };
-  double billet_far = 0.0;
-  for (std::size_t t = 0; t + 2 < billet_end; t += 3) {
-    P q[3];
-    if (!win(idx[t], q[0]) || !win(idx[t + 1], q[1]) || !win(idx[t + 2], q[2])) continue;
-    if (reaches(q)) billet_far = std::max({billet_far, q[0].w, q[1].w, q[2].w});
-  }
-  // A roller or floor triangle's nearest point over the rectangle (grown by a pixel): the
-  // triangle clipped to it in window coordinates, where 1 / w is affine.
-  const double cx0 = best.x0 - 1.0, cx1 = best.x1 + 1.0, cy0 = best.y0 - 1.0, cy1 = best.y1 + 1.0;
-  double others_near = kInf;
+  // Depth: over a rectangle, the billet's farthest point (its front-facing triangles) against the
+  // nearest point of any roller or floor triangle, each triangle clipped to the rectangle grown by
+  // a pixel in window coordinates, where 1 / w is affine.
   auto& poly = scratch.poly;
   auto& next = scratch.next;
-  for (std::size_t t = billet_end; t + 2 < others_end; t += 3) {
-    P q[3];
-    if (!win(idx[t], q[0]) || !win(idx[t + 1], q[1]) || !win(idx[t + 2], q[2])) return {};
-    if (!reaches(q)) continue;
-    poly.clear();
-    for (const P& v : q) poly.push_back({v.x, v.y, 1.0 / v.w});
-    for (int side = 0; side < 4 && !poly.empty(); ++side) {
-      const int axis = side / 2;
-      const double lim = side == 0 ? cx0 : side == 1 ? cx1 : side == 2 ? cy0 : cy1;
-      auto inside = [&](const std::array<double, 3>& a) { return side % 2 == 0 ? a[axis] >= lim : a[axis] <= lim; };
-      next.clear();
-      for (std::size_t j = 0; j < poly.size(); ++j) {
-        const auto& a = poly[j];
-        const auto& b = poly[(j + 1) % poly.size()];
-        const bool ia = inside(a), ib = inside(b);
-        if (ia) next.push_back(a);
-        if (ia != ib) {
-          const double f = (lim - a[axis]) / (b[axis] - a[axis]);
-          next.push_back({a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2])});
-        }
+  // Smallest (far) or largest (near) 1 / w of triangles [t0, t1) over `r`; NaN when a triangle
+  // that counts has a vertex at or before the near plane.
+  auto extreme = [&](const PixelRect& r, std::size_t t0, std::size_t t1, bool billet) {
+    const double cx0 = r.x0 - 1.0, cx1 = r.x1 + 1.0, cy0 = r.y0 - 1.0, cy1 = r.y1 + 1.0;
+    double e = billet ? kInf : 0.0;
+    for (std::size_t t = t0; t + 2 < t1; t += 3) {
+      P q[3];
+      if (!win(idx[t], q[0]) || !win(idx[t + 1], q[1]) || !win(idx[t + 2], q[2])) {
+        if (billet) continue;  // not among the covering triangles
+        return std::numeric_limits<double>::quiet_NaN();
       }
-      poly.swap(next);
+      if (billet) {
+        const double area = (q[1].x - q[0].x) * (q[2].y - q[0].y) - (q[2].x - q[0].x) * (q[1].y - q[0].y);
+        if (!(area < 0.0)) continue;
+      }
+      if (std::max({q[0].x, q[1].x, q[2].x}) < cx0 || std::min({q[0].x, q[1].x, q[2].x}) > cx1 ||
+          std::max({q[0].y, q[1].y, q[2].y}) < cy0 || std::min({q[0].y, q[1].y, q[2].y}) > cy1)
+        continue;
+      poly.clear();
+      for (const P& v : q) poly.push_back({v.x, v.y, 1.0 / v.w});
+      for (int side = 0; side < 4 && !poly.empty(); ++side) {
+        const int axis = side / 2;
+        const double lim = side == 0 ? cx0 : side == 1 ? cx1 : side == 2 ? cy0 : cy1;
+        auto inside = [&](const std::array<double, 3>& a) { return side % 2 == 0 ? a[axis] >= lim : a[axis] <= lim; };
+        next.clear();
+        for (std::size_t j = 0; j < poly.size(); ++j) {
+          const auto& a = poly[j];
+          const auto& b = poly[(j + 1) % poly.size()];
+          const bool ia = inside(a), ib = inside(b);
+          if (ia) next.push_back(a);
+          if (ia != ib) {
+            const double f = (lim - a[axis]) / (b[axis] - a[axis]);
+            next.push_back({a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2])});
+          }
+        }
+        poly.swap(next);
+      }
+      for (const auto& a : poly) e = billet ? std::min(e, a[2]) : std::max(e, a[2]);
     }
-    for (const auto& a : poly) others_near = std::min(others_near, 1.0 / a[2]);
+    return e;
+  };
+  // The billet in front: its farthest w (1 / smallest 1 / w) nearer than the others' nearest.
+  auto hides = [&](const PixelRect& r) {
+    const double billet_inv = extreme(r, 0, billet_end, true);
+    const double others_inv = extreme(r, billet_end, others_end, false);
+    if (!(billet_inv > 0.0) || !std::isfinite(billet_inv) || !(others_inv >= 0.0)) return false;
+    return 1.0 / others_inv > (1.0 / billet_inv) * 1.001 + 1e-4;
+  };
+  if (hides(best)) return best;
+  // Else the widest run of 32-pixel column strips where it holds (a billet seen partly from the
+  // side is deeper there than the rollers beside it).
+  constexpr int kStrip = 32;
+  PixelRect run;
+  int x0 = -1;
+  for (int x = best.x0; x < best.x1; x += kStrip) {
+    const int xe = std::min(best.x1, x + kStrip);
+    const bool ok = hides({x, best.y0, xe, best.y1});
+    if (ok && x0 < 0) x0 = x;
+    if (x0 >= 0 && (!ok || xe == best.x1)) {
+      const int end = ok ? xe : x;
+      if (end - x0 > run.x1 - run.x0) run = {x0, best.y0, end, best.y1};
+      x0 = -1;
+    }
   }
-  if (!(others_near > billet_far * 1.001 + 1e-4)) return {};
-  return best;
+  if (run.x1 - run.x0 < 2 * kStrip) return {};
+  return run;
 }
 
 // ---- the 3D camera's error model (CPU) -------------------------------------------------------
@@ -1388,6 +1413,26 @@ struct Renderer::Impl {
     return w;
   }
 
+  /// Draws index range [first, first + count); when `around` and `hidden` is not empty, only
+  /// around `hidden` (below, above, left and right of it, scissored).
+  void drawAround(const PixelRect& hidden, bool around, std::size_t first, std::size_t count, int W, int H) {
+    if (!around || hidden.empty()) {
+      gl.drawRange(first, count);
+      return;
+    }
+    glEnable(GL_SCISSOR_TEST);
+    const PixelRect parts[4] = {{0, 0, W, hidden.y0},
+                                {0, hidden.y1, W, H},
+                                {0, hidden.y0, hidden.x0, hidden.y1},
+                                {hidden.x1, hidden.y0, W, hidden.y1}};
+    for (const PixelRect& r : parts) {
+      if (r.empty()) continue;
+      glScissor(r.x0, r.y0, r.x1 - r.x0, r.y1 - r.y0);
+      gl.drawRange(first, count);
+    }
+    glDisable(GL_SCISSOR_TEST);
+  }
+
   void renderMt(const SceneState& scene, const MtCameraConfig& cam, std::uint64_t seed, MtImage& out);
   void renderDepth(const SceneState& scene, const DepthCameraConfig& cam, std::uint64_t seed,
                    DepthCapture& out);
@@ -1613,22 +1658,7 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
     glUniform1ui(gl.uniform(p, "u_noise_key"), detail::seed32(detail::streamKey(seed, kStreamMtSurface)));
     glUniform1f(gl.uniform(p, "u_shot"), cam.shot_noise_enabled ? 1.0f : 0.0f);
     glUniform1f(gl.uniform(p, "u_read_var"), static_cast<float>(read_var));
-    if (sk == 0 || hidden.empty()) {
-      gl.drawRange(first, count);
-    } else {
-      // Around the band the billet certainly hides: below, above, left and right of it.
-      glEnable(GL_SCISSOR_TEST);
-      const PixelRect parts[4] = {{0, 0, W, hidden.y0},
-                                  {0, hidden.y1, W, H},
-                                  {0, hidden.y0, hidden.x0, hidden.y1},
-                                  {hidden.x1, hidden.y0, W, hidden.y1}};
-      for (const PixelRect& r : parts) {
-        if (r.empty()) continue;
-        glScissor(r.x0, r.y0, r.x1 - r.x0, r.y1 - r.y0);
-        gl.drawRange(first, count);
-      }
-      glDisable(GL_SCISSOR_TEST);
-    }
+    drawAround(hidden, sk != 0, first, count, W, H);
     first = ends[part];
   }
   if (clock.on()) {
@@ -2030,6 +2060,14 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
   // The billet without ground patches (program 3), the rest of it, the rollers, the floor.
   const int kinds[4] = {3, 0, 1, 2};
   const std::size_t ends[4] = {plain_end, surface_end[0], surface_end[1], surface_end[2]};
+  // BILLETMARK_NO_BAND: draw the rollers and the floor everywhere (for comparisons).
+  const PixelRect hidden = std::getenv("BILLETMARK_NO_BAND") != nullptr
+                               ? PixelRect{}
+                               : billetHidesBand(verts, idx, surface_end[0], surface_end[2], W, H, kDepthNearM,
+                                                 band_scratch);
+  if (clock.on())
+    std::fprintf(stderr, "3D hidden band x [%d, %d) y [%d, %d), %zu of %zu billet triangles without ground\n",
+                 hidden.x0, hidden.x1, hidden.y0, hidden.y1, plain_end / 3, surface_end[0] / 3);
   std::size_t first = 0;
   for (int part = 0; part < 4; ++part) {
     const int sk = kinds[part] == 3 ? 0 : kinds[part];
@@ -2038,7 +2076,7 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
     common(p);
     glUniform1f(gl.uniform(p, "u_albedo"), albedo[sk]);
     glUniform1f(gl.uniform(p, "u_cos_grazing"), static_cast<float>(std::cos(cam.grazing_angle_rad)));
-    gl.drawRange(first, ends[part] - first);
+    drawAround(hidden, sk != 0, first, ends[part] - first, W, H);
     first = ends[part];
   }
 
