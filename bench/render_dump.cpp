@@ -55,6 +55,39 @@ int main(int argc, char** argv) {
       put(out, cap.effects);
     }
   }
+  // Billet ends in view (the band then ends inside the image), more ground patches, other
+  // texture seeds and lens, the error model with other settings and thread counts.
+  const render::LineLayout line = render::testing::sampleLine();
+  int variant = 0;
+  for (const double head : {line.mt_station_y_m + 0.02, line.mt_station_y_m + 0.08, line.mt_station_y_m + 13.95,
+                            line.depth_station_y_m + 0.05, line.depth_station_y_m + 13.9}) {
+    render::SceneState scene = render::testing::lineScene(head);
+    scene.appearance.grinding_coverage = variant % 2 == 0 ? 0.5 : 0.15;
+    scene.billets[0].geometry.texture_seed = 100 + static_cast<std::uint64_t>(variant);
+    for (const sim::BilletFace face : {sim::BilletFace::kA, sim::BilletFace::kB}) {
+      render::MtCameraConfig cam = render::defaultMtCamera(face, line);
+      if (variant == 2) cam.k1 = 0.0;
+      const render::MtImage img = r.render(scene, cam, 900 + static_cast<std::uint64_t>(variant));
+      std::ofstream out(dir + "/mt_" + std::to_string(frames++) + ".raw", std::ios::binary);
+      out << img.error;
+      put(out, img.mono8);
+    }
+    render::DepthCameraConfig d = render::defaultDepthCamera(line);
+    d.keep_truth = true;
+    d.worker_threads = 1 + variant % 3;
+    if (variant == 1) d.noise_enabled = false;
+    if (variant == 2) d.quantization_enabled = false;
+    if (variant == 3) d.flying_pixels_enabled = false, d.dropout_fraction = 0.2, d.outlier_fraction = 0.05;
+    const render::DepthCapture cap = r.render(scene, d, 700 + static_cast<std::uint64_t>(variant));
+    std::ofstream out(dir + "/d3_" + std::to_string(frames++) + ".raw", std::ios::binary);
+    out << cap.error;
+    put(out, cap.depth_z16);
+    put(out, cap.intensity);
+    put(out, cap.ideal_depth_m);
+    put(out, cap.surface);
+    put(out, cap.effects);
+    ++variant;
+  }
   std::printf("%d frames in %s\n", frames, dir.c_str());
   return 0;
 }
