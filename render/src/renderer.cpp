@@ -1051,6 +1051,9 @@ void depthModelRow(const DepthModelParams& p, const float* __restrict zr, const 
     odd[u] = static_cast<std::uint8_t>(((flags[u] & flag_mask) != 0) | (sel < drop_below) | (sel >= outlier_from));
     g[u] = gauss(static_cast<std::uint32_t>(h));
   }
+  int ns = 0;
+  special[ns] = 0;  // the first and last columns: always through depthModelPixel
+  ns += W > 0;
   int u = 1;
 #if defined(__SSE2__)
   {
@@ -1095,11 +1098,14 @@ void depthModelRow(const DepthModelParams& p, const float* __restrict zr, const 
       const __m128i packed = _mm_xor_si128(_mm_packs_epi32(_mm_sub_epi32(qi, vbias), vizero), vflip);
       _mm_storel_epi64(reinterpret_cast<__m128i*>(z16 + u), packed);
       if (kEffects) std::memset(effects + u, 0, 4);
-      const int m = _mm_movemask_ps(bad);
-      odd[u] |= static_cast<std::uint8_t>(m & 1);
-      odd[u + 1] |= static_cast<std::uint8_t>((m >> 1) & 1);
-      odd[u + 2] |= static_cast<std::uint8_t>((m >> 2) & 1);
-      odd[u + 3] |= static_cast<std::uint8_t>((m >> 3) & 1);
+      std::uint32_t o4;  // odd[u .. u + 3], each 0 or 1
+      std::memcpy(&o4, odd + u, 4);
+      const int m = _mm_movemask_ps(bad) | static_cast<int>((o4 & 1u) | ((o4 >> 7) & 2u) | ((o4 >> 14) & 4u) |
+                                                            ((o4 >> 21) & 8u));
+      for (int l = 0; l < 4; ++l) {
+        special[ns] = u + l;
+        ns += (m >> l) & 1;
+      }
     }
   }
 #endif
@@ -1134,16 +1140,10 @@ void depthModelRow(const DepthModelParams& p, const float* __restrict zr, const 
     const float q = z * inv_scale + 0.5f;
     z16[u] = (q >= 1.0f && q < 65536.0f) ? static_cast<std::uint16_t>(q) : 0;
     if (kEffects) effects[u] = 0;
-    odd[u] |= static_cast<std::uint8_t>(bad);
+    special[ns] = u;
+    ns += bad | (odd[u] != 0);
   }
   // The first and last columns, and the marked pixels: the full model.
-  int ns = 0;
-  special[ns] = 0;
-  ns += W > 0;
-  for (int v = 1; v + 1 < W; ++v) {
-    special[ns] = v;
-    ns += odd[v];
-  }
   if (W > 1) special[ns++] = W - 1;
   for (int j = 0; j < ns; ++j) depthModelPixel(p, zr, zu, zd, special[j], row + special[j]);
 }
