@@ -690,6 +690,203 @@ void chalkDecals(const BilletInstance& b, const sim::ChalkStroke& stroke, std::u
   }
 }
 
+// ---- the MT draw: where the billet certainly hides the rollers and the floor -------------------
+
+/// A rectangle of pixels [x0, x1) x [y0, y1) (window coordinates: pixel (u, v) is window (u, v)).
+struct PixelRect {
+  int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+  bool empty() const { return x1 <= x0 || y1 <= y0; }
+};
+
+/// Pixels that front-facing billet triangles certainly cover and where every roller and floor
+/// triangle is certainly behind the billet: drawing the rollers and the floor there changes
+/// nothing (the billet is drawn first, the depth test rejects them). Empty when that cannot be
+/// shown. Conservative: coverage from the triangles' spans on each pixel row's centre line, spans
+/// merged only where they meet exactly (a shared edge; a crack or T-junction ends the run), a
+/// pixel of margin; depth from the vertices' w (the interpolated depth lies between the vertices'),
+/// any triangle with a vertex at or before the near plane counting as in front everywhere.
+/// Scratch storage of billetHidesBand, kept between frames.
+struct BandScratch {
+  std::vector<std::vector<std::pair<double, double>>> spans;
+  std::vector<int> L, R;
+  std::vector<std::array<double, 3>> poly, next;
+};
+
+PixelRect billetHidesBand(const std::vector<GpuVertex>& verts, const std::vector<std::uint32_t>& idx,
+                          std::size_t billet_end, std::size_t others_end, int W, int H, double near,
+                          BandScratch& scratch) {
+  struct P {
+    double x, y, w;
+  };
+  auto win = [&](std::uint32_t i, P& q) {
+    const GpuVertex& v = verts[i];
+    const double w = v.clip[3];
+    if (!(w > near)) return false;
+    q = {(v.clip[0] / w + 1.0) * 0.5 * W, (v.clip[1] / w + 1.0) * 0.5 * H, w};
+    return std::isfinite(q.x) && std::isfinite(q.y);
+  };
+  // Spans of front-facing (clockwise in window coordinates) billet triangles on each row centre.
+  auto& spans = scratch.spans;
+  spans.resize(static_cast<std::size_t>(H));
+  for (auto& sp : spans) sp.clear();
+  for (std::size_t t = 0; t + 2 < billet_end; t += 3) {
+    P q[3];
+    if (!win(idx[t], q[0]) || !win(idx[t + 1], q[1]) || !win(idx[t + 2], q[2])) continue;
+    const double area = (q[1].x - q[0].x) * (q[2].y - q[0].y) - (q[2].x - q[0].x) * (q[1].y - q[0].y);
+    if (!(area < 0.0)) continue;  // culled (or degenerate)
+    const double ylo = std::min({q[0].y, q[1].y, q[2].y});
+    const double yhi = std::max({q[0].y, q[1].y, q[2].y});
+    const int r0 = std::max(0, static_cast<int>(std::ceil(ylo - 0.5)));
+    const int r1 = std::min(H - 1, static_cast<int>(std::floor(yhi - 0.5)));
+    // Each edge in a canonical order (by y, then x), so the two triangles of a shared edge get
+    // the same x on every row.
+    struct Edge {
+      double ax, ay, by, slope;
+    } edges[3];
+    int ne = 0;
+    for (int e = 0; e < 3; ++e) {
+      P a = q[e], b = q[(e + 1) % 3];
+      if (a.y > b.y || (a.y == b.y && a.x > b.x)) std::swap(a, b);
+      if (a.y == b.y) continue;
+      edges[ne++] = {a.x, a.y, b.y, (b.x - a.x) / (b.y - a.y)};
+    }
+    for (int r = r0; r <= r1; ++r) {
+      const double yc = r + 0.5;
+      double lo = kInf, hi = -kInf;
+      int crossings = 0;
+      for (int e = 0; e < ne; ++e) {
+        const Edge& g = edges[e];
+        if (!(g.ay <= yc && yc <= g.by)) continue;
+        const double x = g.ax + (yc - g.ay) * g.slope;
+        lo = std::min(lo, x);
+        hi = std::max(hi, x);
+        ++crossings;
+      }
+      if (crossings >= 2 && hi > lo) spans[static_cast<std::size_t>(r)].push_back({lo, hi});
+    }
+  }
+  // Per row, the merged run of spans that contains the most pixels: [ceil(L + 0.5), floor(R - 1.5)]
+  // keeps a pixel's margin on either side of the pixel centres.
+  std::vector<int>& L = scratch.L;
+  std::vector<int>& R = scratch.R;
+  L.assign(static_cast<std::size_t>(H), 1);
+  R.assign(static_cast<std::size_t>(H), 0);
+  for (int r = 0; r < H; ++r) {
+    auto& sp = spans[static_cast<std::size_t>(r)];
+    if (sp.empty()) continue;
+    std::sort(sp.begin(), sp.end());
+    double best = 0.0, cl = sp[0].first, cr = sp[0].second;
+    auto close = [&] {
+      if (cr - cl > best) {
+        best = cr - cl;
+        L[static_cast<std::size_t>(r)] = static_cast<int>(std::ceil(cl + 0.5));
+        R[static_cast<std::size_t>(r)] = static_cast<int>(std::floor(cr - 1.5));
+      }
+    };
+    for (std::size_t j = 1; j < sp.size(); ++j) {
+      if (sp[j].first <= cr) {
+        cr = std::max(cr, sp[j].second);
+      } else {
+        close();
+        cl = sp[j].first;
+        cr = sp[j].second;
+      }
+    }
+    close();
+  }
+  // The largest run of rows with a common column range at least an eighth of the image wide.
+  const int min_w = W / 8;
+  PixelRect best;
+  for (int r = 0; r < H;) {
+    int x0 = L[static_cast<std::size_t>(r)], x1 = R[static_cast<std::size_t>(r)];
+    if (x1 - x0 < min_w) {
+      ++r;
+      continue;
+    }
+    int e = r + 1;
+    while (e < H && std::max(x0, L[static_cast<std::size_t>(e)]) + min_w <= std::min(x1, R[static_cast<std::size_t>(e)])) {
+      x0 = std::max(x0, L[static_cast<std::size_t>(e)]);
+      x1 = std::min(x1, R[static_cast<std::size_t>(e)]);
+      ++e;
+    }
+    if (static_cast<long>(e - r) * (x1 - x0) > static_cast<long>(best.y1 - best.y0) * (best.x1 - best.x0))
+      best = {std::max(x0, 0), r, std::min(x1 + 1, W), e};
+    r = e;
+  }
+  if (best.empty()) return {};
+  // Depth: over a rectangle, the billet's farthest point (its front-facing triangles) against the
+  // nearest point of any roller or floor triangle, each triangle clipped to the rectangle grown by
+  // a pixel in window coordinates, where 1 / w is affine.
+  auto& poly = scratch.poly;
+  auto& next = scratch.next;
+  // Smallest (far) or largest (near) 1 / w of triangles [t0, t1) over `r`; NaN when a triangle
+  // that counts has a vertex at or before the near plane.
+  auto extreme = [&](const PixelRect& r, std::size_t t0, std::size_t t1, bool billet) {
+    const double cx0 = r.x0 - 1.0, cx1 = r.x1 + 1.0, cy0 = r.y0 - 1.0, cy1 = r.y1 + 1.0;
+    double e = billet ? kInf : 0.0;
+    for (std::size_t t = t0; t + 2 < t1; t += 3) {
+      P q[3];
+      if (!win(idx[t], q[0]) || !win(idx[t + 1], q[1]) || !win(idx[t + 2], q[2])) {
+        if (billet) continue;  // not among the covering triangles
+        return std::numeric_limits<double>::quiet_NaN();
+      }
+      if (billet) {
+        const double area = (q[1].x - q[0].x) * (q[2].y - q[0].y) - (q[2].x - q[0].x) * (q[1].y - q[0].y);
+        if (!(area < 0.0)) continue;
+      }
+      if (std::max({q[0].x, q[1].x, q[2].x}) < cx0 || std::min({q[0].x, q[1].x, q[2].x}) > cx1 ||
+          std::max({q[0].y, q[1].y, q[2].y}) < cy0 || std::min({q[0].y, q[1].y, q[2].y}) > cy1)
+        continue;
+      poly.clear();
+      for (const P& v : q) poly.push_back({v.x, v.y, 1.0 / v.w});
+      for (int side = 0; side < 4 && !poly.empty(); ++side) {
+        const int axis = side / 2;
+        const double lim = side == 0 ? cx0 : side == 1 ? cx1 : side == 2 ? cy0 : cy1;
+        auto inside = [&](const std::array<double, 3>& a) { return side % 2 == 0 ? a[axis] >= lim : a[axis] <= lim; };
+        next.clear();
+        for (std::size_t j = 0; j < poly.size(); ++j) {
+          const auto& a = poly[j];
+          const auto& b = poly[(j + 1) % poly.size()];
+          const bool ia = inside(a), ib = inside(b);
+          if (ia) next.push_back(a);
+          if (ia != ib) {
+            const double f = (lim - a[axis]) / (b[axis] - a[axis]);
+            next.push_back({a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2])});
+          }
+        }
+        poly.swap(next);
+      }
+      for (const auto& a : poly) e = billet ? std::min(e, a[2]) : std::max(e, a[2]);
+    }
+    return e;
+  };
+  // The billet in front: its farthest w (1 / smallest 1 / w) nearer than the others' nearest.
+  auto hides = [&](const PixelRect& r) {
+    const double billet_inv = extreme(r, 0, billet_end, true);
+    const double others_inv = extreme(r, billet_end, others_end, false);
+    if (!(billet_inv > 0.0) || !std::isfinite(billet_inv) || !(others_inv >= 0.0)) return false;
+    return 1.0 / others_inv > (1.0 / billet_inv) * 1.001 + 1e-4;
+  };
+  if (hides(best)) return best;
+  // Else the widest run of 32-pixel column strips where it holds (a billet seen partly from the
+  // side is deeper there than the rollers beside it).
+  constexpr int kStrip = 32;
+  PixelRect run;
+  int x0 = -1;
+  for (int x = best.x0; x < best.x1; x += kStrip) {
+    const int xe = std::min(best.x1, x + kStrip);
+    const bool ok = hides({x, best.y0, xe, best.y1});
+    if (ok && x0 < 0) x0 = x;
+    if (x0 >= 0 && (!ok || xe == best.x1)) {
+      const int end = ok ? xe : x;
+      if (end - x0 > run.x1 - run.x0) run = {x0, best.y0, end, best.y1};
+      x0 = -1;
+    }
+  }
+  if (run.x1 - run.x0 < 2 * kStrip) return {};
+  return run;
+}
+
 // ---- the 3D camera's error model (CPU) -------------------------------------------------------
 
 struct DepthModelParams {
@@ -698,10 +895,13 @@ struct DepthModelParams {
   std::uint32_t drop_below = 0, outlier_from = 0, wet_below = 0, fly_below = 0;
   float outlier_min = 0.0f, outlier_span = 0.0f, qk = 0.0f, sk = 0.0f, wet_factor = 1.0f;
   float inv_scale = 1.0f, jump = 0.0f;
+  float nearf = 0.0f, zmin = 0.0f, zmax = 0.0f;  ///< linearization: z = near / d within [zmin, zmax]
   bool flying = false;
   std::uint8_t flag_mask = 0;
   int width = 0, height = 0;
-  const float* ideal = nullptr;
+  const float* rq = nullptr;  ///< rq[k] = 1 / (qk k) for 0 < k < rq_size (the quantization levels)
+  int rq_size = 0;
+  float* ideal = nullptr;     ///< written: the linearized depth buffer
   const std::uint8_t* flags = nullptr;
   const float* dbuf = nullptr;
   std::uint16_t* z16 = nullptr;
@@ -710,115 +910,285 @@ struct DepthModelParams {
   DepthSurface* truth_surface = nullptr;
 };
 
-/// Rows [r0, r1) of the error model, in DepthCameraConfig's documented order. Parameters by value
-/// into locals, pointers restrict: the byte stores must not make the compiler reload them.
-void depthModelRows(const DepthModelParams p, int r0, int r1) {
-  const std::uint64_t key = p.key;
-  const detail::GaussianTable& gauss = *p.gauss;
-  const std::uint32_t drop_below = p.drop_below, outlier_from = p.outlier_from, wet_below = p.wet_below,
-                      fly_below = p.fly_below;
-  const float outlier_min = p.outlier_min, outlier_span = p.outlier_span, qk = p.qk, sk = p.sk,
-              wet_factor = p.wet_factor, inv_scale = p.inv_scale, jump = p.jump;
-  const bool flying = p.flying;
-  const std::uint8_t flag_mask = p.flag_mask;
-  const int W = p.width, H = p.height;
-  const float* __restrict ideal = p.ideal;
-  const std::uint8_t* __restrict flags = p.flags;
-  std::uint16_t* __restrict z16 = p.z16;
-  std::uint8_t* __restrict effects = p.effects;
-  if (p.truth_depth != nullptr) {
-    for (std::size_t i = static_cast<std::size_t>(r0) * W; i < static_cast<std::size_t>(r1) * W; ++i) {
-      p.truth_depth[i] = ideal[i];
-      p.truth_surface[i] = p.dbuf[i] > 0.0f ? static_cast<DepthSurface>(flags[i] & 7u) : DepthSurface::kNone;
-    }
+/// Reversed depth d to metres: z = near / d; no surface (d = 0) and out-of-range depths become NaN.
+/// The vector and scalar paths give the same bits for every d.
+inline void linearizeRow(const float* __restrict d, float* __restrict z, int n, float nearf, float zmin,
+                         float zmax) {
+  const float nanf = std::numeric_limits<float>::quiet_NaN();
+  int i = 0;
+#if defined(__SSE2__)
+  const __m128 vnear = _mm_set1_ps(nearf);
+  const __m128 vmin = _mm_set1_ps(zmin);
+  const __m128 vmax = _mm_set1_ps(zmax);
+  const __m128 vnan = _mm_set1_ps(nanf);
+  for (; i + 4 <= n; i += 4) {
+    const __m128 x = _mm_div_ps(vnear, _mm_loadu_ps(d + i));  // d = 0 gives +inf: out of range
+    const __m128 ok = _mm_and_ps(_mm_cmpge_ps(x, vmin), _mm_cmple_ps(x, vmax));
+    _mm_storeu_ps(z + i, _mm_or_ps(_mm_and_ps(ok, x), _mm_andnot_ps(ok, vnan)));
   }
-  for (int v = r0; v < r1; ++v) {
-    const std::size_t row = static_cast<std::size_t>(v) * W;
-    const float* zr = ideal + row;
-    const float* zu = v > 0 ? zr - W : nullptr;
-    const float* zd = v + 1 < H ? zr + W : nullptr;
-    for (int u = 0; u < W; ++u) {
-      const std::size_t i = row + u;
-      const float z0 = zr[u];
-      if (!(z0 == z0)) {  // NaN: nothing in range
-        z16[i] = 0;
-        if (effects) effects[i] = 0;
-        continue;
-      }
-      const std::uint8_t f = flags[i] & flag_mask;
-      const std::uint64_t h = detail::hashAt(key, i);
-      std::uint8_t eff = 0;
-      float z = z0;
-      std::uint16_t result = 0;
-      do {
-        if (flying) {
-          float lo = z0;
-          float hi = z0;
-          // NaN neighbours fail both comparisons and are ignored.
-          auto take = [&](float zj) {
-            lo = zj < lo ? zj : lo;
-            hi = zj > hi ? zj : hi;
-          };
-          if (u > 0) take(zr[u - 1]);
-          if (u + 1 < W) take(zr[u + 1]);
-          if (zu) take(zu[u]);
-          if (zd) take(zd[u]);
-          if (hi - lo > jump) {
-            const std::uint64_t b = detail::mix64(h ^ 0xA0761D6478BD642Full);
-            if ((b & 0xFFFFu) < fly_below) {
-              z = lo + static_cast<float>((b >> 16) & 0xFFFFu) * (1.0f / 65536.0f) * (hi - lo);
-              eff |= kDepthFlying;
-            }
-          }
-        }
-        if (f & 8u) {
-          eff = kDepthGrazingDropout;
-          break;
-        }
-        if (f & 16u) {
-          eff = kDepthShadowDropout;
-          break;
-        }
-        const bool wet = (f & 32u) != 0;
-        if (sk > 0.0f) {
-          float sigma = sk * z * z;
-          if (wet) sigma *= wet_factor;
-          z += sigma * gauss(static_cast<std::uint32_t>(h));
-        }
-        const std::uint32_t sel = static_cast<std::uint32_t>((h >> 32) & 0xFFFFFFu);
-        if (sel < drop_below) {
-          eff |= kDepthDropout;
-          break;
-        }
-        if (wet) {
-          eff |= kDepthWet;
-          const std::uint64_t b = detail::mix64(h ^ 0xE7037ED1A0B428DBull);
-          if ((b & 0xFFFFu) < wet_below) {
-            eff |= kDepthWetDropout;
-            break;
-          }
-        }
-        if (sel >= outlier_from) {
-          const std::uint64_t b = detail::mix64(h ^ 0x8EBC6AF09C88C6E3ull);
-          z = outlier_min + static_cast<float>(b >> 48) * (1.0f / 65536.0f) * outlier_span;
-          eff |= kDepthOutlier;
-        }
-        if (qk > 0.0f && z > 0.0f) {
-          // Disparity 1 / z on a grid of qk = step / z_ref^2: the levels are z = 1 / (qk n), their
-          // spacing step * (z / z_ref)^2.
-          const float n = static_cast<float>(static_cast<std::int32_t>(1.0f / (qk * z) + 0.5f));
-          z = n > 0.0f ? 1.0f / (qk * n) : z;
-        }
-        const float q = z * inv_scale + 0.5f;
-        result = (q >= 1.0f && q < 65536.0f) ? static_cast<std::uint16_t>(q) : 0;
-      } while (false);
-      z16[i] = result;
-      if (effects) effects[i] = eff;
-    }
+#endif
+  for (; i < n; ++i) {
+    const float x = d[i] > 0.0f ? nearf / d[i] : nanf;
+    z[i] = (x >= zmin && x <= zmax) ? x : nanf;
   }
 }
 
-// ---- ground truth ---------------------------------------------------------------------------
+/// One pixel of the error model, every effect, in DepthCameraConfig's documented order: the
+/// reference the common path below must match bit for bit. zu, zd: the rows above and below or null.
+inline void depthModelPixel(const DepthModelParams& p, const float* zr, const float* zu, const float* zd,
+                            int u, std::size_t i) {
+  const float z0 = zr[u];
+  if (!(z0 == z0)) {  // NaN: nothing in range
+    p.z16[i] = 0;
+    if (p.effects) p.effects[i] = 0;
+    return;
+  }
+  const int W = p.width;
+  const float qk = p.qk, sk = p.sk;
+  const std::uint8_t f = p.flags[i] & p.flag_mask;
+  const std::uint64_t h = detail::hashAt(p.key, i);
+  std::uint8_t eff = 0;
+  float z = z0;
+  std::uint16_t result = 0;
+  do {
+    if (p.flying) {
+      float lo = z0;
+      float hi = z0;
+      // NaN neighbours fail both comparisons and are ignored.
+      auto take = [&](float zj) {
+        lo = zj < lo ? zj : lo;
+        hi = zj > hi ? zj : hi;
+      };
+      if (u > 0) take(zr[u - 1]);
+      if (u + 1 < W) take(zr[u + 1]);
+      if (zu) take(zu[u]);
+      if (zd) take(zd[u]);
+      if (hi - lo > p.jump) {
+        const std::uint64_t b = detail::mix64(h ^ 0xA0761D6478BD642Full);
+        if ((b & 0xFFFFu) < p.fly_below) {
+          z = lo + static_cast<float>((b >> 16) & 0xFFFFu) * (1.0f / 65536.0f) * (hi - lo);
+          eff |= kDepthFlying;
+        }
+      }
+    }
+    if (f & 8u) {
+      eff = kDepthGrazingDropout;
+      break;
+    }
+    if (f & 16u) {
+      eff = kDepthShadowDropout;
+      break;
+    }
+    const bool wet = (f & 32u) != 0;
+    if (sk > 0.0f) {
+      float sigma = sk * z * z;
+      if (wet) sigma *= p.wet_factor;
+      z += sigma * (*p.gauss)(static_cast<std::uint32_t>(h));
+    }
+    const std::uint32_t sel = static_cast<std::uint32_t>((h >> 32) & 0xFFFFFFu);
+    if (sel < p.drop_below) {
+      eff |= kDepthDropout;
+      break;
+    }
+    if (wet) {
+      eff |= kDepthWet;
+      const std::uint64_t b = detail::mix64(h ^ 0xE7037ED1A0B428DBull);
+      if ((b & 0xFFFFu) < p.wet_below) {
+        eff |= kDepthWetDropout;
+        break;
+      }
+    }
+    if (sel >= p.outlier_from) {
+      const std::uint64_t b = detail::mix64(h ^ 0x8EBC6AF09C88C6E3ull);
+      z = p.outlier_min + static_cast<float>(b >> 48) * (1.0f / 65536.0f) * p.outlier_span;
+      eff |= kDepthOutlier;
+    }
+    if (qk > 0.0f && z > 0.0f) {
+      // Disparity 1 / z on a grid of qk = step / z_ref^2: the levels are z = 1 / (qk n), their
+      // spacing step * (z / z_ref)^2.
+      const float n = static_cast<float>(static_cast<std::int32_t>(1.0f / (qk * z) + 0.5f));
+      z = n > 0.0f ? 1.0f / (qk * n) : z;
+    }
+    const float q = z * p.inv_scale + 0.5f;
+    result = (q >= 1.0f && q < 65536.0f) ? static_cast<std::uint16_t>(q) : 0;
+  } while (false);
+  p.z16[i] = result;
+  if (p.effects) p.effects[i] = eff;
+}
+
+/// One row of the error model: every pixel through the common path (a return with noise and
+/// quantization, no effect), branch-light, marking the pixels where anything else may happen (no
+/// return, a flag, a depth edge, a dropout or outlier draw, a quantization level outside the
+/// table); those then go through depthModelPixel. Same bits as depthModelPixel on every pixel:
+/// the same operations in the same order (the vector path lane by lane: IEEE single precision,
+/// truncating conversions, no fused multiply-add), the second division a table of the same
+/// quotients. g, odd: scratch of the row's width.
+template <bool kFlying, bool kEffects>
+void depthModelRow(const DepthModelParams& p, const float* __restrict zr, const float* zu, const float* zd,
+                   std::size_t row, int* __restrict special, float* __restrict g,
+                   std::uint8_t* __restrict odd) {
+  const std::uint64_t key = p.key;
+  const detail::GaussianTable& gauss = *p.gauss;
+  const std::uint32_t drop_below = p.drop_below, outlier_from = p.outlier_from;
+  const float qk = p.qk, sk = p.sk, inv_scale = p.inv_scale, jump = p.jump;
+  const std::uint8_t flag_mask = p.flag_mask;
+  const int W = p.width;
+  const float* __restrict rq = p.rq;
+  const int rq_size = p.rq_size;
+  const std::uint8_t* __restrict flags = p.flags + row;
+  std::uint16_t* __restrict z16 = p.z16 + row;
+  std::uint8_t* __restrict effects = p.effects + (kEffects ? row : 0);
+  // Neighbours that are missing are the pixel itself: neutral for the span.
+  const float* __restrict up = zu ? zu : zr;
+  const float* __restrict dn = zd ? zd : zr;
+  // The per-pixel draws: selection (dropout, outlier) and the noise's Gaussian.
+  for (int u = 1; u + 1 < W; ++u) {
+    std::uint64_t h = detail::hashAt(key, row + u);
+#if defined(__GNUC__)
+    asm volatile("" : "+r"(h));  // keeps this loop scalar: GCC's SSE2 64-bit multiplies are slower
+#endif
+    const std::uint32_t sel = static_cast<std::uint32_t>((h >> 32) & 0xFFFFFFu);
+    odd[u] = static_cast<std::uint8_t>(((flags[u] & flag_mask) != 0) | (sel < drop_below) | (sel >= outlier_from));
+    g[u] = gauss(static_cast<std::uint32_t>(h));
+  }
+  int ns = 0;
+  special[ns] = 0;  // the first and last columns: always through depthModelPixel
+  ns += W > 0;
+  int u = 1;
+#if defined(__SSE2__)
+  {
+    const __m128 vsk = _mm_set1_ps(sk), vqk = _mm_set1_ps(qk), vone = _mm_set1_ps(1.0f),
+                 vhalf = _mm_set1_ps(0.5f), vscale = _mm_set1_ps(inv_scale), vjump = _mm_set1_ps(jump),
+                 vtop = _mm_set1_ps(65536.0f), vzero = _mm_setzero_ps();
+    const __m128i vsize = _mm_set1_epi32(rq_size), vizero = _mm_setzero_si128(),
+                  vbias = _mm_set1_epi32(32768), vflip = _mm_set1_epi16(static_cast<short>(0x8000));
+    alignas(16) std::int32_t kk[4];
+    for (; u + 5 <= W; u += 4) {
+      const __m128 z0 = _mm_loadu_ps(zr + u);
+      __m128 bad = _mm_cmpunord_ps(z0, z0);
+      if (kFlying) {
+        __m128 lo = z0, hi = z0;
+        // take(zj): lo = zj < lo ? zj : lo (minps), hi = zj > hi ? zj : hi (maxps), in the same order.
+        auto take = [&](const __m128 zj) {
+          lo = _mm_min_ps(zj, lo);
+          hi = _mm_max_ps(zj, hi);
+        };
+        take(_mm_loadu_ps(zr + u - 1));
+        take(_mm_loadu_ps(zr + u + 1));
+        take(_mm_loadu_ps(up + u));
+        take(_mm_loadu_ps(dn + u));
+        bad = _mm_or_ps(bad, _mm_cmpgt_ps(_mm_sub_ps(hi, lo), vjump));
+      }
+      __m128 z = z0;
+      if (sk > 0.0f) z = _mm_add_ps(z, _mm_mul_ps(_mm_mul_ps(_mm_mul_ps(vsk, z), z), _mm_loadu_ps(g + u)));
+      if (qk > 0.0f) {
+        const __m128i k = _mm_cvttps_epi32(_mm_add_ps(_mm_div_ps(vone, _mm_mul_ps(vqk, z)), vhalf));
+        const __m128i ok = _mm_and_si128(_mm_and_si128(_mm_cmpgt_epi32(k, vizero), _mm_cmplt_epi32(k, vsize)),
+                                         _mm_castps_si128(_mm_cmpgt_ps(z, vzero)));
+        bad = _mm_or_ps(bad, _mm_castsi128_ps(_mm_andnot_si128(ok, _mm_set1_epi32(-1))));
+        _mm_store_si128(reinterpret_cast<__m128i*>(kk), _mm_and_si128(k, ok));
+        const __m128 lev = _mm_setr_ps(rq[kk[0]], rq[kk[1]], rq[kk[2]], rq[kk[3]]);
+        const __m128 okf = _mm_castsi128_ps(ok);
+        z = _mm_or_ps(_mm_and_ps(okf, lev), _mm_andnot_ps(okf, z));
+      }
+      const __m128 q = _mm_add_ps(_mm_mul_ps(z, vscale), vhalf);
+      const __m128i in = _mm_castps_si128(_mm_and_ps(_mm_cmpge_ps(q, vone), _mm_cmplt_ps(q, vtop)));
+      const __m128i qi = _mm_and_si128(_mm_cvttps_epi32(q), in);
+      // [0, 65535] to uint16 with SSE2's signed pack: offset, pack, flip the top bit back.
+      const __m128i packed = _mm_xor_si128(_mm_packs_epi32(_mm_sub_epi32(qi, vbias), vizero), vflip);
+      _mm_storel_epi64(reinterpret_cast<__m128i*>(z16 + u), packed);
+      if (kEffects) std::memset(effects + u, 0, 4);
+      std::uint32_t o4;  // odd[u .. u + 3], each 0 or 1
+      std::memcpy(&o4, odd + u, 4);
+      const int m = _mm_movemask_ps(bad) | static_cast<int>((o4 & 1u) | ((o4 >> 7) & 2u) | ((o4 >> 14) & 4u) |
+                                                            ((o4 >> 21) & 8u));
+      for (int l = 0; l < 4; ++l) {
+        special[ns] = u + l;
+        ns += (m >> l) & 1;
+      }
+    }
+  }
+#endif
+  for (; u + 1 < W; ++u) {
+    const float z0 = zr[u];
+    bool bad = !(z0 == z0);
+    if (kFlying) {
+      float lo = z0;
+      float hi = z0;
+      auto take = [&](float zj) {
+        lo = zj < lo ? zj : lo;
+        hi = zj > hi ? zj : hi;
+      };
+      take(zr[u - 1]);
+      take(zr[u + 1]);
+      take(up[u]);
+      take(dn[u]);
+      bad = bad | (hi - lo > jump);
+    }
+    float z = z0;
+    if (sk > 0.0f) {
+      float sigma = sk * z * z;
+      z += sigma * g[u];
+    }
+    if (qk > 0.0f) {
+      const std::int32_t k = z > 0.0f ? static_cast<std::int32_t>(1.0f / (qk * z) + 0.5f) : 0;
+      if (k > 0 && k < rq_size)
+        z = rq[k];
+      else
+        bad = true;
+    }
+    const float q = z * inv_scale + 0.5f;
+    z16[u] = (q >= 1.0f && q < 65536.0f) ? static_cast<std::uint16_t>(q) : 0;
+    if (kEffects) effects[u] = 0;
+    special[ns] = u;
+    ns += bad | (odd[u] != 0);
+  }
+  // The first and last columns, and the marked pixels: the full model.
+  if (W > 1) special[ns++] = W - 1;
+  for (int j = 0; j < ns; ++j) depthModelPixel(p, zr, zu, zd, special[j], row + special[j]);
+}
+
+/// Rows [r0, r1): linearization (this thread's rows into p.ideal, the neighbouring rows of the
+/// other threads into halo rows of its own), the truth images, the error model.
+void depthModelRows(const DepthModelParams p, int r0, int r1) {
+  const int W = p.width, H = p.height;
+  if (r0 >= r1 || W <= 0) return;
+  std::vector<float> halo_up(static_cast<std::size_t>(W)), halo_dn(static_cast<std::size_t>(W));
+  std::vector<int> special(static_cast<std::size_t>(W) + 1);
+  std::vector<float> g(static_cast<std::size_t>(W));
+  std::vector<std::uint8_t> odd(static_cast<std::size_t>(W));
+  auto lin = [&](int v, float* dst) {
+    linearizeRow(p.dbuf + static_cast<std::size_t>(v) * W, dst, W, p.nearf, p.zmin, p.zmax);
+  };
+  auto own = [&](int v) {
+    const std::size_t row = static_cast<std::size_t>(v) * W;
+    lin(v, p.ideal + row);
+    if (p.truth_depth != nullptr) {
+      for (std::size_t i = row; i < row + W; ++i) {
+        p.truth_depth[i] = p.ideal[i];
+        p.truth_surface[i] =
+            p.dbuf[i] > 0.0f ? static_cast<DepthSurface>(p.flags[i] & 7u) : DepthSurface::kNone;
+      }
+    }
+  };
+  if (r0 > 0) lin(r0 - 1, halo_up.data());
+  if (r1 < H) lin(r1, halo_dn.data());
+  own(r0);
+  for (int v = r0; v < r1; ++v) {
+    if (v + 1 < r1) own(v + 1);
+    const std::size_t row = static_cast<std::size_t>(v) * W;
+    const float* zr = p.ideal + row;
+    const float* zu = v == 0 ? nullptr : v == r0 ? halo_up.data() : zr - W;
+    const float* zd = v + 1 == H ? nullptr : v + 1 == r1 ? halo_dn.data() : zr + W;
+    if (p.flying) {
+      if (p.effects) depthModelRow<true, true>(p, zr, zu, zd, row, special.data(), g.data(), odd.data());
+      else depthModelRow<true, false>(p, zr, zu, zd, row, special.data(), g.data(), odd.data());
+    } else {
+      if (p.effects) depthModelRow<false, true>(p, zr, zu, zd, row, special.data(), g.data(), odd.data());
+      else depthModelRow<false, false>(p, zr, zu, zd, row, special.data(), g.data(), odd.data());
+    }
+  }
+}
 
 /// Flaw centre lines in the image. `project(p_world, n_world, px)` is true when the point faces
 /// the camera and lands inside the image.
@@ -931,6 +1301,10 @@ struct Renderer::Impl {
   std::vector<float> fbuf;
   std::vector<std::uint8_t> flags;
   std::vector<float> ideal;
+  std::vector<std::uint32_t> scratch_idx;
+  BandScratch band_scratch;
+  std::vector<float> rq;  ///< the depth quantization levels for rq_qk (DepthModelParams::rq)
+  float rq_qk = 0.0f;
 
   Impl() { status = gl.error(); }
 
@@ -1012,6 +1386,51 @@ struct Renderer::Impl {
       verts.push_back(v);
     }
     idx = mesh.indices;
+  }
+
+  /// Reorders the billet's triangles (idx [0, surface_end[0])): first those whose vertices all
+  /// have their ground-patch field below the soft edge of the ground threshold `threshold`
+  /// (TextureUniforms::tex0[2]), where the texture's ground weight is exactly 0 and the program
+  /// without ground patches gives the same bits; returns where the others begin.
+  std::size_t partitionPlainBillet(float threshold) {
+    const float below = threshold - 0.03f - 1e-3f;
+    std::vector<std::uint32_t>& tri = scratch_idx;
+    tri.clear();
+    std::size_t w = 0;
+    for (std::size_t t = 0; t + 2 < surface_end[0]; t += 3) {
+      const bool plain = verts[idx[t]].local[1] < below && verts[idx[t + 1]].local[1] < below &&
+                         verts[idx[t + 2]].local[1] < below;
+      if (plain) {
+        idx[w] = idx[t];
+        idx[w + 1] = idx[t + 1];
+        idx[w + 2] = idx[t + 2];
+        w += 3;
+      } else {
+        tri.insert(tri.end(), {idx[t], idx[t + 1], idx[t + 2]});
+      }
+    }
+    std::copy(tri.begin(), tri.end(), idx.begin() + static_cast<std::ptrdiff_t>(w));
+    return w;
+  }
+
+  /// Draws index range [first, first + count); when `around` and `hidden` is not empty, only
+  /// around `hidden` (below, above, left and right of it, scissored).
+  void drawAround(const PixelRect& hidden, bool around, std::size_t first, std::size_t count, int W, int H) {
+    if (!around || hidden.empty()) {
+      gl.drawRange(first, count);
+      return;
+    }
+    glEnable(GL_SCISSOR_TEST);
+    const PixelRect parts[4] = {{0, 0, W, hidden.y0},
+                                {0, hidden.y1, W, H},
+                                {0, hidden.y0, hidden.x0, hidden.y1},
+                                {hidden.x1, hidden.y0, W, hidden.y1}};
+    for (const PixelRect& r : parts) {
+      if (r.empty()) continue;
+      glScissor(r.x0, r.y0, r.x1 - r.x0, r.y1 - r.y0);
+      gl.drawRange(first, count);
+    }
+    glDisable(GL_SCISSOR_TEST);
   }
 
   void renderMt(const SceneState& scene, const MtCameraConfig& cam, std::uint64_t seed, MtImage& out);
@@ -1193,6 +1612,8 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
     out.error = gl.error();
     return;
   }
+  const TextureUniforms tu = textureUniforms(app, mtMillimetresPerPixel(cam, cam.uv_aim_distance_m) * 1e-3);
+  const std::size_t plain_end = partitionPlainBillet(tu.tex0[2]);
   gl.upload(verts, idx);
   glBindFramebuffer(GL_FRAMEBUFFER, gl.mt.fbo);
   glViewport(0, 0, W, H);
@@ -1209,13 +1630,25 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
   glDisable(GL_BLEND);
   glDisable(GL_COLOR_LOGIC_OP);
 
-  const TextureUniforms tu = textureUniforms(app, mtMillimetresPerPixel(cam, cam.uv_aim_distance_m) * 1e-3);
   const double read_var = cam.read_noise_enabled ? cam.read_noise_e * cam.read_noise_e : 0.0;
   const float radiance[3] = {static_cast<float>(app.steel_uv_radiance), static_cast<float>(app.roller_uv_radiance),
                              static_cast<float>(app.floor_uv_radiance)};
+  // BILLETMARK_NO_BAND: draw the rollers and the floor everywhere (for comparisons).
+  const PixelRect hidden = std::getenv("BILLETMARK_NO_BAND") != nullptr
+                               ? PixelRect{}
+                               : billetHidesBand(verts, idx, surface_end[0], surface_end[2], W, H, cam.near_clip_m, band_scratch);
+  if (clock.on())
+    std::fprintf(stderr, "MT hidden band x [%d, %d) y [%d, %d), %zu of %zu billet triangles without ground\n",
+                 hidden.x0, hidden.x1, hidden.y0, hidden.y1, plain_end / 3, surface_end[0] / 3);
+  // The billet without ground patches (program 3), the rest of it, the rollers, the floor.
+  const int kinds[4] = {3, 0, 1, 2};
+  const std::size_t ends[4] = {plain_end, surface_end[0], surface_end[1], surface_end[2]};
   std::size_t first = 0;
-  for (int sk = 0; sk < 3; ++sk) {
-    const GLuint p = gl.mt_surface[sk];
+  for (int part = 0; part < 4; ++part) {
+    const int sk = kinds[part] == 3 ? 0 : kinds[part];
+    const GLuint p = gl.mt_surface[kinds[part]];
+    const std::size_t count = ends[part] - first;
+    if (count == 0) continue;
     glUseProgram(p);
     glUniform1i(gl.uniform(p, "u_from_projector"), 0);
     glUniform4fv(gl.uniform(p, "u_tex0"), 1, tu.tex0);
@@ -1225,8 +1658,8 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
     glUniform1ui(gl.uniform(p, "u_noise_key"), detail::seed32(detail::streamKey(seed, kStreamMtSurface)));
     glUniform1f(gl.uniform(p, "u_shot"), cam.shot_noise_enabled ? 1.0f : 0.0f);
     glUniform1f(gl.uniform(p, "u_read_var"), static_cast<float>(read_var));
-    gl.drawRange(first, surface_end[static_cast<std::size_t>(sk)] - first);
-    first = surface_end[static_cast<std::size_t>(sk)];
+    drawAround(hidden, sk != 0, first, count, W, H);
+    first = ends[part];
   }
   if (clock.on()) {
     glFinish();
@@ -1571,6 +2004,8 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
     out.error = gl.error();
     return;
   }
+  const TextureUniforms tu = textureUniforms(app, fp_nominal);
+  const std::size_t plain_end = partitionPlainBillet(tu.tex0[2]);
   gl.upload(verts, idx);
   const GLfloat clear_depth = 0.0f;
   glDisable(GL_BLEND);
@@ -1605,7 +2040,6 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
   glClearBufferfv(GL_DEPTH, 0, &clear_depth);
   glActiveTexture(GL_TEXTURE0);
   glBindTexture(GL_TEXTURE_2D, gl.shadow.depth);
-  const TextureUniforms tu = textureUniforms(app, fp_nominal);
   const float gain = static_cast<float>(cam.intensity_gain * 255.0);
   auto common = [&](GLuint p) {
     glUseProgram(p);
@@ -1623,14 +2057,27 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
   };
   const float albedo[3] = {static_cast<float>(app.steel_albedo), static_cast<float>(app.roller_albedo),
                            static_cast<float>(app.floor_albedo)};
+  // The billet without ground patches (program 3), the rest of it, the rollers, the floor.
+  const int kinds[4] = {3, 0, 1, 2};
+  const std::size_t ends[4] = {plain_end, surface_end[0], surface_end[1], surface_end[2]};
+  // BILLETMARK_NO_BAND: draw the rollers and the floor everywhere (for comparisons).
+  const PixelRect hidden = std::getenv("BILLETMARK_NO_BAND") != nullptr
+                               ? PixelRect{}
+                               : billetHidesBand(verts, idx, surface_end[0], surface_end[2], W, H, kDepthNearM,
+                                                 band_scratch);
+  if (clock.on())
+    std::fprintf(stderr, "3D hidden band x [%d, %d) y [%d, %d), %zu of %zu billet triangles without ground\n",
+                 hidden.x0, hidden.x1, hidden.y0, hidden.y1, plain_end / 3, surface_end[0] / 3);
   std::size_t first = 0;
-  for (int sk = 0; sk < 3; ++sk) {
-    const GLuint p = gl.d3_surface[sk];
+  for (int part = 0; part < 4; ++part) {
+    const int sk = kinds[part] == 3 ? 0 : kinds[part];
+    const GLuint p = gl.d3_surface[kinds[part]];
+    if (ends[part] == first) continue;
     common(p);
     glUniform1f(gl.uniform(p, "u_albedo"), albedo[sk]);
     glUniform1f(gl.uniform(p, "u_cos_grazing"), static_cast<float>(std::cos(cam.grazing_angle_rad)));
-    gl.drawRange(first, surface_end[static_cast<std::size_t>(sk)] - first);
-    first = surface_end[static_cast<std::size_t>(sk)];
+    drawAround(hidden, sk != 0, first, ends[part] - first, W, H);
+    first = ends[part];
   }
 
   const auto crack = decal_range[kDecalCrack];
@@ -1705,30 +2152,7 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
   const float nearf = static_cast<float>(kDepthNearM);
   const float zmin = static_cast<float>(cam.min_range_m);
   const float zmax = static_cast<float>(cam.max_range_m);
-  const float nanf = std::numeric_limits<float>::quiet_NaN();
   const int threads = cam.worker_threads;
-  parallelFor(H, threads, [&](int r0, int r1) {
-    std::size_t i = static_cast<std::size_t>(r0) * W;
-    const std::size_t e = static_cast<std::size_t>(r1) * W;
-    const float* __restrict d = fbuf.data();
-    float* __restrict z = ideal.data();
-#if defined(__SSE2__)
-    // Reversed depth: z = near / d; no surface (d = 0) and out-of-range depths become NaN.
-    const __m128 vnear = _mm_set1_ps(nearf);
-    const __m128 vmin = _mm_set1_ps(zmin);
-    const __m128 vmax = _mm_set1_ps(zmax);
-    const __m128 vnan = _mm_set1_ps(nanf);
-    for (; i + 4 <= e; i += 4) {
-      const __m128 x = _mm_div_ps(vnear, _mm_loadu_ps(d + i));  // d = 0 gives +inf: out of range
-      const __m128 ok = _mm_and_ps(_mm_cmpge_ps(x, vmin), _mm_cmple_ps(x, vmax));
-      _mm_storeu_ps(z + i, _mm_or_ps(_mm_and_ps(ok, x), _mm_andnot_ps(ok, vnan)));
-    }
-#endif
-    for (; i < e; ++i) {
-      const float x = d[i] > 0.0f ? nearf / d[i] : nanf;
-      z[i] = (x >= zmin && x <= zmax) ? x : nanf;
-    }
-  });
   DepthModelParams mp;
   mp.key = detail::streamKey(seed, kStreamDepthModel);
   mp.gauss = &detail::GaussianTable::instance();
@@ -1751,6 +2175,23 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
   mp.jump = static_cast<float>(cam.flying_jump_threshold_m);
   mp.flag_mask = static_cast<std::uint8_t>((cam.grazing_dropout_enabled ? 8u : 0u) |
                                            (cam.shadow_dropout_enabled ? 16u : 0u) | 32u);
+  mp.nearf = nearf;
+  mp.zmin = zmin;
+  mp.zmax = zmax;
+  if (mp.qk > 0.0f) {
+    // The quantization levels 1 / (qk k) for every k a depth down to half the nearest
+    // return (noise, outliers) can round to; beyond, the division itself.
+    const double zlow = 0.5 * std::min(cam.min_range_m, cam.outlier_min_depth_m);
+    const int size = static_cast<int>(std::min(1.0 / (static_cast<double>(mp.qk) * zlow) + 2.0, 1048576.0));
+    if (rq_qk != mp.qk || static_cast<int>(rq.size()) != size) {
+      rq.resize(static_cast<std::size_t>(size));
+      rq[0] = 0.0f;
+      for (int k2 = 1; k2 < size; ++k2) rq[k2] = 1.0f / (mp.qk * static_cast<float>(k2));
+      rq_qk = mp.qk;
+    }
+    mp.rq = rq.data();
+    mp.rq_size = size;
+  }
   mp.width = W;
   mp.height = H;
   mp.ideal = ideal.data();
