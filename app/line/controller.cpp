@@ -22,7 +22,6 @@ double msSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
-/// What the worker computes from one 3D frame for one flaw.
 /// The billet's frame at the camera's plane y_3d = 0: origin on the ridge, y along the ridge
 /// toward the head, z between the two faces' normals.
 struct BilletFrame {
@@ -45,9 +44,10 @@ std::optional<BilletFrame> billetFrame(const pipeline::FaceExtractionResult& fac
   return f;
 }
 
+/// What the worker computes from one 3D frame for one flaw.
 struct RelocOutput {
   bool ok = false;
-  std::optional<BilletFrame> frame;
+  std::optional<BilletFrame> frame;  ///< pose_refresh: the billet's frame in this 3D frame
   std::string message;
   std::optional<Eigen::Vector3d> p_proj, p_sif;
   pipeline::FusionResult fused;
