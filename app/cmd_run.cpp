@@ -250,7 +250,7 @@ int runCommand(const RunOptions& o) {
       report["false_detections"].push_back({{"trial", t}, {"face", pipeline::toString(r.detection.face)},
                                             {"x2d_mm", rounded(r.detection.x2d_mm, 1e-3)},
                                             {"start_mm", rounded(r.detection.start_mm, 1e-3)},
-                                            {"outcome", line::toString(r.outcome)}});
+                                            {"outcome", line::toString(r.outcome)}, {"reason", r.reason}});
   Json sum = summaryJson(s, trials);
   sum["highest_line_speed_m_s"] =
       rounded(highestSpeed(s, spec.line.acquisition_s, spec.controller.chalk_offset_m, spec.controller.pen_lead_s), 1e-3);

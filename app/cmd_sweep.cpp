@@ -603,8 +603,8 @@ Command addSweepCommand(CLI::App& app) {
   app.add_option("--scenario", o->scenario, "Scenario YAML file")->required()->check(CLI::ExistingFile);
   app.add_option("--set", o->sets, "Override a scenario key: key.path=value (repeatable)");
   app.add_option("--param", o->param, "Scenario key to sweep, e.g. perturbations.push_torque_sigma_nm")->required();
-  app.add_option("--values", o->values, "Its values, comma-separated (YAML scalars; quote lists: '[0, 40, 10]' "
-                 "cannot be swept, sweep a scalar key)")->required();
+  app.add_option("--values", o->values, "Its values, comma-separated scalars (a key that holds a list cannot "
+                 "be swept)")->required();
   app.add_option("--modes", o->modes, "Relocalization modes, comma-separated")->capture_default_str();
   app.add_option("--trials", o->trials, "Trials per value and mode (default: the scenario's)");
   app.add_option("--jobs", o->jobs, "Trials run at once (0: one per core)")->capture_default_str();
