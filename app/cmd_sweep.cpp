@@ -226,8 +226,9 @@ bool numeric(const std::string& s, double& v) {
   }
 }
 
-/// sweep.csv, sweep.json and the plots, from the rows alone.
-void writeTables(const fs::path& dir, const SweepPlan& plan, const std::vector<Row>& rows) {
+/// sweep.csv, sweep.json and the plots, from the rows alone; false when there was nothing to
+/// plot.
+bool writeTables(const fs::path& dir, const SweepPlan& plan, const std::vector<Row>& rows) {
   const size_t nv = plan.values.size(), nm = plan.modes.size();
   std::vector<Cell> cells(nv * nm);
   std::set<int> seen_units;
@@ -240,7 +241,7 @@ void writeTables(const fs::path& dir, const SweepPlan& plan, const std::vector<R
     if (seen_units.insert(r.unit).second) {
       ++c.trials;
       c.false_det += r.false_detections;
-      if (r.status != "ok") ++c.failed;
+      if (r.status.rfind("error", 0) == 0) ++c.failed;
     }
     if (r.status != "ok") continue;
     ++c.flaws;
@@ -305,6 +306,16 @@ void writeTables(const fs::path& dir, const SweepPlan& plan, const std::vector<R
           << " " << g(c.flaws ? static_cast<double>(c.fully) / c.flaws : kNaN) << "\n";
     }
   }
+  bool any_dev = false, any_cov = false;
+  for (const Cell& c : cells) {
+    any_dev = any_dev || !c.devs.empty();
+    any_cov = any_cov || c.flaws > 0;
+  }
+  if (!any_dev || !any_cov) {
+    std::cerr << "sweep: no flaw was " << (any_cov ? "chalked" : "in any trial")
+              << ": the tables are written, the plots are not\n";
+    return false;
+  }
   const char* colors[] = {"#aa0000", "#003399", "#228833", "#aa6600", "#663399"};
   for (const std::string term : {"png", "svg"}) {
     const fs::path gp = dir / ("sweep_" + term + ".gp");
@@ -339,6 +350,7 @@ void writeTables(const fs::path& dir, const SweepPlan& plan, const std::vector<R
     g.close();
     gnuplot(gp.string());
   }
+  return true;
 }
 
 SweepPlan makePlan(const SweepOptions& o, const scenarios::Scenario& sc) {
@@ -475,6 +487,11 @@ int sweepCommand(const SweepOptions& o) {
           rows.push_back(base);
           return rows;
         }
+        if (r.flaws.empty()) {  // a scenario without flaws: the trial still counts
+          base.status = "no flaws";
+          rows.push_back(base);
+          return rows;
+        }
         for (const FlawResult& f : r.flaws) {
           Row row = base;
           row.flaw_id = f.truth.id;
@@ -493,7 +510,7 @@ int sweepCommand(const SweepOptions& o) {
       },
       [&](int k, const std::vector<Row>& rows) {
         const Row& r = rows.front();
-        if (r.status != "ok") std::cerr << "\nsweep: trial " << r.trial << " of " << plan.param << "=" << r.value
+        if (r.status.rfind("error", 0) == 0) std::cerr << "\nsweep: trial " << r.trial << " of " << plan.param << "=" << r.value
                                         << " (" << r.mode << ") failed: " << r.status << "\n";
         progress.update(++done, plan.param + "=" + r.value + " " + r.mode + " trial " + std::to_string(r.trial));
         (void)k;
@@ -501,16 +518,17 @@ int sweepCommand(const SweepOptions& o) {
   std::vector<Row> rows;
   int failed = 0;
   for (const auto& ur : per_unit) {
-    failed += ur.front().status != "ok" ? 1 : 0;
+    failed += ur.front().status.rfind("error", 0) == 0 ? 1 : 0;
     rows.insert(rows.end(), ur.begin(), ur.end());
   }
   writeRows(dir / "units.csv", rows);
   std::ofstream(dir / "shard.json") << planJson(plan, static_cast<int>(units.size())).dump(2) << "\n";
   if (plan.shards == 1) {
-    writeTables(dir, plan, readRows(dir / "units.csv"));
+    const bool plotted = writeTables(dir, plan, readRows(dir / "units.csv"));
     printTable(dir);
-    std::cout << "sweep: " << (dir / "sweep.csv").string() << ", " << (dir / "sweep.png").string()
-              << " (and .svg, sweep.json, units.csv)\n";
+    std::cout << "sweep: " << (dir / "sweep.csv").string()
+              << (plotted ? ", " + (dir / "sweep.png").string() + " (and .svg, " : " (and ")
+              << "sweep.json, units.csv)\n";
   } else {
     std::cout << "sweep: shard " << plan.shard << "/" << plan.shards << " wrote " << units.size()
               << " trial(s) to " << (dir / "units.csv").string() << "; when every shard is done: billetmark merge --out DIR "
@@ -583,12 +601,12 @@ int mergeCommand(const MergeOptions& o) {
   int failed = 0;
   std::set<int> units;
   for (const Row& r : rows)
-    if (units.insert(r.unit).second && r.status != "ok") ++failed;
+    if (units.insert(r.unit).second && r.status.rfind("error", 0) == 0) ++failed;
   std::ofstream(dir / "shard.json") << planJson(merged, static_cast<int>(units.size())).dump(2) << "\n";
-  writeTables(dir, merged, readRows(dir / "units.csv"));
+  const bool plotted = writeTables(dir, merged, readRows(dir / "units.csv"));
   printTable(dir);
   std::cout << "merge: " << plans.size() << " shard(s), " << units.size() << " trial(s): "
-            << (dir / "sweep.csv").string() << ", " << (dir / "sweep.png").string() << "\n";
+            << (dir / "sweep.csv").string() << (plotted ? ", " + (dir / "sweep.png").string() : std::string()) << "\n";
   if (failed > 0) {
     std::cerr << "billetmark: " << failed << " trial(s) failed (status in units.csv)\n";
     return 4;
