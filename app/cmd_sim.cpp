@@ -12,6 +12,7 @@
 #include "json_out.hpp"
 #include "pipeline/point_cloud.hpp"
 #include "render/image_io.hpp"
+#include "render/renderer.hpp"
 #include "render/vtk_export.hpp"
 #include "scenarios/scenario.hpp"
 #include "trial.hpp"
@@ -75,21 +76,22 @@ int runSim(const SimOptions& o) {
     written.push_back(p.filename().string());
   };
   for (auto face : {sim::BilletFace::kA, sim::BilletFace::kB}) {
-    const render::MtImage img = line.capture2d(face, sc.seed);
-    if (!img.error.empty() && img.error.find("sees no part of any billet") != std::string::npos) {
+    // No billet under a camera at this moment is not an error of the scenario.
+    if (!render::validateView(line.scene(), face == sim::BilletFace::kA ? spec.line.camera_a : spec.line.camera_b)
+             .empty()) {
       std::cerr << "sim: no billet under 2D camera " << sim::toString(face) << " at " << o.at_m
                 << " m of travel: no frame written\n";
       continue;
     }
+    const render::MtImage img = line.capture2d(face, sc.seed);
     if (!img.error.empty()) throw CliError(std::string("2D camera ") + sim::toString(face) + ": " + img.error);
     const fs::path p = dir / (std::string("mt_") + sim::toString(face) + ".png");
     check(render::writeMtPng(p.string(), img), p);
   }
-  const render::DepthCapture c = line.capture3d(sc.seed);
-  const bool have3d = c.error.empty();
+  const bool have3d = render::validateView(line.scene(), spec.line.camera3d).empty();
+  const render::DepthCapture c = have3d ? line.capture3d(sc.seed) : render::DepthCapture{};
+  if (have3d && !c.error.empty()) throw CliError("3D camera: " + c.error);
   if (!have3d) {
-    // No billet under the 3D camera at this moment is not an error of the scenario.
-    if (c.error.find("sees no part of any billet") == std::string::npos) throw CliError("3D camera: " + c.error);
     std::cerr << "sim: no billet under the 3D camera at " << o.at_m
               << " m of travel: no depth frame or cloud written (its camera is at y = "
               << spec.line.camera3d.T_world_camera.translation().y() << " m)\n";

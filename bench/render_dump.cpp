@@ -27,6 +27,15 @@ int main(int argc, char** argv) {
     return 1;
   }
   int frames = 0;
+  auto writeDepth = [&](const render::DepthCapture& cap) {
+    std::ofstream out(dir + "/d3_" + std::to_string(frames++) + ".raw", std::ios::binary);
+    out << cap.error;
+    put(out, cap.depth_z16);
+    put(out, cap.intensity);
+    put(out, cap.ideal_depth_m);
+    put(out, cap.surface);
+    put(out, cap.effects);
+  };
   for (const double head : {10.3, 10.45, 10.9, 9.0, 12.0}) {
     render::SceneState scene = render::testing::lineScene(head);
     for (const sim::BilletFace face : {sim::BilletFace::kA, sim::BilletFace::kB}) {
@@ -46,13 +55,7 @@ int main(int argc, char** argv) {
       render::DepthCameraConfig d = render::defaultDepthCamera(render::testing::sampleLine());
       d.keep_truth = truth;
       const render::DepthCapture cap = r.render(scene, d, static_cast<std::uint64_t>(head * 10) + truth);
-      std::ofstream out(dir + "/d3_" + std::to_string(frames++) + ".raw", std::ios::binary);
-      out << cap.error;
-      put(out, cap.depth_z16);
-      put(out, cap.intensity);
-      put(out, cap.ideal_depth_m);
-      put(out, cap.surface);
-      put(out, cap.effects);
+      writeDepth(cap);
     }
   }
   // Billet ends in view (the band then ends inside the image), more ground patches, other
@@ -79,13 +82,7 @@ int main(int argc, char** argv) {
     if (variant == 2) d.quantization_enabled = false;
     if (variant == 3) d.flying_pixels_enabled = false, d.dropout_fraction = 0.2, d.outlier_fraction = 0.05;
     const render::DepthCapture cap = r.render(scene, d, 700 + static_cast<std::uint64_t>(variant));
-    std::ofstream out(dir + "/d3_" + std::to_string(frames++) + ".raw", std::ios::binary);
-    out << cap.error;
-    put(out, cap.depth_z16);
-    put(out, cap.intensity);
-    put(out, cap.ideal_depth_m);
-    put(out, cap.surface);
-    put(out, cap.effects);
+    writeDepth(cap);
     ++variant;
   }
   std::printf("%d frames in %s\n", frames, dir.c_str());

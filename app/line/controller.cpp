@@ -44,6 +44,23 @@ std::optional<BilletFrame> billetFrame(const pipeline::FaceExtractionResult& fac
   return f;
 }
 
+pipeline::PointCloud cloudOf(const hal::Frame3D& frame) {
+  const pipeline::PinholeIntrinsics k{frame.intrinsics.fx_px, frame.intrinsics.fy_px, frame.intrinsics.cx_px,
+                                      frame.intrinsics.cy_px};
+  return pipeline::cloudFromZ16(frame.depth, frame.width, frame.height, frame.depth_scale_m, k);
+}
+
+/// pose_refresh: the billet's frame fitted over a longer band along y_3d than Eqs. 4-5 need,
+/// so that the ridge's direction holds over the 1.8 m to the chalk.
+std::optional<BilletFrame> refreshFrame(const pipeline::PointCloud& cloud, const ControllerConfig& cfg,
+                                        std::string* why = nullptr) {
+  pipeline::FaceExtractionConfig fc = cfg.face_extraction;
+  fc.crop_y_half_m = cfg.refresh_crop_half_m;
+  const pipeline::FaceExtractionResult faces = pipeline::makeFaceExtractor(cfg.face_method, fc)->extract(cloud);
+  if (!faces.ok() && why) *why = std::string("face extraction: ") + pipeline::toString(faces.status) + ": " + faces.message;
+  return billetFrame(faces);
+}
+
 /// What the worker computes from one 3D frame for one flaw.
 struct RelocOutput {
   bool ok = false;
@@ -61,10 +78,7 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
                        const ControllerConfig& cfg) {
   RelocOutput out;
   const auto t0 = Clock::now();
-  const pipeline::PinholeIntrinsics k{frame.intrinsics.fx_px, frame.intrinsics.fy_px,
-                                      frame.intrinsics.cx_px, frame.intrinsics.cy_px};
-  const pipeline::PointCloud cloud =
-      pipeline::cloudFromZ16(frame.depth, frame.width, frame.height, frame.depth_scale_m, k);
+  const pipeline::PointCloud cloud = cloudOf(frame);
   out.latencies.push_back({"cloud", msSince(t0)});
   auto t1 = Clock::now();
   const auto extractor = pipeline::makeFaceExtractor(cfg.face_method, cfg.face_extraction);
@@ -76,12 +90,7 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
     out.cpu_ms = msSince(t0);
     return out;
   }
-  if (cfg.pose_refresh) {
-    // The billet's frame for the refresh, from the same longer band as the refresh frame's.
-    pipeline::FaceExtractionConfig fc = cfg.face_extraction;
-    fc.crop_y_half_m = cfg.refresh_crop_half_m;
-    out.frame = billetFrame(pipeline::makeFaceExtractor(cfg.face_method, fc)->extract(cloud));
-  }
+  if (cfg.pose_refresh) out.frame = refreshFrame(cloud, cfg);
   t1 = Clock::now();
   const pipeline::FaceFit& fit = faces.face(face);
   const pipeline::ProjectionResult proj = pipeline::projectFlawStart(fit, face, x2d_m, cfg.projection);
@@ -125,16 +134,9 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
 std::optional<BilletFrame> measureFrame(const hal::Frame3D& frame, const ControllerConfig& cfg, double& cpu_ms,
                                         std::string& why) {
   const auto t0 = Clock::now();
-  const pipeline::PinholeIntrinsics k{frame.intrinsics.fx_px, frame.intrinsics.fy_px,
-                                      frame.intrinsics.cx_px, frame.intrinsics.cy_px};
-  const pipeline::PointCloud cloud =
-      pipeline::cloudFromZ16(frame.depth, frame.width, frame.height, frame.depth_scale_m, k);
-  pipeline::FaceExtractionConfig fc = cfg.face_extraction;
-  fc.crop_y_half_m = cfg.refresh_crop_half_m;  // a longer band: the ridge's direction to 1.8 m
-  const pipeline::FaceExtractionResult faces = pipeline::makeFaceExtractor(cfg.face_method, fc)->extract(cloud);
+  const auto f = refreshFrame(cloudOf(frame), cfg, &why);
   cpu_ms = msSince(t0);
-  if (!faces.ok()) why = std::string("face extraction: ") + pipeline::toString(faces.status) + ": " + faces.message;
-  return billetFrame(faces);
+  return f;
 }
 
 enum class Stage { kWaitCapture, kCapturing, kRelocalizing, kComputing, kScheduled, kPressing, kDone };

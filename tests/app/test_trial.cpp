@@ -35,19 +35,26 @@ app::TrialSpec shortLine(const std::string& mode, const std::vector<std::string>
   return spec;
 }
 
-app::CalibrationOutcome calibrate(const app::TrialSpec& spec) {
-  return app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 1, 8, 0.0);
+/// The trial of `spec` with the calibration of Section 6.1 found in the twin first; a spec or a
+/// calibration that fails is the result's error.
+app::TrialResult calibrateAndRun(const app::TrialSpec& spec) {
+  app::TrialResult r;
+  r.error = spec.validate();
+  if (!r.error.empty()) return r;
+  const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 1, 8, 0.0);
+  if (!cal.error.empty()) {
+    r.error = "calibration: " + cal.error;
+    return r;
+  }
+  return app::runTrial(spec, cal, 1000);
 }
 
 }  // namespace
 
 TEST(TrialAccuracy, LineModeChalksAlongTheMeasuredLine) {
   const app::TrialSpec spec = shortLine("line");
-  ASSERT_EQ(spec.validate(), "");
   ASSERT_EQ(spec.controller.line_samples, 3);
-  const app::CalibrationOutcome cal = calibrate(spec);
-  ASSERT_EQ(cal.error, "");
-  const app::TrialResult r = app::runTrial(spec, cal, 1000);
+  const app::TrialResult r = calibrateAndRun(spec);
   ASSERT_EQ(r.error, "");
   ASSERT_EQ(r.flaws.size(), 1u);
   const app::FlawResult& f = r.flaws[0];
@@ -66,11 +73,7 @@ TEST(TrialAccuracy, LineModeChalksAlongTheMeasuredLine) {
 }
 
 TEST(TrialAccuracy, A3dCameraThatNeverDeliversFallsBackToTheStaticCalibration) {
-  const app::TrialSpec spec = shortLine("fused", {"sensors.camera3d_fail_probability=1"});
-  ASSERT_EQ(spec.validate(), "");
-  const app::CalibrationOutcome cal = calibrate(spec);
-  ASSERT_EQ(cal.error, "");
-  const app::TrialResult r = app::runTrial(spec, cal, 1000);
+  const app::TrialResult r = calibrateAndRun(shortLine("fused", {"sensors.camera3d_fail_probability=1"}));
   ASSERT_EQ(r.error, "");
   ASSERT_EQ(r.flaws.size(), 1u);
   const app::FlawResult& f = r.flaws[0];
