@@ -20,6 +20,9 @@ target_link_libraries(test_calibration PRIVATE billetmark::pipeline)
 billetmark_test(test_projection pipeline/test_projection.cpp)
 target_link_libraries(test_projection PRIVATE billetmark::pipeline)
 
+billetmark_test(test_point_cloud pipeline/test_point_cloud.cpp)
+target_link_libraries(test_point_cloud PRIVATE billetmark::pipeline)
+
 billetmark_test(test_face_extraction pipeline/test_face_extraction.cpp)
 target_link_libraries(test_face_extraction PRIVATE billetmark::pipeline billetmark::sim)
 

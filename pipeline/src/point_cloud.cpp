@@ -24,34 +24,44 @@ std::size_t countValid(const PointCloud& cloud) {
       std::count_if(cloud.points.begin(), cloud.points.end(), isValidPoint));
 }
 
-PointCloud cloudFromDepth(const std::vector<float>& depth_m, int width, int height,
-                          const PinholeIntrinsics& k) {
+namespace {
+/// Organized cloud of a depth image, one pass: depth_at(i) is pixel i's depth in metres
+/// (non-finite or non-positive: no return).
+template <typename DepthAt>
+PointCloud backProject(int width, int height, const PinholeIntrinsics& k, DepthAt&& depth_at) {
   PointCloud cloud;
   cloud.width = width;
   cloud.height = height;
   cloud.intrinsics = k;
-  cloud.points.assign(depth_m.size(), kInvalid);
+  const std::size_t n = static_cast<std::size_t>(std::max(width, 0)) * static_cast<std::size_t>(std::max(height, 0));
+  cloud.points.resize(n);
+  std::vector<float> rx(static_cast<std::size_t>(std::max(width, 0)));
+  for (int u = 0; u < width; ++u) rx[static_cast<std::size_t>(u)] = static_cast<float>((u - k.cx_px) / k.fx_px);
+  Eigen::Vector3f* out = cloud.points.data();
   for (int v = 0; v < height; ++v) {
-    const double ry = (v - k.cy_px) / k.fy_px;
+    const float ry = static_cast<float>((v - k.cy_px) / k.fy_px);
+    const std::size_t row = static_cast<std::size_t>(v) * static_cast<std::size_t>(width);
     for (int u = 0; u < width; ++u) {
-      const std::size_t i = static_cast<std::size_t>(v) * width + u;
-      const double z = depth_m[i];
-      if (!(z > 0.0) || !std::isfinite(z)) continue;
-      cloud.points[i] = Eigen::Vector3f(static_cast<float>((u - k.cx_px) / k.fx_px * z),
-                                        static_cast<float>(ry * z), static_cast<float>(z));
+      const std::size_t i = row + static_cast<std::size_t>(u);
+      const float z = depth_at(i);
+      out[i] = (z > 0.0f && std::isfinite(z)) ? Eigen::Vector3f(rx[static_cast<std::size_t>(u)] * z, ry * z, z) : kInvalid;
     }
   }
   return cloud;
 }
+}  // namespace
+
+PointCloud cloudFromDepth(const std::vector<float>& depth_m, int width, int height,
+                          const PinholeIntrinsics& k) {
+  if (width < 0 || height < 0 || depth_m.size() != static_cast<std::size_t>(width) * static_cast<std::size_t>(height)) return {};
+  return backProject(width, height, k, [&](std::size_t i) { return depth_m[i]; });
+}
 
 PointCloud cloudFromZ16(const std::vector<std::uint16_t>& depth, int width, int height,
                         double depth_scale_m, const PinholeIntrinsics& k) {
-  std::vector<float> depth_m(depth.size());
-  for (std::size_t i = 0; i < depth.size(); ++i) {
-    depth_m[i] = depth[i] == 0 ? std::numeric_limits<float>::quiet_NaN()
-                               : static_cast<float>(depth[i] * depth_scale_m);
-  }
-  return cloudFromDepth(depth_m, width, height, k);
+  if (width < 0 || height < 0 || depth.size() != static_cast<std::size_t>(width) * static_cast<std::size_t>(height)) return {};
+  const float scale = static_cast<float>(depth_scale_m);
+  return backProject(width, height, k, [&](std::size_t i) { return static_cast<float>(depth[i]) * scale; });
 }
 
 std::optional<PinholeIntrinsics> fitIntrinsics(const PointCloud& cloud, double max_rms_px) {

@@ -544,11 +544,39 @@ bool crossesCorner(const sim::BilletGeometry& g, double p0, double p1) {
   return false;
 }
 
+/// Local u samples of a decal across [u0, u1] in steps of at most `step`, and of at most `fine`
+/// where the sheet's perimeter coordinate (origin_p + sign * u) lies on a rounded corner (so that
+/// the decal follows the arc: its chords stay well within kDecalLiftM of it).
+std::vector<double> acrossSamples(const sim::BilletGeometry& g, double origin_p, double sign, double u0, double u1,
+                                  double step, double fine) {
+  std::vector<double> cuts{u0, u1};
+  const double L = g.width_m;
+  const double r = std::max(g.corner_radius_m, 1e-6);
+  for (int k = -1; k <= 3; ++k) {
+    for (const double edge : {k * L - r, k * L + r}) {
+      const double u = (edge - origin_p) * sign;
+      if (u > u0 && u < u1) cuts.push_back(u);
+    }
+  }
+  std::sort(cuts.begin(), cuts.end());
+  std::vector<double> out{u0};
+  for (std::size_t i = 0; i + 1 < cuts.size(); ++i) {
+    const double a = cuts[i];
+    const double b = cuts[i + 1];
+    if (!(b > a)) continue;
+    const double mid_p = origin_p + sign * 0.5 * (a + b);
+    const double h = crossesCorner(g, mid_p, mid_p) ? std::min(step, fine) : step;
+    const int n = std::clamp(static_cast<int>(std::ceil((b - a) / h - 1e-9)), 1, 512);
+    for (int j = 1; j <= n; ++j) out.push_back(a + (b - a) * j / n);
+  }
+  return out;
+}
+
 /// Appends a decal's grid. `make(p_world, n_world, vertex)` fills the camera-dependent fields.
 template <typename Make>
 void appendDecal(const BilletInstance& b, const DecalSpec& d, Make&& make, std::vector<GpuVertex>& verts,
                  std::vector<std::uint32_t>& idx, std::vector<Eigen::Vector3d>& pts,
-                 std::vector<Eigen::Vector3d>& nrm) {
+                 std::vector<Eigen::Vector3d>& nrm, std::vector<double>& us) {
   const Eigen::Vector2d perp(d.axis.y(), -d.axis.x());
   // Fine across where the decal may bend over a corner.
   const Eigen::Vector2d c0 = d.origin + d.u0 * perp + d.v0 * d.axis;
@@ -559,21 +587,29 @@ void appendDecal(const BilletInstance& b, const DecalSpec& d, Make&& make, std::
   const double pmax = std::max({c0.x(), c1.x(), c2.x(), c3.x()});
   double su = d.step_u;
   double sv = d.step_v;
-  if (crossesCorner(b.geometry, pmin, pmax)) {
-    // Refine the local direction(s) that run across the corner (the perimeter's).
-    const double fine = std::max(1e-3, b.geometry.corner_radius_m / 3.0);
-    if (std::abs(perp.x()) > 1e-9) su = std::min(su, fine / std::abs(perp.x()));
-    if (std::abs(d.axis.x()) > 1e-9) sv = std::min(sv, fine / std::abs(d.axis.x()));
+  const double fine = std::max(1e-3, b.geometry.corner_radius_m / 3.0);
+  const bool along = std::abs(d.axis.x()) < 1e-12;  // u runs along the perimeter alone
+  us.clear();
+  if (along) {
+    // Fine on the arcs only; the flat parts keep the decal's own step.
+    us = acrossSamples(b.geometry, d.origin.x(), perp.x(), d.u0, d.u1, su, fine);
+  } else {
+    if (crossesCorner(b.geometry, pmin, pmax)) {
+      // Refine the local direction(s) that run across the corner (the perimeter's).
+      if (std::abs(perp.x()) > 1e-9) su = std::min(su, fine / std::abs(perp.x()));
+      if (std::abs(d.axis.x()) > 1e-9) sv = std::min(sv, fine / std::abs(d.axis.x()));
+    }
+    const int n = std::clamp(static_cast<int>(std::ceil((d.u1 - d.u0) / su)), 1, 512);
+    for (int i = 0; i <= n; ++i) us.push_back(d.u0 + (d.u1 - d.u0) * i / n);
   }
-  const int nu = std::clamp(static_cast<int>(std::ceil((d.u1 - d.u0) / su)), 1, 512);
+  const int nu = static_cast<int>(us.size()) - 1;
   const int nv = std::clamp(static_cast<int>(std::ceil((d.v1 - d.v0) / sv)), 1, 8192);
   const std::uint32_t first = static_cast<std::uint32_t>(verts.size());
   pts.clear();
   nrm.clear();
   for (int j = 0; j <= nv; ++j) {
     const double v = d.v0 + (d.v1 - d.v0) * j / nv;
-    for (int i = 0; i <= nu; ++i) {
-      const double u = d.u0 + (d.u1 - d.u0) * i / nu;
+    for (const double u : us) {
       const Eigen::Vector2d s = d.origin + u * perp + v * d.axis;
       Eigen::Vector3d n;
       const Eigen::Vector3d p = detail::billetPointWorld(b, s.x(), s.y(), &n) + kDecalLiftM * n;
@@ -1296,6 +1332,7 @@ struct Renderer::Impl {
   std::vector<Eigen::Vector3d> proj_points;
   std::vector<Eigen::Vector3d> scratch_p;
   std::vector<Eigen::Vector3d> scratch_n;
+  std::vector<double> scratch_u;
   std::vector<detail::ClutterItem> items;
   std::vector<detail::WetBlob> blobs;
   std::vector<float> fbuf;
@@ -1497,7 +1534,7 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
   clearDecals();
   auto emit = [&](const BilletInstance& b, DecalSpec& d, std::uint64_t id) {
     d.noise_key = detail::seed32(detail::hashAt(decal_key, id));
-    appendDecal(b, d, make, verts, decal_idx[d.kind], scratch_p, scratch_n);
+    appendDecal(b, d, make, verts, decal_idx[d.kind], scratch_p, scratch_n, scratch_u);
   };
   for (const BilletView& view : views) {
     const BilletInstance& b = scene.billets[static_cast<std::size_t>(view.index)];
@@ -1551,7 +1588,7 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
         d.u1 = hw;
         d.v0 = std::max(view.lo, 0.0);
         d.v1 = std::min(view.hi, g.length_m);
-        d.step_u = 5e-4;
+        d.step_u = 2.0 * hw;  // fine over the arcs only (appendDecal): llvmpipe pays per thin triangle
         d.step_v = cam.mesh_step_m;
         d.params[0] = static_cast<float>(mt.corner_glow_radiance);
         d.params[1] = static_cast<float>(mt.corner_glow_width_m);
@@ -1904,7 +1941,7 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
       d.params[0] = static_cast<float>(app.crack_darkening);
       d.params[1] = static_cast<float>(app.crack_width_m);
       d.length = static_cast<float>(f.length_m);
-      appendDecal(b, d, make, verts, decal_idx[kDecalCrack], scratch_p, scratch_n);
+      appendDecal(b, d, make, verts, decal_idx[kDecalCrack], scratch_p, scratch_n, scratch_u);
     }
   }
   if (cam.wet_patches_enabled) {
@@ -1924,7 +1961,7 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
         d.step_u = d.step_v = std::max(cam.mesh_step_m, 0.5 * reach);
         d.params[0] = static_cast<float>(app.wet_darkening);
         d.params[1] = static_cast<float>(w.radius_m);
-        appendDecal(b, d, make, verts, decal_idx[kDecalWet], scratch_p, scratch_n);
+        appendDecal(b, d, make, verts, decal_idx[kDecalWet], scratch_p, scratch_n, scratch_u);
       }
     }
   }
@@ -1936,7 +1973,7 @@ void Renderer::Impl::renderDepth(const SceneState& scene, const DepthCameraConfi
       chalkDecals(b, b.chalk[ci], base, static_cast<float>(app.chalk_albedo), fp_nominal, cam.mesh_step_m,
                   view, [&](DecalSpec& d, std::uint64_t id) {
                     d.noise_key = detail::seed32(detail::hashAt(decal_key, id));
-                    appendDecal(b, d, make, verts, decal_idx[kDecalChalk], scratch_p, scratch_n);
+                    appendDecal(b, d, make, verts, decal_idx[kDecalChalk], scratch_p, scratch_n, scratch_u);
                   });
     }
   }

@@ -46,11 +46,12 @@ inline bool isValidPoint(const Eigen::Vector3f& p) {
 std::size_t countValid(const PointCloud& cloud);
 
 /// Organized cloud from a depth image (depth along the optical axis, metres; non-finite or
-/// non-positive depth = no return).
+/// non-positive depth = no return). Empty when depth_m does not hold width * height values.
 PointCloud cloudFromDepth(const std::vector<float>& depth_m, int width, int height,
                           const PinholeIntrinsics& intrinsics);
 
 /// Organized cloud from a Z16 depth image with its depth scale (metres per count; 0 = no return).
+/// Empty when depth does not hold width * height values.
 PointCloud cloudFromZ16(const std::vector<std::uint16_t>& depth, int width, int height,
                         double depth_scale_m, const PinholeIntrinsics& intrinsics);
 
