@@ -27,3 +27,9 @@ add_executable(render_dump render_dump.cpp)
 target_include_directories(render_dump PRIVATE ${PROJECT_SOURCE_DIR}/tests/render)
 target_link_libraries(render_dump PRIVATE billetmark::render)
 billetmark_warnings(render_dump)
+
+# One default trial end to end (twin, sensors, controller, pipeline), wall and process CPU.
+add_executable(bench_trial bench_trial.cpp)
+target_link_libraries(bench_trial PRIVATE billetmark_trial billetmark::scenarios benchmark::benchmark)
+target_compile_definitions(bench_trial PRIVATE BILLETMARK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+billetmark_warnings(bench_trial)

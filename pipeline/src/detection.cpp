@@ -637,8 +637,10 @@ struct FlawDetector::Impl {
       if (j == self) continue;
       const Track& o = open[j];
       if (o.wide != t.wide) continue;
-      if ((t.pts.size() >= 2 && std::abs(t.slopePxPerMm()) > max_b) ||
-          (o.pts.size() >= 2 && std::abs(o.slopePxPerMm()) > max_b)) {
+      // The linking fit (refreshed every 1/32 of a line): an open line grows every strip, and its
+      // exact fit at every short track that closes beside it would cost its whole length each time.
+      if ((t.pts.size() >= 2 && std::abs(t.slopePxPerMm(false)) > max_b) ||
+          (o.pts.size() >= 2 && std::abs(o.slopePxPerMm(false)) > max_b)) {
         continue;  // scratches are not merged into lines
       }
       // One line has one width and one brightness: a scratch running into a flaw is not it.
