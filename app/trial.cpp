@@ -473,7 +473,17 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.pose_refresh = s.pose_refresh;
   t.controller.chalk_offset_m = s.chalk_offset_m;
   t.line.twin.line.chalk_y_m = t.line.camera3d.T_world_camera.translation().y() + s.chalk_offset_m;
-  t.controller.pen_lead_s = t.line.twin.manipulator.pen_time_s;
+  t.controller.pen_lead_s = s.pen_lead_ms >= 0.0 ? s.pen_lead_ms * 1e-3 : t.line.twin.manipulator.pen_time_s;
+  t.controller.overdraw_m = s.overdraw_mm * 1e-3;
+  t.controller.move_speed_m_s = s.move_speed_m_s;
+  t.controller.press_depth_m = s.press_depth_mm * 1e-3;
+  t.controller.acquisition_timeout_s = s.acquisition_timeout_ms * 1e-3;
+  t.controller.line_samples = s.line_frames;
+  t.controller.refresh_lead_s = s.refresh_lead_s;
+  t.controller.refresh_min_s = s.refresh_min_s;
+  t.controller.refresh_guard_s = s.refresh_guard_s;
+  t.controller.refresh_max_shift_m = s.refresh_max_shift_mm * 1e-3;
+  t.controller.refresh_crop_half_m = s.refresh_crop_half_mm * 1e-3;
   t.controller.tool_axis_m = t.line.twin.manipulator.tool_axis_in_m;
   // Glow along the rounded corners reaches onto the face: the edge margin covers the radius.
   t.controller.detection.edge_margin_mm = s.corner_radius_mm + 2.5;

@@ -251,11 +251,16 @@ struct SimLine::Impl {
       if (s != Status::kOk) return s;
       if (m->twin.manipulatorStatus() == sim::ManipulatorStatus::kMoving) m->twin.stopMotion();
       if (m->twin.manipulatorStatus() == sim::ManipulatorStatus::kFault) m->twin.clearFault();
-      const std::string why = m->twin.moveTo(target, speed);
-      if (why.empty()) return Status::kOk;
-      if (why.rfind("busy", 0) == 0) return Status::kBusy;  // still braking from the last move
-      if (why.rfind("in fault", 0) == 0) return Status::kDeviceError;
-      return Status::kInvalidArgument;
+      sim::MoveRefusal why = sim::MoveRefusal::kNone;
+      m->twin.moveTo(target, speed, &why);
+      switch (why) {
+        case sim::MoveRefusal::kNone: return Status::kOk;
+        case sim::MoveRefusal::kBusy: return Status::kBusy;  // still braking from the last move
+        case sim::MoveRefusal::kFault: return Status::kDeviceError;
+        case sim::MoveRefusal::kBadRequest:
+        case sim::MoveRefusal::kOutsideWorkspace: return Status::kInvalidArgument;
+      }
+      return Status::kDeviceError;
     }
     Status penDown() override {
       const Status s = check();

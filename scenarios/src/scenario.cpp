@@ -202,6 +202,17 @@ const std::map<std::string, Field>& schema() {
       {"detection.max_width_mm", number(&Scenario::detection_max_width_mm, 0.5, 30)},
       {"detection.track_face_edges", boolean(&Scenario::track_face_edges)},
       {"line.pose_refresh", boolean(&Scenario::pose_refresh)},
+      {"marking.overdraw_mm", number(&Scenario::overdraw_mm, 0, 100)},
+      {"marking.pen_lead_ms", number(&Scenario::pen_lead_ms, 0, 5000)},
+      {"marking.move_speed_m_s", number(&Scenario::move_speed_m_s, 0.01, 5)},
+      {"marking.press_depth_mm", number(&Scenario::press_depth_mm, 0, 50)},
+      {"sensors.acquisition_timeout_ms", number(&Scenario::acquisition_timeout_ms, 1, 60000)},
+      {"relocalization.line_frames", integer(&Scenario::line_frames, 2, 50)},
+      {"refresh.lead_s", number(&Scenario::refresh_lead_s, 0.1, 60)},
+      {"refresh.min_s", number(&Scenario::refresh_min_s, 0.0, 60)},
+      {"refresh.guard_s", number(&Scenario::refresh_guard_s, 0.0, 60)},
+      {"refresh.max_shift_mm", number(&Scenario::refresh_max_shift_mm, 0.1, 200)},
+      {"refresh.crop_half_mm", number(&Scenario::refresh_crop_half_mm, 20, 2000)},
       {"calibration.points", integer(&Scenario::calibration_points, 4, 40)},
       {"calibration.picking_error_mm", number(&Scenario::picking_error_mm, 0, 100)},
       {"expect.p95_dev_mm_max", expectNumber(&ScenarioExpect::p95_dev_mm_max)},
@@ -245,6 +256,7 @@ Scenario build(Leaves leaves, const std::string& origin, const std::vector<std::
   if (s.flaw_max_length_mm < s.flaw_min_length_mm) throw ConfigError(origin + ": flaws.max_length_mm < flaws.min_length_mm");
   if (s.flaw_max_width_mm < s.flaw_min_width_mm) throw ConfigError(origin + ": flaws.max_width_mm < flaws.min_width_mm");
   if (s.flaw_max_contrast < s.flaw_min_contrast) throw ConfigError(origin + ": flaws.max_contrast < flaws.min_contrast");
+  if (s.refresh_min_s > s.refresh_lead_s) throw ConfigError(origin + ": refresh.min_s > refresh.lead_s");
   if (s.flaw_max_length_mm > s.billet_length_m * 1e3 - 2500) {
     throw ConfigError(origin + ": flaws.max_length_mm does not fit on a " + std::to_string(s.billet_length_m) + " m billet");
   }

@@ -747,19 +747,24 @@ std::uint32_t Twin::encoderCount(int k) const {
 
 EncoderTruth Twin::encoderTruth(int k) const { return impl_->encoders.at(static_cast<std::size_t>(k)).truth; }
 
-std::string Twin::moveTo(const Eigen::Vector3d& target, double speed_m_s) {
+std::string Twin::moveTo(const Eigen::Vector3d& target, double speed_m_s, MoveRefusal* refusal) {
   Impl& im = *impl_;
   const ManipulatorConfig& mc = im.config.manipulator;
   Impl::Manipulator& m = im.manip;
-  if (m.state.status == ManipulatorStatus::kFault) return "in fault: " + m.state.fault;
-  if (m.moving) return "busy: a move is in progress";
-  if (!std::isfinite(speed_m_s) || speed_m_s <= 0.0) return "speed must be > 0 m/s";
-  if (!target.allFinite()) return "target must be finite";
+  auto refuse = [&](MoveRefusal why, std::string message) {
+    if (refusal != nullptr) *refusal = why;
+    return message;
+  };
+  if (m.state.status == ManipulatorStatus::kFault) return refuse(MoveRefusal::kFault, "in fault: " + m.state.fault);
+  if (m.moving) return refuse(MoveRefusal::kBusy, "busy: a move is in progress");
+  if (!std::isfinite(speed_m_s) || speed_m_s <= 0.0) return refuse(MoveRefusal::kBadRequest, "speed must be > 0 m/s");
+  if (!target.allFinite()) return refuse(MoveRefusal::kBadRequest, "target must be finite");
   if ((target.array() < mc.workspace_min_m.array()).any() || (target.array() > mc.workspace_max_m.array()).any()) {
     m.state.status = ManipulatorStatus::kFault;
     m.state.fault = "target outside the workspace";
-    return m.state.fault;
+    return refuse(MoveRefusal::kOutsideWorkspace, m.state.fault);
   }
+  if (refusal != nullptr) *refusal = MoveRefusal::kNone;
   const Eigen::Vector3d error(im.manip.rng.gaussian(), im.manip.rng.gaussian(), im.manip.rng.gaussian());
   m.state.commanded_target_m = target;
   m.state.actual_target_m = target + mc.repeatability_sigma_m * error;

@@ -3,6 +3,7 @@
 // never the flaw. Each trial is a short billet with one long flaw.
 #include <gtest/gtest.h>
 
+#include "scenarios/config_error.hpp"
 #include "scenarios/scenario.hpp"
 #include "trial.hpp"
 
@@ -81,4 +82,52 @@ TEST(TrialAccuracy, A3dCameraThatNeverDeliversFallsBackToTheStaticCalibration) {
   EXPECT_EQ(f.outcome, "marked_fallback");
   EXPECT_NE(f.reason.find("3D acquisition failed"), std::string::npos) << f.reason;
   EXPECT_GT(f.chalk_points, 0) << "the flaw is still chalked";
+}
+
+TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
+  const std::string nominal = std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml";
+  const app::TrialSpec defaults = app::scenarioTrialSpec(scenarios::loadScenario(nominal));
+  // Unset, the controller keeps its own defaults and the pen lead is the pen's own time.
+  const line::ControllerConfig base;
+  EXPECT_DOUBLE_EQ(defaults.controller.overdraw_m, base.overdraw_m);
+  EXPECT_DOUBLE_EQ(defaults.controller.refresh_lead_s, base.refresh_lead_s);
+  EXPECT_DOUBLE_EQ(defaults.controller.refresh_crop_half_m, base.refresh_crop_half_m);
+  EXPECT_EQ(defaults.controller.line_samples, base.line_samples);
+  EXPECT_DOUBLE_EQ(defaults.controller.pen_lead_s, defaults.line.twin.manipulator.pen_time_s);
+
+  const app::TrialSpec set = app::scenarioTrialSpec(scenarios::loadScenario(
+      nominal, {"marking.overdraw_mm=8", "marking.pen_lead_ms=220", "marking.move_speed_m_s=0.6",
+                "marking.press_depth_mm=3", "sensors.acquisition_timeout_ms=1500", "relocalization.line_frames=5",
+                "refresh.lead_s=3", "refresh.min_s=1.5", "refresh.guard_s=0.5", "refresh.max_shift_mm=6",
+                "refresh.crop_half_mm=200"}));
+  EXPECT_DOUBLE_EQ(set.controller.overdraw_m, 0.008);
+  EXPECT_DOUBLE_EQ(set.controller.pen_lead_s, 0.22);
+  EXPECT_DOUBLE_EQ(set.controller.move_speed_m_s, 0.6);
+  EXPECT_DOUBLE_EQ(set.controller.press_depth_m, 0.003);
+  EXPECT_DOUBLE_EQ(set.controller.acquisition_timeout_s, 1.5);
+  EXPECT_EQ(set.controller.line_samples, 5);
+  EXPECT_DOUBLE_EQ(set.controller.refresh_lead_s, 3.0);
+  EXPECT_DOUBLE_EQ(set.controller.refresh_min_s, 1.5);
+  EXPECT_DOUBLE_EQ(set.controller.refresh_guard_s, 0.5);
+  EXPECT_DOUBLE_EQ(set.controller.refresh_max_shift_m, 0.006);
+  EXPECT_DOUBLE_EQ(set.controller.refresh_crop_half_m, 0.2);
+  EXPECT_EQ(set.controller.validate(), "");
+}
+
+TEST(TrialSpecFromScenario, ImpossibleMarkingAndRefreshValuesAreRefusedByName) {
+  const std::string nominal = std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml";
+  auto refused = [&](const std::string& set, const std::string& named) {
+    try {
+      scenarios::loadScenario(nominal, {set});
+    } catch (const scenarios::ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(named), std::string::npos) << e.what();
+      return;
+    }
+    ADD_FAILURE() << set << " was accepted";
+  };
+  refused("marking.overdraw_mm=-1", "marking.overdraw_mm");
+  refused("marking.move_speed_m_s=0", "marking.move_speed_m_s");
+  refused("relocalization.line_frames=1", "relocalization.line_frames");
+  refused("refresh.min_s=4", "refresh.min_s > refresh.lead_s");
+  refused("refresh.crop_half_mm=abc", "refresh.crop_half_mm");
 }

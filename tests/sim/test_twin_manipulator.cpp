@@ -29,6 +29,9 @@ TEST(TwinManipulator, MovesStayWithinSpeedAndAccelerationLimits) {
   EXPECT_EQ(twin.moveTo(target, 10.0), "");  // asks for more than the limit
   EXPECT_EQ(twin.manipulatorStatus(), ManipulatorStatus::kMoving);
   EXPECT_NE(twin.moveTo(target, 0.1).find("busy"), std::string::npos);
+  MoveRefusal why = MoveRefusal::kNone;
+  twin.moveTo(target, 0.1, &why);
+  EXPECT_EQ(why, MoveRefusal::kBusy);
   const double dt = c.physics.time_step_s;
   std::vector<Eigen::Vector3d> tips{mc.home_m};
   while (twin.manipulatorStatus() == ManipulatorStatus::kMoving) {
@@ -88,13 +91,17 @@ TEST(TwinManipulator, EachMoveLandsOffByTheRepeatabilityError) {
 
 TEST(TwinManipulator, RefusesBadMovesAndFaultsOutsideItsWorkspace) {
   Twin twin(TwinConfig{}, 1);
-  EXPECT_NE(twin.moveTo(TwinConfig{}.manipulator.home_m, 0.0), "");
+  MoveRefusal type = MoveRefusal::kNone;
+  EXPECT_NE(twin.moveTo(TwinConfig{}.manipulator.home_m, 0.0, &type), "");
+  EXPECT_EQ(type, MoveRefusal::kBadRequest);
   EXPECT_EQ(twin.manipulatorStatus(), ManipulatorStatus::kIdle);
-  const std::string why = twin.moveTo(Eigen::Vector3d(0.0, 0.0, 1.0), 0.2);
+  const std::string why = twin.moveTo(Eigen::Vector3d(0.0, 0.0, 1.0), 0.2, &type);
   EXPECT_NE(why.find("workspace"), std::string::npos) << why;
+  EXPECT_EQ(type, MoveRefusal::kOutsideWorkspace);
   EXPECT_EQ(twin.manipulatorStatus(), ManipulatorStatus::kFault);
   EXPECT_NE(twin.manipulatorState().fault.find("workspace"), std::string::npos);
-  EXPECT_NE(twin.moveTo(TwinConfig{}.manipulator.home_m, 0.2).find("fault"), std::string::npos);
+  EXPECT_NE(twin.moveTo(TwinConfig{}.manipulator.home_m, 0.2, &type).find("fault"), std::string::npos);
+  EXPECT_EQ(type, MoveRefusal::kFault);
   twin.penDown();
   EXPECT_TRUE(twin.chalkStrokes().empty());  // a faulted arm does not mark
   twin.clearFault();

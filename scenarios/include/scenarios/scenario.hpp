@@ -68,6 +68,19 @@ struct Scenario {
   double detection_max_width_mm = 6.0;  ///< 2D indications wider than this are not flaws
   bool track_face_edges = true;       ///< x_2d from the face's centre as seen (corner glow)
   bool pose_refresh = false;          ///< a second 3D frame before the chalk (beyond the paper)
+  // marking (the controller's chalk; a site tunes these to its manipulator and pen)
+  double overdraw_mm = 5.0;           ///< the chalk starts this early and ends this late
+  double pen_lead_ms = -1.0;          ///< pen down commanded this long before the start; < 0: the pen's own time
+  double move_speed_m_s = 0.4;        ///< manipulator speed for moves to a flaw
+  double press_depth_mm = 4.0;        ///< target this far into the surface (the holder takes it up)
+  double acquisition_timeout_ms = 3000.0;  ///< a 3D acquisition that takes longer is a failure
+  int line_frames = 3;                ///< mode line: 3D frames along the flaw
+  // pose refresh (line.pose_refresh)
+  double refresh_lead_s = 2.5;        ///< the refresh frame is taken this long before the press
+  double refresh_min_s = 1.3;         ///< ... and not later than this
+  double refresh_guard_s = 1.0;       ///< no refresh frame when a flaw reaches the 3D camera sooner
+  double refresh_max_shift_mm = 10.0; ///< a larger measured motion is a wrong fit, not used
+  double refresh_crop_half_mm = 150.0;  ///< the billet's frame is fitted over +-this along y_3d
   // calibration (Section 6.1 in the twin)
   int calibration_points = 8;
   double picking_error_mm = 0.0;

@@ -143,6 +143,15 @@ struct TwinRunResult {
   std::string message;  ///< why not completed
 };
 
+/// Why the manipulator refused a move (Twin::moveTo).
+enum class MoveRefusal {
+  kNone,              ///< accepted
+  kBusy,              ///< a move is still in progress (braking from the last one, say)
+  kFault,             ///< the manipulator is in fault
+  kBadRequest,        ///< non-finite target or a speed <= 0
+  kOutsideWorkspace,  ///< the target lies outside the workspace (this puts it in fault)
+};
+
 class Twin {
  public:
   /// Validates `config` (throws std::invalid_argument with validate()'s text) and builds the
@@ -197,8 +206,9 @@ class Twin {
   /// up to `speed_m_s` (clamped to max_speed_m_s) with max_acceleration_m_s2, trapezoidal. The
   /// target reached is off by the repeatability error drawn for this move. Returns "" when
   /// accepted; otherwise why not (busy moving, in fault, bad speed); a target outside the
-  /// workspace is refused and puts the manipulator in fault.
-  std::string moveTo(const Eigen::Vector3d& tool_tip_in_m, double speed_m_s);
+  /// workspace is refused and puts the manipulator in fault. `refusal`, when given, receives
+  /// the reason as a type (kNone when accepted), for callers that act on it.
+  std::string moveTo(const Eigen::Vector3d& tool_tip_in_m, double speed_m_s, MoveRefusal* refusal = nullptr);
   /// Lowers the pen (over pen_time_s) and starts a stroke for `flaw_id` (-1: none).
   void penDown(int flaw_id = -1);
   /// Lifts the pen and closes the stroke.
