@@ -131,7 +131,8 @@ std::vector<std::string> checkExpect(const scenarios::ScenarioExpect& e, const S
   return broken;
 }
 
-void writeFlawsCsv(const fs::path& path, const std::vector<TrialResult>& trials, const std::string& mode) {
+void writeFlawsCsv(const fs::path& path, const std::vector<TrialResult>& trials, const std::string& mode,
+                   int first_trial) {
   std::ofstream out(path);
   out << "trial,mode,billet,flaw_id,face,truth_across_mm,truth_start_mm,truth_length_mm,truth_width_mm,"
          "x2d_mm,est_start_mm,method,fusion_branch,outcome,reason,mean_abs_dev_mm,max_abs_dev_mm,"
@@ -142,7 +143,7 @@ void writeFlawsCsv(const fs::path& path, const std::vector<TrialResult>& trials,
       std::string reason = f.reason;
       std::replace(reason.begin(), reason.end(), ',', ';');
       std::replace(reason.begin(), reason.end(), '"', '\'');
-      out << t << "," << mode << "," << f.billet << "," << f.truth.id << "," << sim::toString(f.truth.face) << ","
+      out << first_trial + static_cast<int>(t) << "," << mode << "," << f.billet << "," << f.truth.id << "," << sim::toString(f.truth.face) << ","
           << f.truth.across_m * 1e3 << "," << f.truth.start_m * 1e3 << "," << f.truth.length_m * 1e3 << ","
           << f.truth.width_m * 1e3 << ",";
       if (f.record) {
@@ -164,6 +165,7 @@ struct RunOptions {
   std::string scenario;
   std::vector<std::string> sets;
   int trials = 0;
+  int first_trial = 0;
   std::string out_dir;
   std::string mode;
   int sample_every = 10;
@@ -207,10 +209,12 @@ int runCommand(const RunOptions& o) {
   int done = 0;
   std::vector<TrialResult> results = runParallel<TrialResult>(
       trials, o.jobs,
-      [&](int i) { return runTrial(i == 0 ? first : spec, cal, sc.seed * 1000 + static_cast<std::uint64_t>(i)); },
+      [&](int i) {
+        return runTrial(i == 0 ? first : spec, cal, sc.seed * 1000 + static_cast<std::uint64_t>(o.first_trial + i));
+      },
       [&](int, const TrialResult&) { progress.update(++done, sc.mode); });
   for (size_t i = 0; i < results.size(); ++i)
-    if (!results[i].error.empty()) throw CliError("trial " + std::to_string(i) + ": " + results[i].error);
+    if (!results[i].error.empty()) throw CliError("trial " + std::to_string(o.first_trial + static_cast<int>(i)) + ": " + results[i].error);
   // The 3D frames among the samples get their intrinsics beside them, so that `billetmark
   // locate --cloud samples/c3_..._z16.png` reads them as clouds.
   if (o.sample_every > 0) {
@@ -232,6 +236,7 @@ int runCommand(const RunOptions& o) {
   report["scenario"] = sc.name;
   report["scenario_file"] = sc.origin;
   report["seed"] = sc.seed;
+  report["first_trial"] = o.first_trial;
   report["mode"] = sc.mode;
   report["line_speed_m_s"] = sc.speed_m_s;
   {
@@ -243,11 +248,11 @@ int runCommand(const RunOptions& o) {
   report["calibration"] = calibrationJson(cal);
   report["flaws"] = Json::array();
   for (size_t t = 0; t < results.size(); ++t)
-    for (const auto& f : results[t].flaws) report["flaws"].push_back(flawJson(f, static_cast<int>(t)));
+    for (const auto& f : results[t].flaws) report["flaws"].push_back(flawJson(f, o.first_trial + static_cast<int>(t)));
   report["false_detections"] = Json::array();
   for (size_t t = 0; t < results.size(); ++t)
     for (const auto& r : results[t].false_detections)
-      report["false_detections"].push_back({{"trial", t}, {"face", pipeline::toString(r.detection.face)},
+      report["false_detections"].push_back({{"trial", o.first_trial + static_cast<int>(t)}, {"face", pipeline::toString(r.detection.face)},
                                             {"x2d_mm", rounded(r.detection.x2d_mm, 1e-3)},
                                             {"start_mm", rounded(r.detection.start_mm, 1e-3)},
                                             {"outcome", line::toString(r.outcome)}, {"reason", r.reason}});
@@ -269,19 +274,19 @@ int runCommand(const RunOptions& o) {
   sum["expect_broken"] = broken;
   report["summary"] = sum;
   Json alarms = Json::array();
-  for (const auto& r : results)
-    for (const auto& a : r.alarms) alarms.push_back(a);
+  for (size_t t = 0; t < results.size(); ++t)
+    for (const auto& a : results[t].alarms) alarms.push_back("trial " + std::to_string(o.first_trial + static_cast<int>(t)) + ": " + a);
   report["alarms"] = alarms;
   Json strokes = Json::array();
   for (size_t t = 0; t < results.size(); ++t)
     for (const auto& st : results[t].strokes)
-      strokes.push_back({{"trial", t}, {"billet", st.billet}, {"start_s", rounded(st.start_s, 1e-3)},
+      strokes.push_back({{"trial", o.first_trial + static_cast<int>(t)}, {"billet", st.billet}, {"start_s", rounded(st.start_s, 1e-3)},
                          {"end_s", rounded(st.end_s, 1e-3)}, {"points", st.points},
                          {"touching_steps", st.touching_steps}, {"missed_steps", st.missed_steps},
                          {"bottomed_out_steps", st.bottomed_out_steps}});
   report["chalk_strokes"] = strokes;
   std::ofstream(dir / "report.json") << report.dump(2) << "\n";
-  writeFlawsCsv(dir / "flaws.csv", results, sc.mode);
+  writeFlawsCsv(dir / "flaws.csv", results, sc.mode, o.first_trial);
   // The deviation of each flaw, as a plot.
   {
     std::ofstream dat(dir / "deviation.dat");
@@ -436,6 +441,10 @@ Command addRunCommand(CLI::App& app) {
   app.add_option("--scenario", o->scenario, "Scenario YAML file")->required()->check(CLI::ExistingFile);
   app.add_option("--set", o->sets, "Override a scenario key: key.path=value (repeatable)");
   app.add_option("--trials", o->trials, "Number of trials (default: the scenario's)");
+  app.add_option("--first-trial", o->first_trial,
+                 "Index of the first trial (its seed is that trial's in a longer run: --first-trial 3 --trials 1 "
+                 "repeats trial 3 alone, with its sample frames and scene)")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
   app.add_option("--mode", o->mode, "Relocalization mode: none, projection, descriptor, fused, line");
   app.add_option("--samples-every", o->sample_every,
                  "Write every N-th 2D frame and every 3D frame of the first trial to OUT/samples (0: none)")

@@ -5,12 +5,15 @@ base: nominal.yaml
 name: rotation_10deg
 billet:
   twist_deg_per_m: 0.75
+trials: 4
 flaws:
   per_billet: 10
-# Measured on this build (README, 'Where the line stands'): the issue's target is p95 <= 1.5 mm.
+# Measured on this build (README, 'Where the line stands'), 4 trials, 40 flaws: all 40 marked,
+# 31 fully covered, mean 1.57 mm, p95 4.05 mm. The issue's target is p95 <= 1.5 mm.
 expect:
-  detected_min: 0.7
-  mean_dev_mm_max: 3.0
+  detected_min: 0.95
+  marked_min: 0.95
+  mean_dev_mm_max: 2.0
   p95_dev_mm_max: 5.0
   false_detections_max: 6
-  fully_covered_min: 0.3
+  fully_covered_min: 0.65

@@ -229,6 +229,7 @@ std::string ControllerConfig::validate() const {
   if (!(acquisition_timeout_s > 0.0)) s << "line.acquisition_timeout_s must be > 0; ";
   if (!(overdraw_m >= 0.0)) s << "line.overdraw_m must be >= 0; ";
   if (!(pen_lead_s >= 0.0)) s << "line.pen_lead_s must be >= 0; ";
+  if (!(max_late_start_m >= 0.0)) s << "line.max_late_start_m must be >= 0; ";
   if (!(move_speed_m_s > 0.0)) s << "line.move_speed_m_s must be > 0; ";
   if (!(tick_s > 0.0 && tick_s <= 0.1)) s << "line.tick_s must be in (0, 0.1]; ";
   if (!(line_samples >= 2)) s << "line.line_samples must be >= 2; ";
@@ -760,6 +761,16 @@ struct LineController::Impl {
           if (*past > end + cfg.chalk_offset_m) {
             manipulator_owner = -1;
             unmark(w, "the flaw passed the chalk before the manipulator was ready");
+            continue;
+          }
+          if (const double late_m = *past - (start + cfg.chalk_offset_m); late_m > cfg.max_late_start_m) {
+            // A chalk begun in mid-flaw would hide where the flaw starts (and a line detected
+            // along the whole billet would hold the chalk from every flaw behind it).
+            manipulator_owner = -1;
+            std::ostringstream why;
+            why << "the flaw's start passed the chalk " << std::lround(late_m * 1e3)
+                << " mm before the manipulator was ready";
+            unmark(w, why.str());
             continue;
           }
           if (r.t_result_s > 0 && r.t_result_s > now) r.late = true;

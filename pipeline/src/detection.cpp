@@ -264,6 +264,9 @@ std::string DetectionConfig::validate() const {
   if (!(saturated_fraction > 0.0 && saturated_fraction <= 1.0)) {
     s << "detection.saturated_fraction must be in (0, 1]; ";
   }
+  if (!(edge_search_mm > 0.0)) s << "detection.edge_search_mm must be > 0; ";
+  if (!(edge_pair_tolerance_mm >= 0.0)) s << "detection.edge_pair_tolerance_mm must be >= 0; ";
+  if (!(edge_glow_inset_mm >= 0.0)) s << "detection.edge_glow_inset_mm must be >= 0; ";
   const std::string d = descriptor.validate();
   if (!d.empty()) s << d << "; ";
   return joinProblems(s);
@@ -296,16 +299,33 @@ struct FlawDetector::Impl {
 
   double stripMm() const { return cfg.strip_rows * cam.mm_per_px_along; }
   int rowOf(int k) const { return cam.rows_toward_tail ? k : cam.height_px - 1 - k; }
-  double toX2d(double col) const {
+  double toX2d(double col) const { return toX2dWith(col, 0.5 * (edge_col_min + edge_col_max)); }
+  /// x_2d of `col` in the strip at `along_mm`: from the face's centre as it was seen there (a
+  /// twisted billet's face moves across the image along its length; a long line's start and
+  /// middle are measured against the edges of their own frames, not of the frame it ended in).
+  double toX2dAt(double col, double along_mm) const { return toX2dWith(col, centreColAt(along_mm)); }
+  double toX2dWith(double col, double centre_col) const {
     if (edges_valid) {
       // Eq. 4's x_2d from the face's centre as seen, midway between the glow of its two corners
       // (the billet may have moved across or up since the camera was calibrated). The midpoint
       // does not depend on how far inside the edges the glow peaks; the scale is calibrated.
       const double centre_mm = 0.5 * (cam.face_min_x2d_mm + cam.face_max_x2d_mm);
-      const double centre_col = 0.5 * (edge_col_min + edge_col_max);
       return centre_mm + (cam.flip_columns ? (centre_col - col) : (col - centre_col)) * cam.mm_per_px;
     }
     return (cam.flip_columns ? (cam.x_origin_px - col) : (col - cam.x_origin_px)) * cam.mm_per_px;
+  }
+  /// The face centre's column around `along_mm`: the median over the 9 frames whose middles lie
+  /// nearest it (the running median's when there are none).
+  double centreColAt(double along_mm) const {
+    if (centre_hist.empty()) return 0.5 * (edge_col_min + edge_col_max);
+    std::vector<std::pair<double, double>> near;
+    near.reserve(centre_hist.size());
+    for (const auto& [a, c] : centre_hist) near.emplace_back(std::abs(a - along_mm), c);
+    const size_t n = std::min<size_t>(near.size(), 9);
+    std::partial_sort(near.begin(), near.begin() + static_cast<std::ptrdiff_t>(n), near.end());
+    std::vector<double> c;
+    for (size_t i = 0; i < n; ++i) c.push_back(near[i].second);
+    return medianOf(c);
   }
   double nominalCol(double x2d) const {
     return cam.flip_columns ? cam.x_origin_px - x2d / cam.mm_per_px
@@ -317,10 +337,12 @@ struct FlawDetector::Impl {
   double edge_col_min = 0.0, edge_col_max = 0.0;
   std::deque<double> edge_hist_min, edge_hist_max;
   std::vector<double> frame_profile;
+  std::vector<double> edge_prefix;
+  std::vector<std::pair<double, double>> centre_hist;  // (along of a frame's middle, its face centre column)
 
   /// Finds the glow peak near each nominal face edge in the frame's column profile.
   template <typename T>
-  void trackEdges(const cv::Mat& img) {
+  void trackEdges(const cv::Mat& img, double along_mid_mm) {
     if (!cfg.track_face_edges || !faceKnown()) return;
     const int W = img.cols;
     frame_profile.assign(static_cast<size_t>(W), 0.0);
@@ -328,42 +350,53 @@ struct FlawDetector::Impl {
       const T* p = img.ptr<T>(r);
       for (int c = 0; c < W; ++c) frame_profile[static_cast<size_t>(c)] += p[c];
     }
+    // Column profile smoothed over +-0.5 mm (prefix sums).
     const int half = std::max(1, static_cast<int>(std::lround(0.5 / cam.mm_per_px)));
+    edge_prefix.assign(static_cast<size_t>(W) + 1, 0.0);
+    for (int c = 0; c < W; ++c) edge_prefix[static_cast<size_t>(c) + 1] = edge_prefix[static_cast<size_t>(c)] + frame_profile[static_cast<size_t>(c)];
     auto smooth = [&](int c) {
-      double v = 0;
-      int n = 0;
-      for (int i = c - half; i <= c + half; ++i) {
-        if (i >= 0 && i < W) {
-          v += frame_profile[static_cast<size_t>(i)];
-          ++n;
-        }
-      }
-      return n ? v / n : 0.0;
+      const int lo = std::max(0, c - half), hi = std::min(W - 1, c + half);
+      return (edge_prefix[static_cast<size_t>(hi) + 1] - edge_prefix[static_cast<size_t>(lo)]) / (hi - lo + 1);
     };
+    // The two corners' glow lie one face width apart: the pair of columns that far apart (within
+    // the tolerance) whose levels have the largest product (both bright, not one very bright),
+    // each a distinct peak of its own window. A bright flaw near one edge has no partner at the
+    // other, and a billet rolled or shifted by more than the tolerance is still found (the pair
+    // moves as one, not each edge on its own).
+    const double inset = cfg.edge_glow_inset_mm;
     const double search = cfg.edge_search_mm / cam.mm_per_px;
-    auto peakNear = [&](double x2d, double& col) {
-      const double c0 = nominalCol(x2d);
-      const int lo = std::max(0, static_cast<int>(c0 - search)), hi = std::min(W - 1, static_cast<int>(c0 + search));
-      if (hi <= lo) return false;
-      double best = -1, sum = 0;
-      int bc = lo;
-      for (int c = lo; c <= hi; ++c) {
-        const double v = smooth(c);
-        sum += v;
+    const double tol = cfg.edge_pair_tolerance_mm / cam.mm_per_px;
+    const double ca = nominalCol(cam.face_min_x2d_mm + inset), cb = nominalCol(cam.face_max_x2d_mm - inset);
+    const double sep = cb - ca;
+    const int a_lo = std::max(0, static_cast<int>(std::floor(ca - search)));
+    const int a_hi = std::min(W - 1, static_cast<int>(std::ceil(ca + search)));
+    double best = -1.0;
+    int ba = -1, bb = -1;
+    for (int c = a_lo; c <= a_hi; ++c) {
+      const int b_lo = std::max(0, static_cast<int>(std::floor(c + sep - tol)));
+      const int b_hi = std::min(W - 1, static_cast<int>(std::ceil(c + sep + tol)));
+      if (b_hi < b_lo) continue;
+      const double va = smooth(c);
+      for (int d = b_lo; d <= b_hi; ++d) {
+        const double v = va * smooth(d);
         if (v > best) {
           best = v;
-          bc = c;
+          ba = c;
+          bb = d;
         }
       }
-      const double mean = sum / (hi - lo + 1);
-      if (!(best > 1.3 * mean)) return false;  // no distinct glow: keep what we had
-      col = bc;
-      return true;
+    }
+    // Each a distinct peak: above 1.3 times the mean of the profile within +-search/2 of it.
+    auto distinct = [&](int c) {
+      const int r = std::max(2, static_cast<int>(0.5 * search));
+      const int lo = std::max(0, c - r), hi = std::min(W - 1, c + r);
+      const double mean = (edge_prefix[static_cast<size_t>(hi) + 1] - edge_prefix[static_cast<size_t>(lo)]) / (hi - lo + 1);
+      return smooth(c) > 1.3 * mean;
     };
-    double a = 0, b = 0;
-    const double inset = cfg.edge_glow_inset_mm;
-    if (peakNear(cam.face_min_x2d_mm + inset, a) && peakNear(cam.face_max_x2d_mm - inset, b) &&
-        std::abs(b - a) > 0.5 * (cam.face_max_x2d_mm - cam.face_min_x2d_mm) / cam.mm_per_px) {
+    if (ba >= 0 && distinct(ba) && distinct(bb) &&
+        std::abs(bb - ba) > 0.5 * (cam.face_max_x2d_mm - cam.face_min_x2d_mm) / cam.mm_per_px) {
+      const double a = ba, b = bb;
+      centre_hist.emplace_back(along_mid_mm, 0.5 * (a + b));
       edge_hist_min.push_back(a);
       edge_hist_max.push_back(b);
       if (edge_hist_min.size() > 9) {
@@ -582,8 +615,9 @@ struct FlawDetector::Impl {
     for (double v : contrasts) contrast += v;
     score /= static_cast<double>(snrs.size());
     contrast /= static_cast<double>(contrasts.size());
-    const double x2d = toX2d(t.xAt(t.start_mm));
-    const double x2d_mid = toX2d(t.xAt(0.5 * (t.start_mm + end_mm)));
+    const double x2d = toX2dAt(t.xAt(t.start_mm), t.start_mm);
+    const double mid_mm = 0.5 * (t.start_mm + end_mm);
+    const double x2d_mid = toX2dAt(t.xAt(mid_mm), mid_mm);
     const double length = std::max(0.0, end_mm - t.start_mm);
     const double spanned = static_cast<double>(t.last_strip - t.first_strip + 1);
     const double fill = static_cast<double>(t.stripsWithPoints()) / spanned;
@@ -951,10 +985,10 @@ FrameReport FlawDetector::push(const cv::Mat& frame, std::int64_t encoder_count)
   m.held.push_back(std::move(hf));
   if (k0 < k_end) {
     if (frame.depth() == CV_8U) {
-      m.trackEdges<unsigned char>(m.held.back().image);
+      m.trackEdges<unsigned char>(m.held.back().image, base + 0.5 * frame.rows * mpa);
       m.processStrips<unsigned char>(m.held.back().image, base, k0, k_end);
     } else {
-      m.trackEdges<std::uint16_t>(m.held.back().image);
+      m.trackEdges<std::uint16_t>(m.held.back().image, base + 0.5 * frame.rows * mpa);
       m.processStrips<std::uint16_t>(m.held.back().image, base, k0, k_end);
     }
   }

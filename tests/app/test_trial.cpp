@@ -97,13 +97,14 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
 
   const app::TrialSpec set = app::scenarioTrialSpec(scenarios::loadScenario(
       nominal, {"marking.overdraw_mm=8", "marking.pen_lead_ms=220", "marking.move_speed_m_s=0.6",
-                "marking.press_depth_mm=3", "sensors.acquisition_timeout_ms=1500", "relocalization.line_frames=5",
+                "marking.press_depth_mm=3", "marking.max_late_start_mm=20", "sensors.acquisition_timeout_ms=1500", "relocalization.line_frames=5",
                 "refresh.lead_s=3", "refresh.min_s=1.5", "refresh.guard_s=0.5", "refresh.max_shift_mm=6",
                 "refresh.crop_half_mm=200"}));
   EXPECT_DOUBLE_EQ(set.controller.overdraw_m, 0.008);
   EXPECT_DOUBLE_EQ(set.controller.pen_lead_s, 0.22);
   EXPECT_DOUBLE_EQ(set.controller.move_speed_m_s, 0.6);
   EXPECT_DOUBLE_EQ(set.controller.press_depth_m, 0.003);
+  EXPECT_DOUBLE_EQ(set.controller.max_late_start_m, 0.02);
   EXPECT_DOUBLE_EQ(set.controller.acquisition_timeout_s, 1.5);
   EXPECT_EQ(set.controller.line_samples, 5);
   EXPECT_DOUBLE_EQ(set.controller.refresh_lead_s, 3.0);

@@ -208,6 +208,40 @@ TEST(Detection, FlippedMountingMirrorsXAndRowOrderIsHonoured) {
   EXPECT_NEAR(flaws[0].length_mm, 220.0, 2.0);
 }
 
+TEST(Detection, FaceEdgesFollowABilletShiftedAcrossWithABrightFlawBesideAnEdge) {
+  // The billet lies 12 mm off where the camera was calibrated (a section rolled by about 5
+  // degrees in the V-groove shows its face that far off). x_2d is measured from the face's
+  // centre between the corners' glow; a flaw three times as bright as the glow 12 mm inside one
+  // edge must not be taken for that edge's glow.
+  MtStreamConfig s = oneFlaw();
+  MtFlaw bright;
+  bright.x2d_mm = 12.0;
+  bright.start_mm = 40.0;
+  bright.length_mm = 520.0;
+  bright.width_mm = 1.2;
+  bright.contrast_sigma = 60.0;  // 180 grey levels above the face, the glow is 60
+  s.flaws.push_back(bright);
+  const DetectionCameraConfig cam = cameraFor(s);  // calibrated where the face was
+  s.x_origin_px += 120.0;                          // the face drawn 12 mm further on
+  DetectionConfig tracked;
+  tracked.track_face_edges = true;
+  const StreamRun r = detect(s, tracked, cam, true);
+  ASSERT_EQ(r.flaws.size(), 2u);
+  for (const MtFlaw& t : s.flaws) {
+    const int j = matchOf(t, r.flaws);
+    ASSERT_GE(j, 0) << "flaw at x_2d " << t.x2d_mm << " not found";
+    EXPECT_NEAR(r.flaws[static_cast<size_t>(j)].x2d_mm, t.x2d_mm, 0.3);
+  }
+  // From the calibrated origin alone, both are off by the shift.
+  DetectionConfig fixed;
+  fixed.track_face_edges = false;
+  const StreamRun u = detect(s, fixed, cam, true);
+  ASSERT_FALSE(u.flaws.empty());
+  for (const DetectedFlaw& f : u.flaws) {
+    EXPECT_TRUE(std::abs(f.x2d_mm - 63.0) > 5.0 && std::abs(f.x2d_mm - 12.0) > 5.0) << f.x2d_mm;
+  }
+}
+
 TEST(Detection, FlawRunningOffTheEndIsFlagged) {
   MtStreamConfig s = oneFlaw(400.0);
   s.flaws[0].start_mm = 350.0;  // runs past the 600 mm tail

@@ -71,7 +71,11 @@ struct DetectionConfig {
   bool track_face_edges = false;       ///< x_2d from the face's centre as seen (midway between
                                        ///< the glow of its corners) instead of from the
                                        ///< calibrated x_origin_px; the scale stays calibrated
-  double edge_search_mm = 8.0;         ///< the glow is looked for this far around each edge
+  double edge_search_mm = 25.0;        ///< the glow is looked for this far around each edge (a
+                                       ///< billet rolled by 5 degrees in the V-groove shows its
+                                       ///< face about 12 mm off)
+  double edge_pair_tolerance_mm = 3.0; ///< the two edges' glow lie one face width apart, within
+                                       ///< this (foreshortening of a rolled face, perspective)
   double edge_glow_inset_mm = 0.0;     ///< where the glow is looked for: this far inside the
                                        ///< sharp edge (a rounded corner: about (1 - 1/sqrt 2) r)
   bool compute_descriptors = true;     ///< D_2d at each flaw start (Eq. 2)
