@@ -677,6 +677,19 @@ struct FlawDetector::Impl {
           (o.pts.size() >= 2 && std::abs(o.slopePxPerMm(false)) > max_b)) {
         continue;  // scratches are not merged into lines
       }
+      const double lo = std::max(t.firstAlong(), o.firstAlong());
+      const double hi = std::min(t.lastAlong(), o.lastAlong());
+      if (lo - hi > cfg.max_gap_mm) continue;  // apart along
+      const double at = 0.5 * (lo + hi);
+      const double tol = cfg.link_tolerance_mm / cam.mm_per_px +
+                         0.5 * std::max(t.pts.back().width_px, o.pts.back().width_px);
+      const bool on_line = std::abs(t.predict(at, max_b) - o.predict(at, max_b)) <= tol;
+      // A short track lying within a longer line's span, on it, is a piece of that line (seen
+      // as a second peak where the line's brightness dips or its width splits it), whatever its
+      // own width and brightness.
+      const bool within = t.firstAlong() >= o.firstAlong() - cfg.max_gap_mm &&
+                          t.lastAlong() <= o.lastAlong() + cfg.max_gap_mm && o.pts.size() > t.pts.size();
+      if (on_line && within) return static_cast<int>(j);
       // One line has one width and one brightness: a scratch running into a flaw is not it.
       const double wt = t.recentWidth(), wo = o.recentWidth();
       const double at_ = t.recentAmplitude(), ao = o.recentAmplitude();
@@ -684,13 +697,7 @@ struct FlawDetector::Impl {
           at_ > cfg.amplitude_ratio * ao || ao > cfg.amplitude_ratio * at_) {
         continue;
       }
-      const double lo = std::max(t.firstAlong(), o.firstAlong());
-      const double hi = std::min(t.lastAlong(), o.lastAlong());
-      if (lo - hi > cfg.max_gap_mm) continue;  // apart along
-      const double at = 0.5 * (lo + hi);
-      const double tol = cfg.link_tolerance_mm / cam.mm_per_px +
-                         0.5 * std::max(t.pts.back().width_px, o.pts.back().width_px);
-      if (std::abs(t.predict(at, max_b) - o.predict(at, max_b)) <= tol) return static_cast<int>(j);
+      if (on_line) return static_cast<int>(j);
     }
     return -1;
   }

@@ -3,6 +3,9 @@
 // never the flaw. Each trial is a short billet with one long flaw.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+
 #include "scenarios/config_error.hpp"
 #include "scenarios/scenario.hpp"
 #include "trial.hpp"
@@ -82,6 +85,32 @@ TEST(TrialAccuracy, A3dCameraThatNeverDeliversFallsBackToTheStaticCalibration) {
   EXPECT_EQ(f.outcome, "marked_fallback");
   EXPECT_NE(f.reason.find("3D acquisition failed"), std::string::npos) << f.reason;
   EXPECT_GT(f.chalk_points, 0) << "the flaw is still chalked";
+}
+
+TEST(TrialAccuracy, ALongFlawIsReportedWithoutDuplicatesBesideIt) {
+  // A 12.8 m line on a 14 m billet. Where its brightness dips for longer than the dash bridge it
+  // is reported in pieces, one after the other; a short track seen beside it (a second peak
+  // where it dips) is a piece of it, never a second line at the same place.
+  app::TrialSpec spec = shortLine("fused", {"billet.length_m=14"});
+  spec.flaws[0].start_m = 0.5;
+  spec.flaws[0].length_m = 12.8;
+  const app::TrialResult r = calibrateAndRun(spec);
+  ASSERT_EQ(r.error, "");
+  ASSERT_EQ(r.flaws.size(), 1u);
+  ASSERT_TRUE(r.flaws[0].record.has_value());
+  std::vector<std::pair<double, double>> spans;  // along, mm, of every line reported near x_2d 60
+  auto add = [&](const pipeline::DetectedFlaw& d) {
+    if (std::abs(d.x2d_mm - 60.0) < 3.0) spans.emplace_back(d.start_mm, d.start_mm + d.length_mm);
+  };
+  add(r.flaws[0].record->detection);
+  for (const auto& f : r.false_detections) add(f.detection);
+  std::sort(spans.begin(), spans.end());
+  ASSERT_FALSE(spans.empty());
+  EXPECT_GT(spans.front().second - spans.front().first, 5000.0) << "the first piece holds most of the line";
+  for (size_t i = 1; i < spans.size(); ++i) {
+    EXPECT_GE(spans[i].first, spans[i - 1].second) << "piece " << i << " at " << spans[i].first
+                                                    << " mm lies beside the one before (to " << spans[i - 1].second << " mm)";
+  }
 }
 
 TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
