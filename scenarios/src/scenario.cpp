@@ -201,6 +201,8 @@ const std::map<std::string, Field>& schema() {
       {"sensors.mt_gain_db", number(&Scenario::mt_gain_db, -20, 30)},
       {"detection.max_width_mm", number(&Scenario::detection_max_width_mm, 0.5, 30)},
       {"detection.track_face_edges", boolean(&Scenario::track_face_edges)},
+      {"detection.edge_search_mm", number(&Scenario::edge_search_mm, 1, 100)},
+      {"detection.edge_pair_tolerance_mm", number(&Scenario::edge_pair_tolerance_mm, 0, 20)},
       {"line.pose_refresh", boolean(&Scenario::pose_refresh)},
       {"marking.overdraw_mm", number(&Scenario::overdraw_mm, 0, 100)},
       {"marking.pen_lead_ms", number(&Scenario::pen_lead_ms, 0, 5000)},

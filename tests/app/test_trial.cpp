@@ -122,13 +122,15 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(defaults.controller.refresh_lead_s, base.refresh_lead_s);
   EXPECT_DOUBLE_EQ(defaults.controller.refresh_crop_half_m, base.refresh_crop_half_m);
   EXPECT_EQ(defaults.controller.line_samples, base.line_samples);
+  EXPECT_DOUBLE_EQ(defaults.controller.detection.edge_search_mm, base.detection.edge_search_mm);
+  EXPECT_DOUBLE_EQ(defaults.controller.detection.edge_pair_tolerance_mm, base.detection.edge_pair_tolerance_mm);
   EXPECT_DOUBLE_EQ(defaults.controller.pen_lead_s, defaults.line.twin.manipulator.pen_time_s);
 
   const app::TrialSpec set = app::scenarioTrialSpec(scenarios::loadScenario(
       nominal, {"marking.overdraw_mm=8", "marking.pen_lead_ms=220", "marking.move_speed_m_s=0.6",
                 "marking.press_depth_mm=3", "marking.max_late_start_mm=20", "sensors.acquisition_timeout_ms=1500", "relocalization.line_frames=5",
                 "refresh.lead_s=3", "refresh.min_s=1.5", "refresh.guard_s=0.5", "refresh.max_shift_mm=6",
-                "refresh.crop_half_mm=200"}));
+                "refresh.crop_half_mm=200", "detection.edge_search_mm=30", "detection.edge_pair_tolerance_mm=2"}));
   EXPECT_DOUBLE_EQ(set.controller.overdraw_m, 0.008);
   EXPECT_DOUBLE_EQ(set.controller.pen_lead_s, 0.22);
   EXPECT_DOUBLE_EQ(set.controller.move_speed_m_s, 0.6);
@@ -141,6 +143,8 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(set.controller.refresh_guard_s, 0.5);
   EXPECT_DOUBLE_EQ(set.controller.refresh_max_shift_m, 0.006);
   EXPECT_DOUBLE_EQ(set.controller.refresh_crop_half_m, 0.2);
+  EXPECT_DOUBLE_EQ(set.controller.detection.edge_search_mm, 30.0);
+  EXPECT_DOUBLE_EQ(set.controller.detection.edge_pair_tolerance_mm, 2.0);
   EXPECT_EQ(set.controller.validate(), "");
 }
 

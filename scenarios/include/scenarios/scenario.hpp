@@ -67,6 +67,8 @@ struct Scenario {
   double mt_gain_db = 0.0;            ///< the 2D cameras' gain
   double detection_max_width_mm = 6.0;  ///< 2D indications wider than this are not flaws
   bool track_face_edges = true;       ///< x_2d from the face's centre as seen (corner glow)
+  double edge_search_mm = 25.0;       ///< the corners' glow looked for this far around where calibrated
+  double edge_pair_tolerance_mm = 3.0;  ///< the two corners' glow one face width apart within this
   bool pose_refresh = false;          ///< a second 3D frame before the chalk (beyond the paper)
   // marking (the controller's chalk; a site tunes these to its manipulator and pen)
   double overdraw_mm = 5.0;           ///< the chalk starts this early and ends this late
