@@ -102,13 +102,14 @@ struct Row {
   std::string value, mode;
   int trial = 0;
   std::uint64_t seed = 0;
-  std::string status = "ok";
+  std::string status = "ok";  ///< ok, "no flaws" (a trial without any), or "error: ..."
   int flaw_id = 0;
   std::string face, outcome, reason, branch;
   int detected = 0;
   double mean_dev_mm = kNaN, max_dev_mm = kNaN, covered = 0.0;
   int fully = 0;
   int false_detections = 0;  ///< of the whole trial (on each of its rows)
+  bool failed() const { return status.rfind("error", 0) == 0; }  ///< the trial did not run to its end
   double wall_s = 0.0;
 };
 
@@ -241,7 +242,7 @@ bool writeTables(const fs::path& dir, const SweepPlan& plan, const std::vector<R
     if (seen_units.insert(r.unit).second) {
       ++c.trials;
       c.false_det += r.false_detections;
-      if (r.status.rfind("error", 0) == 0) ++c.failed;
+      if (r.failed()) ++c.failed;
     }
     if (r.status != "ok") continue;
     ++c.flaws;
@@ -323,7 +324,7 @@ bool writeTables(const fs::path& dir, const SweepPlan& plan, const std::vector<R
     g << (term == "png" ? "set terminal pngcairo noenhanced size 1400,600 font 'Sans,12'\n"
                         : "set terminal svg noenhanced size 1400,600 font 'Sans,12'\n")
       << "set output '" << (dir / ("sweep." + term)).string() << "'\n"
-      << "set grid\nset key top left\nset xlabel '" << plan.param << "'\n";
+      << "set grid\nset key below horizontal\nset xlabel '" << plan.param << "'\n";
     if (!all_numeric) {
       g << "set xtics (";
       for (size_t v = 0; v < nv; ++v) g << (v ? ", " : "") << "'" << csvText(plan.values[v]) << "' " << v;
@@ -510,7 +511,7 @@ int sweepCommand(const SweepOptions& o) {
       },
       [&](int k, const std::vector<Row>& rows) {
         const Row& r = rows.front();
-        if (r.status.rfind("error", 0) == 0) std::cerr << "\nsweep: trial " << r.trial << " of " << plan.param << "=" << r.value
+        if (r.failed()) std::cerr << "\nsweep: trial " << r.trial << " of " << plan.param << "=" << r.value
                                         << " (" << r.mode << ") failed: " << r.status << "\n";
         progress.update(++done, plan.param + "=" + r.value + " " + r.mode + " trial " + std::to_string(r.trial));
         (void)k;
@@ -518,7 +519,7 @@ int sweepCommand(const SweepOptions& o) {
   std::vector<Row> rows;
   int failed = 0;
   for (const auto& ur : per_unit) {
-    failed += ur.front().status.rfind("error", 0) == 0 ? 1 : 0;
+    failed += ur.front().failed() ? 1 : 0;
     rows.insert(rows.end(), ur.begin(), ur.end());
   }
   writeRows(dir / "units.csv", rows);
@@ -601,7 +602,7 @@ int mergeCommand(const MergeOptions& o) {
   int failed = 0;
   std::set<int> units;
   for (const Row& r : rows)
-    if (units.insert(r.unit).second && r.status.rfind("error", 0) == 0) ++failed;
+    if (units.insert(r.unit).second && r.failed()) ++failed;
   std::ofstream(dir / "shard.json") << planJson(merged, static_cast<int>(units.size())).dump(2) << "\n";
   const bool plotted = writeTables(dir, merged, readRows(dir / "units.csv"));
   printTable(dir);

@@ -413,6 +413,17 @@ struct LineController::Impl {
     }
   }
 
+  /// Travel past the 3D camera at which the pen must touch for flaw `r` (its start at the chalk,
+  /// less the overdraw).
+  double pressAt(const FlawRecord& r) const {
+    return r.detection.start_mm * 1e-3 + cfg.chalk_offset_m - cfg.overdraw_m;
+  }
+  /// Targets in M moved into the surface along the tool by the press depth (the compliant
+  /// holder takes it up).
+  void pressIn(std::vector<Eigen::Vector3d>& targets_m) const {
+    for (auto& t : targets_m) t += cfg.press_depth_m * cfg.tool_axis_m.normalized();
+  }
+
   /// When a result computed now may be used (the latency model).
   double latencyFor(double cpu_ms) const {
     double latency_s = 0.0;
@@ -437,7 +448,7 @@ struct LineController::Impl {
       if (!b || w.fallback_none || !w.frame0 || w.points_cam.empty()) continue;
       const auto past = pastCamera3d(*b, e2);
       if (!past) continue;
-      const double press_at = r.detection.start_mm * 1e-3 + cfg.chalk_offset_m - cfg.overdraw_m;
+      const double press_at = pressAt(r);
       const double to_press_s = (press_at - cfg.pen_lead_s * v - *past) / v;
       if (w.refresh == Work::Refresh::kNone && w.stage == Stage::kScheduled && to_press_s <= cfg.refresh_lead_s) {
         if (b->e1_tail && *past > static_cast<double>(*b->e1_tail - b->e1_head) / cpmE1() - 0.1) {
@@ -524,7 +535,7 @@ struct LineController::Impl {
         if (!r.targets_m.empty()) {
           r.targets_m.clear();
           for (const auto& p : w.points_cam) r.targets_m.push_back(cfg.cam3d_to_manip.apply(p));
-          for (auto& t : r.targets_m) t += cfg.press_depth_m * cfg.tool_axis_m.normalized();
+          pressIn(r.targets_m);
           w.retarget = manipulator_owner == static_cast<int>(wi);
         }
       }
@@ -570,7 +581,7 @@ struct LineController::Impl {
             if (w.next_capture == 0) {
               r.t_capture_s = now;
               // Deadline: the pen must start down when the start is pen_lead_s from the chalk.
-              const double press_at = r.detection.start_mm * 1e-3 + cfg.chalk_offset_m - cfg.overdraw_m;
+              const double press_at = pressAt(r);
               r.t_deadline_s = now + (press_at - cfg.pen_lead_s * lineSpeed() - *past) /
                                          std::max(1e-3, lineSpeed());
             }
@@ -659,7 +670,7 @@ struct LineController::Impl {
       // there yet, mark from the static calibration rather than not at all.
       if (past && (w.stage == Stage::kWaitCapture || w.stage == Stage::kCapturing ||
                    w.stage == Stage::kRelocalizing)) {
-        const double press_at = r.detection.start_mm * 1e-3 + cfg.chalk_offset_m - cfg.overdraw_m;
+        const double press_at = pressAt(r);
         if (*past + cfg.pen_lead_s * lineSpeed() + 0.05 >= press_at) {
           if (w.stage == Stage::kCapturing && camera3d_owner == wi) camera3d_busy = false;
           w.fallback_none = true;
@@ -731,12 +742,12 @@ struct LineController::Impl {
           } else {
             for (const auto& p : w.points_cam) r.targets_m.push_back(cfg.cam3d_to_manip.apply(p));
           }
-          for (auto& t : r.targets_m) t += cfg.press_depth_m * cfg.tool_axis_m.normalized();
+          pressIn(r.targets_m);
           const hal::Status s = dev.manipulator->moveTo(r.targets_m.front(), cfg.move_speed_m_s);
           if (s == hal::Status::kBusy) {
             // Still finishing the last move: try again next tick, while there is time.
             manipulator_owner = -1;
-            const double press_at = start + cfg.chalk_offset_m - cfg.overdraw_m;
+            const double press_at = pressAt(r);
             if (past && *past + cfg.pen_lead_s * lineSpeed() >= press_at + cfg.overdraw_m) {
               unmark(w, "manipulator still busy with the previous move when the flaw reached the chalk");
             }
@@ -755,7 +766,7 @@ struct LineController::Impl {
           }
         }
         if (!past) continue;
-        const double press_at = start + cfg.chalk_offset_m - cfg.overdraw_m;
+        const double press_at = pressAt(r);
         const double lead_m = cfg.pen_lead_s * lineSpeed();
         if (*past + lead_m >= press_at) {
           if (*past > end + cfg.chalk_offset_m) {
