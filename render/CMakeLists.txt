@@ -8,6 +8,7 @@ add_library(billetmark_render
   src/clutter.cpp
   src/gl_backend.cpp
   src/image_io.cpp
+  src/mt_sensor.cpp
   src/renderer.cpp
   src/scene_mesh.cpp
   src/scene_state.cpp
@@ -22,3 +23,6 @@ target_link_libraries(billetmark_render
 billetmark_warnings(billetmark_render)
 # The sensor loops are simple enough for the vectorizer.
 set_source_files_properties(src/renderer.cpp PROPERTIES COMPILE_OPTIONS "-O3")
+# The MT sensor model: one loop per frame over every pixel, built for the vectorizer (sqrt without
+# errno, no FMA contraction so that the AVX2 and baseline builds agree bit for bit).
+set_source_files_properties(src/mt_sensor.cpp PROPERTIES COMPILE_OPTIONS "-O3;-fno-math-errno;-ffp-contract=off")

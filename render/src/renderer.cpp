@@ -19,6 +19,7 @@
 #include "camera_model.hpp"
 #include "clutter.hpp"
 #include "gl_backend.hpp"
+#include "mt_sensor.hpp"
 #include "render/billet_surface.hpp"
 #include "rng.hpp"
 #include "scene_mesh.hpp"
@@ -41,12 +42,12 @@ constexpr int kRollerSegments = 48;
 
 // Stream ids of the per-frame randomness (rng.hpp keys).
 enum Stream : std::uint64_t {
-  kStreamMtSurface = 1,
+  kStreamMtSurface = 1,  // the MT sensor noise (mt_sensor.cpp)
   kStreamMtDecal = 2,
   kStreamDepthIntensity = 3,
   kStreamDepthDecal = 4,
   kStreamDepthModel = 5,
-  kStreamMtUncovered = 6,
+  kStreamMtUncovered = 6,  // retired (was: dark pixels drawn apart); kept so that ids stay stable
 };
 
 // Decal kinds (shaders.cpp).
@@ -1692,9 +1693,6 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
     glUniform4fv(gl.uniform(p, "u_tex1"), 1, tu.tex1);
     glUniform1f(gl.uniform(p, "u_radiance"), radiance[sk]);
     glUniform1f(gl.uniform(p, "u_uv_texture_gain"), static_cast<float>(app.uv_texture_gain));
-    glUniform1ui(gl.uniform(p, "u_noise_key"), detail::seed32(detail::streamKey(seed, kStreamMtSurface)));
-    glUniform1f(gl.uniform(p, "u_shot"), cam.shot_noise_enabled ? 1.0f : 0.0f);
-    glUniform1f(gl.uniform(p, "u_read_var"), static_cast<float>(read_var));
     drawAround(hidden, sk != 0, first, count, W, H);
     first = ends[part];
   }
@@ -1717,7 +1715,6 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
       const GLuint p = gl.mt_decal[kind];
       glUseProgram(p);
       glUniform1i(gl.uniform(p, "u_from_projector"), 0);
-      glUniform1f(gl.uniform(p, "u_shot"), cam.shot_noise_enabled ? 1.0f : 0.0f);
       glUniform4f(gl.uniform(p, "u_var"), static_cast<float>(mt0.flaw_brightness_variation),
                   static_cast<float>(mt0.flaw_width_variation), static_cast<float>(mt0.corner_glow_variation),
                   0.0f);
@@ -1741,15 +1738,18 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
     return;
   }
 
-  // Sensor: saturation, gain, black level, quantization.
+  // Sensor: shot and read noise on the whole signal, saturation, gain, black level,
+  // quantization (mt_sensor.cpp).
+  detail::MtSensorParams sp;
   const int max_dn = (1 << cam.bit_depth) - 1;
-  const float K = static_cast<float>(max_dn / cam.full_well_e * std::pow(10.0, cam.gain_db / 20.0));
-  const float full = static_cast<float>(cam.full_well_e);
-  const float black = static_cast<float>(cam.black_level_dn) + 0.5f;
-  const float maxf = static_cast<float>(max_dn);
-  const std::uint64_t unc_key = detail::streamKey(seed, kStreamMtUncovered);
-  const float read_e = static_cast<float>(std::sqrt(read_var));
-  const detail::GaussianTable& gauss = detail::GaussianTable::instance();
+  sp.full_well_e = static_cast<float>(cam.full_well_e);
+  sp.dn_per_e = static_cast<float>(max_dn / cam.full_well_e * std::pow(10.0, cam.gain_db / 20.0));
+  sp.black_dn = static_cast<float>(cam.black_level_dn) + 0.5f;
+  sp.max_dn = static_cast<float>(max_dn);
+  sp.shot = cam.shot_noise_enabled ? 1.0f : 0.0f;
+  sp.read_var_e2 = static_cast<float>(read_var);
+  sp.uncovered_below = 0.5f * kUncovered;
+  sp.noise_key = detail::seed32(detail::streamKey(seed, kStreamMtSurface));
   out.width = W;
   out.height = H;
   const bool mono8 = cam.format == PixelFormat::kMono8;
@@ -1758,69 +1758,13 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
   } else {
     out.mono16.resize(n);
   }
-  const float* src = fbuf.data();
-  std::uint8_t* d8 = mono8 ? out.mono8.data() : nullptr;
-  std::uint16_t* d16 = mono8 ? nullptr : out.mono16.data();
-  auto convert = [&](auto* dst, std::size_t b, std::size_t e) {
-    int uncovered = 0;
-    for (std::size_t i = b; i < e; ++i) {
-      const float x = src[i];
-      uncovered |= x < 0.5f * kUncovered;
-      float dn = (x < full ? x : full) * K + black;
-      dn = dn > 0.0f ? dn : 0.0f;
-      dn = dn < maxf ? dn : maxf;
-      dst[i] = static_cast<std::remove_reference_t<decltype(*dst)>>(static_cast<int>(dn));
-    }
-    if (!uncovered) return;
-    for (std::size_t i = b; i < e; ++i) {
-      if (src[i] > 0.5f * kUncovered) continue;
-      // Nothing drawn there: dark signal only.
-      const float x = read_e * gauss(static_cast<std::uint32_t>(detail::hashAt(unc_key, i)));
-      const float dn = std::clamp(x * K + black, 0.0f, maxf);
-      dst[i] = static_cast<std::remove_reference_t<decltype(*dst)>>(static_cast<int>(dn));
-    }
-  };
   parallelFor(H, 2, [&](int r0, int r1) {
     const std::size_t b = static_cast<std::size_t>(r0) * W;
     const std::size_t e = static_cast<std::size_t>(r1) * W;
     if (mono8) {
-#if defined(__SSE2__)
-      // 16 pixels a step: clip at the full well, scale, offset, truncate, saturate to 0..255
-      // (the same arithmetic as convert(), which handles the tail and uncovered pixels).
-      const __m128 vfull = _mm_set1_ps(full);
-      const __m128 vk = _mm_set1_ps(K);
-      const __m128 vblack = _mm_set1_ps(black);
-      const __m128 vmax = _mm_set1_ps(maxf);
-      const __m128 vzero = _mm_setzero_ps();
-      const __m128 vunc = _mm_set1_ps(0.5f * kUncovered);
-      std::size_t i = b;
-      __m128 any_unc = _mm_setzero_ps();
-      for (; i + 16 <= e; i += 16) {
-        __m128i q[4];
-        for (int k4 = 0; k4 < 4; ++k4) {
-          const __m128 x = _mm_loadu_ps(src + i + 4 * k4);
-          any_unc = _mm_or_ps(any_unc, _mm_cmplt_ps(x, vunc));
-          __m128 dn = _mm_add_ps(_mm_mul_ps(_mm_min_ps(x, vfull), vk), vblack);
-          dn = _mm_min_ps(_mm_max_ps(dn, vzero), vmax);
-          q[k4] = _mm_cvttps_epi32(dn);
-        }
-        const __m128i lo = _mm_packs_epi32(q[0], q[1]);
-        const __m128i hi = _mm_packs_epi32(q[2], q[3]);
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(d8 + i), _mm_packus_epi16(lo, hi));
-      }
-      convert(d8, i, e);
-      if (_mm_movemask_ps(any_unc) != 0) {
-        for (std::size_t j = b; j < i; ++j) {
-          if (src[j] > 0.5f * kUncovered) continue;
-          const float x = read_e * gauss(static_cast<std::uint32_t>(detail::hashAt(unc_key, j)));
-          d8[j] = static_cast<std::uint8_t>(static_cast<int>(std::clamp(x * K + black, 0.0f, maxf)));
-        }
-      }
-#else
-      convert(d8, b, e);
-#endif
+      detail::mtSensorToMono8(fbuf.data(), out.mono8.data(), b, e - b, sp);
     } else {
-      convert(d16, b, e);
+      detail::mtSensorToMono16(fbuf.data(), out.mono16.data(), b, e - b, sp);
     }
   });
   clock.mark("sensor");

@@ -143,11 +143,10 @@ float chalkCover(float u, float v, float len, float w, float start_cap, float en
 )GLSL";
 
 const char* kMtSurface = R"GLSL(
+// Noise-free irradiance in electrons: shot and read noise are added to the whole signal by the
+// sensor model (mt_sensor.cpp).
 uniform float u_radiance;  // of this kind of surface
 uniform float u_uv_texture_gain;
-uniform uint u_noise_key;
-uniform float u_shot;      // 1: shot noise, 0: none
-uniform float u_read_var;  // read noise variance, e^2
 layout(location = 0) out float o_e;
 void main() {
 #if SURF == 0
@@ -158,15 +157,13 @@ void main() {
 #else
   float R = u_radiance * v_local.x;  // floor blotches, per vertex
 #endif
-  float e = R * v_misc.x;
-  o_e = e + sqrt(u_shot * e + u_read_var) * gaussAt(u_noise_key);
+  o_e = R * v_misc.x;
 }
 )GLSL";
 
 // One program per decal kind (DECAL = 1 flaw, 2 scratch, 3 clump, 4 speck, 5 corner glow, 6 chalk):
 // llvmpipe runs both sides of a branch under a mask, so kinds must not share a program.
 const char* kMtDecal = R"GLSL(
-uniform float u_shot;
 uniform vec4 u_var;  // flaw brightness variation, flaw width variation, corner glow variation, -
 layout(location = 0) out float o_e;
 void main() {
@@ -210,7 +207,7 @@ void main() {
 #endif
   float e = R * v_misc.x;
   if (!(e > 0.0)) discard;
-  o_e = e + sqrt(u_shot * e) * gaussAt(v_ids.z);
+  o_e = e;
 }
 )GLSL";
 

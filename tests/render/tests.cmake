@@ -5,9 +5,11 @@ billetmark_test(test_render
   render/test_render_scene.cpp
   render/test_render_mt.cpp
   render/test_render_depth.cpp
-  render/test_render_vtk.cpp)
+  render/test_render_vtk.cpp
+  render/test_mt_sensor.cpp)
 target_link_libraries(test_render PRIVATE billetmark::render billetmark::sim ${VTK_LIBRARIES})
-target_include_directories(test_render PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/render)
+# render/src for the sensor model's internal header (test_mt_sensor.cpp).
+target_include_directories(test_render PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/render ${PROJECT_SOURCE_DIR}/render/src)
 billetmark_warnings(test_render)
 
 # Sample images to look at (not a test): render_samples [folder].
