@@ -146,6 +146,7 @@ struct SimLine::Impl {
     sim::BilletFace face;
     Trigger2D trigger;
     std::deque<Frame2D> queue;
+    render::MtImage rendered;  ///< reused from frame to frame (no fresh 2 MB buffer per frame)
     std::uint64_t next_id = 1;
     bool pending_software = false;
     Status setTrigger(const Trigger2D& t) override {
@@ -378,7 +379,8 @@ struct SimLine::Impl {
       if (!cam->open_ || !cam->started_ || cam->trigger.mode != Trigger2D::Mode::kEveryMm) continue;
       const auto t0 = std::chrono::steady_clock::now();
       const render::MtCameraConfig& mc = cam->face == sim::BilletFace::kA ? cfg.camera_a : cfg.camera_b;
-      const render::MtImage img = renderer.render(s, mc, seed * 1000003 + cam->next_id * 2 + (cam == &cam_b));
+      render::MtImage& img = cam->rendered;
+      renderer.render(s, mc, seed * 1000003 + cam->next_id * 2 + (cam == &cam_b), img);
       render_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       if (!img.error.empty()) continue;
       Frame2D f;

@@ -1483,9 +1483,14 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
   out.error.clear();
   out.flaws.clear();
   out.indications.clear();
-  out.mono8.clear();
-  out.mono16.clear();
   out.width = out.height = 0;
+  // A reused image keeps its pixel buffers until the sensor pass overwrites every pixel (no
+  // zero-fill each frame); every failure empties them.
+  auto fail = [&out](std::string message) {
+    out.error = std::move(message);
+    out.mono8.clear();
+    out.mono16.clear();
+  };
   out.format = cam.format;
   out.bit_depth = cam.bit_depth;
   out.intrinsics = cam.intrinsics;
@@ -1497,12 +1502,12 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
     std::string problems = joinProblems(scene.validate(), cam.validate());
     if (problems.empty()) problems = validateView(scene, cam);
     if (!problems.empty()) {
-      out.error = "invalid MT render input (" + cam.name + "): " + problems;
+      fail("invalid MT render input (" + cam.name + "): " + problems);
       return;
     }
   }
   if (!status.empty()) {
-    out.error = status;
+    fail(status);
     return;
   }
   const sim::CameraIntrinsics& k = cam.intrinsics;
@@ -1647,7 +1652,7 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
   }
   // Draw.
   if (!gl.makeCurrent() || !gl.ensureMtTarget(W, H)) {
-    out.error = gl.error();
+    fail(gl.error());
     return;
   }
   const TextureUniforms tu = textureUniforms(app, mtMillimetresPerPixel(cam, cam.uv_aim_distance_m) * 1e-3);
@@ -1734,7 +1739,7 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
   glReadPixels(0, 0, W, H, GL_RED, GL_FLOAT, fbuf.data());
   clock.mark("readback");
   if (glGetError() != GL_NO_ERROR) {
-    out.error = "OpenGL: error while rendering the MT frame";
+    fail("OpenGL: error while rendering the MT frame");
     return;
   }
 
@@ -1754,8 +1759,10 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
   out.height = H;
   const bool mono8 = cam.format == PixelFormat::kMono8;
   if (mono8) {
+    out.mono16.clear();
     out.mono8.resize(n);
   } else {
+    out.mono8.clear();
     out.mono16.resize(n);
   }
   parallelFor(H, 2, [&](int r0, int r1) {
