@@ -689,7 +689,11 @@ struct FlawDetector::Impl {
       // own width and brightness.
       const bool within = t.firstAlong() >= o.firstAlong() - cfg.max_gap_mm &&
                           t.lastAlong() <= o.lastAlong() + cfg.max_gap_mm && o.pts.size() > t.pts.size();
-      if (on_line && within) return static_cast<int>(j);
+      // The same the other way round: the closing track is the longer line and `o` a piece of it
+      // that is still open (it ends a strip later); the two become one, kept open as `o`.
+      const bool holds = o.firstAlong() >= t.firstAlong() - cfg.max_gap_mm &&
+                         o.lastAlong() <= t.lastAlong() + cfg.max_gap_mm && t.pts.size() > o.pts.size();
+      if (on_line && (within || holds)) return static_cast<int>(j);
       // One line has one width and one brightness: a scratch running into a flaw is not it.
       const double wt = t.recentWidth(), wo = o.recentWidth();
       const double at_ = t.recentAmplitude(), ao = o.recentAmplitude();
@@ -702,20 +706,32 @@ struct FlawDetector::Impl {
     return -1;
   }
 
-  void closeTracksBefore(double along) {
+  /// Closes the open tracks that `closing` picks. Pieces first: every closing track that lies on
+  /// another line joins it before any line is completed, so that a piece ending where its line
+  /// ends (both closing together) is not left behind as a line of its own.
+  template <typename Pred>
+  void closeTracks(Pred closing, bool at_end) {
     for (size_t i = 0; i < open.size();) {
-      if (along - std::max(open[i].lastAlong(), open[i].occluded_mm) > cfg.max_gap_mm) {
-        const int partner = collinearPartner(open[i], i);
-        if (partner >= 0) {
-          open[static_cast<size_t>(partner)].absorb(open[i]);
-        } else {
-          complete(open[i], false);
-        }
+      const int partner = closing(open[i]) ? collinearPartner(open[i], i) : -1;
+      if (partner >= 0) {
+        open[static_cast<size_t>(partner)].absorb(open[i]);
         open.erase(open.begin() + static_cast<std::ptrdiff_t>(i));
       } else {
         ++i;
       }
     }
+    for (size_t i = 0; i < open.size();) {
+      if (closing(open[i])) {
+        complete(open[i], at_end);
+        open.erase(open.begin() + static_cast<std::ptrdiff_t>(i));
+      } else {
+        ++i;
+      }
+    }
+  }
+  void closeTracksBefore(double along) {
+    closeTracks([&](const Track& t) { return along - std::max(t.lastAlong(), t.occluded_mm) > cfg.max_gap_mm; },
+                false);
   }
 
   void trimHeld() {
@@ -1008,15 +1024,7 @@ void FlawDetector::finish() {
   Impl& m = *impl_;
   if (m.finished) return;
   m.finished = true;
-  while (!m.open.empty()) {
-    const int partner = m.collinearPartner(m.open.back(), m.open.size() - 1);
-    if (partner >= 0) {
-      m.open[static_cast<size_t>(partner)].absorb(m.open.back());
-    } else {
-      m.complete(m.open.back(), true);
-    }
-    m.open.pop_back();
-  }
+  m.closeTracks([](const Track&) { return true; }, true);
 }
 
 std::vector<DetectedFlaw> FlawDetector::takeFlaws() {

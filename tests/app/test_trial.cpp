@@ -41,7 +41,7 @@ app::TrialSpec shortLine(const std::string& mode, const std::vector<std::string>
 
 /// The trial of `spec` with the calibration of Section 6.1 found in the twin first; a spec or a
 /// calibration that fails is the result's error.
-app::TrialResult calibrateAndRun(const app::TrialSpec& spec) {
+app::TrialResult calibrateAndRun(const app::TrialSpec& spec, std::uint64_t seed = 1000) {
   app::TrialResult r;
   r.error = spec.validate();
   if (!r.error.empty()) return r;
@@ -50,7 +50,7 @@ app::TrialResult calibrateAndRun(const app::TrialSpec& spec) {
     r.error = "calibration: " + cal.error;
     return r;
   }
-  return app::runTrial(spec, cal, 1000);
+  return app::runTrial(spec, cal, seed);
 }
 
 }  // namespace
@@ -111,6 +111,30 @@ TEST(TrialAccuracy, ALongFlawIsReportedWithoutDuplicatesBesideIt) {
     EXPECT_GE(spans[i].first, spans[i - 1].second) << "piece " << i << " at " << spans[i].first
                                                     << " mm lies beside the one before (to " << spans[i - 1].second << " mm)";
   }
+}
+
+TEST(TrialAccuracy, APieceOfALineThatEndsWithItIsNotASecondFlaw) {
+  // Trial 8 of `run --scenario nominal.yaml --set flaws.per_billet=16` (seed 1008). Its flaw on
+  // face A at 120.8 mm across, 496-798 mm along, is seen as a wide track over its whole length
+  // and a narrow one from 565 mm on; the wide one ends a strip before the narrow one. They are
+  // one line: no second flaw may be reported on it.
+  const app::TrialSpec spec = app::scenarioTrialSpec(scenarios::loadScenario(
+      std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {"flaws.per_billet=16"}));
+  const app::TrialResult r = calibrateAndRun(spec, 1008);
+  ASSERT_EQ(r.error, "");
+  ASSERT_EQ(r.flaws.size(), 16u);
+  for (const line::FlawRecord& f : r.false_detections) {
+    const pipeline::DetectedFlaw& d = f.detection;
+    for (const app::FlawResult& t : r.flaws) {
+      const bool same_face = (t.truth.face == sim::BilletFace::kA) == (d.face == pipeline::Face::kA);
+      const bool same_x = std::abs(t.truth.across_m * 1e3 - d.x2d_mm) < 3.0;
+      const bool overlaps = d.start_mm < (t.truth.start_m + t.truth.length_m) * 1e3 && d.start_mm + d.length_mm > t.truth.start_m * 1e3;
+      EXPECT_FALSE(same_face && same_x && overlaps)
+          << "a second flaw reported on the true one at " << t.truth.start_m * 1e3 << " mm: x_2d " << d.x2d_mm
+          << " mm, from " << d.start_mm << " mm";
+    }
+  }
+  EXPECT_TRUE(r.false_detections.empty());
 }
 
 TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
