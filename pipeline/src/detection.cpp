@@ -689,11 +689,10 @@ struct FlawDetector::Impl {
       // own width and brightness.
       const bool within = t.firstAlong() >= o.firstAlong() - cfg.max_gap_mm &&
                           t.lastAlong() <= o.lastAlong() + cfg.max_gap_mm && o.pts.size() > t.pts.size();
-      // The same the other way round: the closing track is the longer line and `o` a piece of it
-      // that is still open (it ends a strip later); the two become one, kept open as `o`.
-      const bool holds = o.firstAlong() >= t.firstAlong() - cfg.max_gap_mm &&
-                         o.lastAlong() <= t.lastAlong() + cfg.max_gap_mm && t.pts.size() > o.pts.size();
-      if (on_line && (within || holds)) return static_cast<int>(j);
+      // More generally, two tracks on one line that run side by side along (the closing one
+      // the longer, or each reaching past the other) are two views of that line, not two lines.
+      const bool side_by_side = hi - lo > cfg.max_gap_mm;
+      if (on_line && (within || side_by_side)) return static_cast<int>(j);
       // One line has one width and one brightness: a scratch running into a flaw is not it.
       const double wt = t.recentWidth(), wo = o.recentWidth();
       const double at_ = t.recentAmplitude(), ao = o.recentAmplitude();
