@@ -230,6 +230,7 @@ std::string ControllerConfig::validate() const {
   if (!(overdraw_m >= 0.0)) s << "line.overdraw_m must be >= 0; ";
   if (!(pen_lead_s >= 0.0)) s << "line.pen_lead_s must be >= 0; ";
   if (!(max_late_start_m >= 0.0)) s << "line.max_late_start_m must be >= 0; ";
+  if (!(stroke_gap_m >= 0.0)) s << "line.stroke_gap_m must be >= 0; ";
   if (!(move_speed_m_s > 0.0)) s << "line.move_speed_m_s must be > 0; ";
   if (!(tick_s > 0.0 && tick_s <= 0.1)) s << "line.tick_s must be in (0, 0.1]; ";
   if (!(line_samples >= 2)) s << "line.line_samples must be >= 2; ";
@@ -774,7 +775,11 @@ struct LineController::Impl {
             unmark(w, "the flaw passed the chalk before the manipulator was ready");
             continue;
           }
-          if (const double late_m = *past - (start + cfg.chalk_offset_m); late_m > cfg.max_late_start_m) {
+          // The pen goes down over the flaw, never on the way to it: while the hover move runs,
+          // wait (the start's lateness is judged when the chalk can land).
+          if (const auto st = dev.manipulator->state(); st.ok() && *st.value == hal::ManipulatorState::kMoving) continue;
+          // Where the chalk would touch down: the billet moves on while the pen goes down.
+          if (const double late_m = *past + lead_m - (start + cfg.chalk_offset_m); late_m > cfg.max_late_start_m) {
             // A chalk begun in mid-flaw would hide where the flaw starts (and a line detected
             // along the whole billet would hold the chalk from every flaw behind it).
             manipulator_owner = -1;
@@ -849,7 +854,7 @@ struct LineController::Impl {
         const double b0 = rj.detection.start_mm * 1e-3 - cfg.overdraw_m;
         const double b1 = (rj.detection.start_mm + rj.detection.length_mm) * 1e-3 + cfg.overdraw_m;
         // The chalk also needs time to move between two strokes.
-        const double gap = 0.05;
+        const double gap = cfg.stroke_gap_m;
         if (a0 < b1 + gap && b0 < a1 + gap) {
           // The earlier start keeps the chalk; on a tie the longer flaw.
           const bool j_first = b0 < a0 || (b0 == a0 && rj.detection.length_mm >= ri.detection.length_mm);

@@ -72,6 +72,8 @@ struct ControllerConfig {
   double pen_lead_s = 0.15;        ///< pen down is commanded this long before the start arrives
   double max_late_start_m = 0.05;  ///< a flaw whose start is further past the chalk when the pen
                                    ///< could go down is left unmarked (never chalked from mid-flaw)
+  double stroke_gap_m = 0.05;      ///< two strokes on one billet closer than this along (overdraw
+                                   ///< included) share the chalk: the later one is left unmarked
   double move_speed_m_s = 0.4;     ///< manipulator speed for moves to a flaw
   int line_samples = 3;            ///< mode line: 3D frames along the flaw (start, ..., end)
   double tick_s = 0.005;           ///< longest wait of the event loop, s

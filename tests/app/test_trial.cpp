@@ -137,6 +137,38 @@ TEST(TrialAccuracy, APieceOfALineThatEndsWithItIsNotASecondFlaw) {
   EXPECT_TRUE(r.false_detections.empty());
 }
 
+TEST(TrialAccuracy, AFlawWhoseStartPassedTheChalkIsNotChalkedFromMidway) {
+  // A 400 mm flaw on face A, then one on face B starting 10 mm after it ends, with strokes
+  // allowed that close (marking.stroke_gap_mm): the manipulator lifts from the first and crosses
+  // to the other face while the second's start passes the chalk. Begun late by more than
+  // max_late_start_mm, the chalk would start mid-flaw: the flaw is left unmarked, with the
+  // reason. With a generous limit it is chalked, from midway.
+  auto twoFlaws = [](double max_late_mm) {
+    app::TrialSpec spec = shortLine("fused", {"marking.max_late_start_mm=" + std::to_string(max_late_mm),
+                                              "marking.stroke_gap_mm=0"});
+    sim::FlawLine b = spec.flaws[0];
+    b.face = sim::BilletFace::kB;
+    b.across_m = 0.080;
+    b.start_m = spec.flaws[0].start_m + spec.flaws[0].length_m + 0.010;
+    b.length_m = 0.40;
+    spec.flaws.push_back(b);
+    return spec;
+  };
+  const app::TrialResult strict = calibrateAndRun(twoFlaws(50.0));
+  ASSERT_EQ(strict.error, "");
+  ASSERT_EQ(strict.flaws.size(), 2u);
+  EXPECT_EQ(strict.flaws[0].outcome, "marked");
+  EXPECT_EQ(strict.flaws[1].outcome, "unmarked");
+  EXPECT_NE(strict.flaws[1].reason.find("start passed the chalk"), std::string::npos) << strict.flaws[1].reason;
+  EXPECT_EQ(strict.flaws[1].chalk_points, 0) << "no chalk at all on the flaw left unmarked";
+
+  const app::TrialResult lenient = calibrateAndRun(twoFlaws(1000.0));
+  ASSERT_EQ(lenient.error, "");
+  ASSERT_EQ(lenient.flaws.size(), 2u);
+  EXPECT_EQ(lenient.flaws[1].outcome, "marked") << lenient.flaws[1].reason;
+  EXPECT_LT(lenient.flaws[1].deviation.covered_fraction, 1.0) << "chalked from midway";
+}
+
 TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   const std::string nominal = std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml";
   const app::TrialSpec defaults = app::scenarioTrialSpec(scenarios::loadScenario(nominal));
