@@ -479,6 +479,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.press_depth_m = s.press_depth_mm * 1e-3;
   t.controller.max_late_start_m = s.max_late_start_mm * 1e-3;
   t.controller.stroke_gap_m = s.stroke_gap_mm * 1e-3;
+  t.controller.preposition = s.preposition;
   t.controller.acquisition_timeout_s = s.acquisition_timeout_ms * 1e-3;
   t.controller.line_samples = s.line_frames;
   t.controller.refresh_lead_s = s.refresh_lead_s;

@@ -168,6 +168,7 @@ struct Work {
   bool retarget = false;               ///< a refreshed target not yet moved to
   bool fallback_none = false;
   bool pen_down = false;
+  bool prepositioned = false;          ///< the manipulator was sent over its static target early
 };
 
 }  // namespace
@@ -701,6 +702,21 @@ struct LineController::Impl {
     return s.origin_m + r.detection.x2d_mm * 1e-3 * s.direction;
   }
 
+  /// Hovering early: the next flaw in line, still being relocalized, gets the idle manipulator
+  /// over its static target (known from the 2D detection alone), so that only the short
+  /// correction is left when the 3D result comes, or nothing when it comes too late.
+  void preposition() {
+    const int n = nextInLine();
+    if (n < 0) return;
+    Work& w = work[static_cast<size_t>(n)];
+    if (w.prepositioned || w.stage == Stage::kScheduled || w.stage == Stage::kPressing || w.stage == Stage::kDone) return;
+    const auto st = dev.manipulator->state();
+    if (!st.ok() || *st.value != hal::ManipulatorState::kIdle) return;
+    std::vector<Eigen::Vector3d> t = {staticTarget(records[w.record])};
+    pressIn(t);
+    if (dev.manipulator->moveTo(t.front(), cfg.move_speed_m_s) == hal::Status::kOk) w.prepositioned = true;
+  }
+
   /// The flaw that reaches the chalk next among those not done: only it may claim the chalk.
   int nextInLine() const {
     int best = -1;
@@ -720,6 +736,7 @@ struct LineController::Impl {
   }
 
   void stepMarking(double now, std::int64_t e2) {
+    if (cfg.preposition && manipulator_owner < 0) preposition();
     // The manipulator serves one flaw at a time, in order of arrival at the chalk.
     const int next = manipulator_owner >= 0 ? manipulator_owner : nextInLine();
     for (size_t wi = 0; wi < work.size(); ++wi) {

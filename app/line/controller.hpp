@@ -75,6 +75,7 @@ struct ControllerConfig {
   double stroke_gap_m = 0.05;      ///< two strokes on one billet closer than this along (overdraw
                                    ///< included) share the chalk: the later one is left unmarked
   double move_speed_m_s = 0.4;     ///< manipulator speed for moves to a flaw
+  bool preposition = true;         ///< hover over the next flaw's static target while it is relocalized
   int line_samples = 3;            ///< mode line: 3D frames along the flaw (start, ..., end)
   double tick_s = 0.005;           ///< longest wait of the event loop, s
   LatencyModel latency = LatencyModel::kMeasured;

@@ -210,6 +210,7 @@ const std::map<std::string, Field>& schema() {
       {"marking.press_depth_mm", number(&Scenario::press_depth_mm, 0, 50)},
       {"marking.max_late_start_mm", number(&Scenario::max_late_start_mm, 0, 100000)},
       {"marking.stroke_gap_mm", number(&Scenario::stroke_gap_mm, 0, 100000)},
+      {"marking.preposition", boolean(&Scenario::preposition)},
       {"sensors.acquisition_timeout_ms", number(&Scenario::acquisition_timeout_ms, 1, 60000)},
       {"relocalization.line_frames", integer(&Scenario::line_frames, 2, 50)},
       {"refresh.lead_s", number(&Scenario::refresh_lead_s, 0.1, 60)},

@@ -76,6 +76,7 @@ struct Scenario {
   double move_speed_m_s = 0.4;        ///< manipulator speed for moves to a flaw
   double press_depth_mm = 4.0;        ///< target this far into the surface (the holder takes it up)
   double max_late_start_mm = 50.0;    ///< a flaw whose start is further past the chalk is left unmarked
+  bool preposition = true;            ///< hover over the next flaw's static target while it is relocalized
   double stroke_gap_mm = 50.0;        ///< strokes closer than this along share the chalk (the later is unmarked)
   double acquisition_timeout_ms = 3000.0;  ///< a 3D acquisition that takes longer is a failure
   int line_frames = 3;                ///< mode line: 3D frames along the flaw
