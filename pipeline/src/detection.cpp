@@ -690,8 +690,9 @@ struct FlawDetector::Impl {
       const bool within = t.firstAlong() >= o.firstAlong() - cfg.max_gap_mm &&
                           t.lastAlong() <= o.lastAlong() + cfg.max_gap_mm && o.pts.size() > t.pts.size();
       // More generally, two tracks on one line that run side by side along (the closing one
-      // the longer, or each reaching past the other) are two views of that line, not two lines.
-      const bool side_by_side = hi - lo > cfg.max_gap_mm;
+      // the longer, or each reaching past the other, or overlapping by a strip where a clump on
+      // the line widens one of them) are two views of that line, not two lines.
+      const bool side_by_side = hi - lo > 0.0;
       if (on_line && (within || side_by_side)) return static_cast<int>(j);
       // One line has one width and one brightness: a scratch running into a flaw is not it.
       const double wt = t.recentWidth(), wo = o.recentWidth();

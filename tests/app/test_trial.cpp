@@ -137,6 +137,27 @@ TEST(TrialAccuracy, APieceOfALineThatEndsWithItIsNotASecondFlaw) {
   EXPECT_TRUE(r.false_detections.empty());
 }
 
+TEST(TrialAccuracy, AShortFlawSeenInOverlappingPiecesIsOneFlaw) {
+  // Trial 10 of `run --scenario nominal.yaml --set flaws.per_billet=16` (seed 1010). Its first
+  // flaw, 53 mm long on face B at 38.9 mm across, is seen as a wide piece (a clump on the line
+  // widens it) overlapping a narrow one by 3 mm; each alone is shorter than a flaw may be.
+  const app::TrialSpec spec = app::scenarioTrialSpec(scenarios::loadScenario(
+      std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {"flaws.per_billet=16"}));
+  const app::TrialResult r = calibrateAndRun(spec, 1010);
+  ASSERT_EQ(r.error, "");
+  ASSERT_FALSE(r.flaws.empty());
+  const app::FlawResult* f = nullptr;
+  for (const app::FlawResult& t : r.flaws) {
+    if (std::abs(t.truth.across_m * 1e3 - 38.9) < 0.5 && std::abs(t.truth.start_m * 1e3 - 1577.3) < 1.0) f = &t;
+  }
+  ASSERT_NE(f, nullptr) << "the trial's flaws changed: this test needs its flaw again";
+  ASSERT_TRUE(f->record.has_value()) << f->reason;
+  EXPECT_EQ(f->outcome, "marked");
+  EXPECT_NEAR(f->record->detection.length_mm, f->truth.length_m * 1e3, 10.0);
+  EXPECT_TRUE(f->deviation.fully_covered);
+  EXPECT_TRUE(r.false_detections.empty());
+}
+
 TEST(TrialAccuracy, AFlawWhoseStartPassedTheChalkIsNotChalkedFromMidway) {
   // A 400 mm flaw on face A, then one on face B starting 10 mm after it ends, with strokes
   // allowed that close (marking.stroke_gap_mm): the manipulator lifts from the first and crosses
