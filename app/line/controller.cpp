@@ -714,7 +714,9 @@ struct LineController::Impl {
     if (!st.ok() || *st.value != hal::ManipulatorState::kIdle) return;
     std::vector<Eigen::Vector3d> t = {staticTarget(records[w.record])};
     pressIn(t);
-    if (dev.manipulator->moveTo(t.front(), cfg.move_speed_m_s) == hal::Status::kOk) w.prepositioned = true;
+    // Asked once: a refusal (outside the workspace, a fault) is the claim's to report, and a
+    // real device is not sent the same refused move every tick.
+    if (dev.manipulator->moveTo(t.front(), cfg.move_speed_m_s) != hal::Status::kBusy) w.prepositioned = true;
   }
 
   /// The flaw that reaches the chalk next among those not done: only it may claim the chalk.
