@@ -2,18 +2,10 @@
 
 #include <cmath>
 
+#include "rng.hpp"
+
 namespace billetmark::render::detail {
 namespace {
-
-// lowbias32 (a bijective 32-bit integer hash with good avalanche).
-inline std::uint32_t hash32(std::uint32_t x) {
-  x ^= x >> 16;
-  x *= 0x7feb352du;
-  x ^= x >> 15;
-  x *= 0x846ca68bu;
-  x ^= x >> 16;
-  return x;
-}
 
 inline float gaussFromHash(std::uint32_t h) {
   const int s = static_cast<int>((h & 255u) + ((h >> 8) & 255u) + ((h >> 16) & 255u) + (h >> 24));

@@ -22,6 +22,16 @@ inline std::uint64_t hashAt(std::uint64_t key, std::uint64_t index) {
   return mix64(key + index * 0x9E3779B97F4A7C15ull);
 }
 
+/// lowbias32: a bijective 32-bit integer hash with good avalanche (the shaders' hash32 too).
+inline std::uint32_t hash32(std::uint32_t x) {
+  x ^= x >> 16;
+  x *= 0x7feb352du;
+  x ^= x >> 15;
+  x *= 0x846ca68bu;
+  x ^= x >> 16;
+  return x;
+}
+
 /// A 32-bit value for shader uniforms.
 inline std::uint32_t seed32(std::uint64_t x) { return static_cast<std::uint32_t>(mix64(x) >> 32); }
 

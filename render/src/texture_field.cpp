@@ -2,17 +2,10 @@
 
 #include <cmath>
 
+#include "rng.hpp"
+
 namespace billetmark::render::detail {
 namespace {
-
-std::uint32_t hash32(std::uint32_t x) {
-  x ^= x >> 16;
-  x *= 0x7feb352du;
-  x ^= x >> 15;
-  x *= 0x846ca68bu;
-  x ^= x >> 16;
-  return x;
-}
 
 double u01(std::uint32_t h) { return static_cast<double>(h >> 8) * (1.0 / 16777216.0); }
 
