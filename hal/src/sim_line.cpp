@@ -121,7 +121,9 @@ struct SimLine::Impl {
   SimLineConfig cfg;
   std::uint64_t seed;
   sim::Twin twin;
-  render::Renderer renderer;
+  /// The renderer of the calling thread (render::threadRenderer()): its context and programs
+  /// outlive this line, so the next trial on the thread does not compile them again.
+  static render::Renderer& renderer() { return render::threadRenderer(); }
   double render_s = 0.0;
   std::vector<std::vector<sim::ChalkStroke>> extra_chalk;
   std::mt19937_64 fault_rng;
@@ -210,7 +212,7 @@ struct SimLine::Impl {
         return Result<Frame3D>::failure(Status::kDeviceError, "no frame from the 3D camera (sensor dropout)");
       }
       const auto t0 = std::chrono::steady_clock::now();
-      const render::DepthCapture c = m->renderer.render(snapshot, m->cfg.camera3d, m->seed * 7919 + n);
+      const render::DepthCapture c = m->renderer().render(snapshot, m->cfg.camera3d, m->seed * 7919 + n);
       m->render_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       if (!c.error.empty()) return Result<Frame3D>::failure(Status::kDeviceError, c.error);
       Frame3D f;
@@ -380,7 +382,7 @@ struct SimLine::Impl {
       const auto t0 = std::chrono::steady_clock::now();
       const render::MtCameraConfig& mc = cam->face == sim::BilletFace::kA ? cfg.camera_a : cfg.camera_b;
       render::MtImage& img = cam->rendered;
-      renderer.render(s, mc, seed * 1000003 + cam->next_id * 2 + (cam == &cam_b), img);
+      renderer().render(s, mc, seed * 1000003 + cam->next_id * 2 + (cam == &cam_b), img);
       render_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       if (!img.error.empty()) continue;
       Frame2D f;
@@ -406,10 +408,10 @@ sim::Twin& SimLine::twin() { return impl_->twin; }
 const SimLineConfig& SimLine::config() const { return impl_->cfg; }
 render::SceneState SimLine::scene() const { return impl_->scene(); }
 render::DepthCapture SimLine::capture3d(std::uint64_t seed) {
-  return impl_->renderer.render(impl_->scene(), impl_->cfg.camera3d, seed);
+  return impl_->renderer().render(impl_->scene(), impl_->cfg.camera3d, seed);
 }
 render::MtImage SimLine::capture2d(sim::BilletFace face, std::uint64_t seed) {
-  return impl_->renderer.render(impl_->scene(),
+  return impl_->renderer().render(impl_->scene(),
                                 face == sim::BilletFace::kA ? impl_->cfg.camera_a : impl_->cfg.camera_b, seed);
 }
 void SimLine::addChalk(int billet, const sim::ChalkStroke& stroke) {

@@ -2232,12 +2232,10 @@ void Renderer::render(const SceneState& scene, const DepthCameraConfig& camera, 
   impl_->renderDepth(scene, camera, frame_seed, out);
 }
 
-namespace {
 Renderer& threadRenderer() {
   thread_local Renderer r;
   return r;
 }
-}  // namespace
 
 MtImage render(const SceneState& scene, const MtCameraConfig& camera, std::uint64_t frame_seed) {
   return threadRenderer().render(scene, camera, frame_seed);

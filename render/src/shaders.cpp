@@ -49,11 +49,12 @@ uint hash32(uint x) {
   return x;
 }
 float u01(uint h) { return float(h >> 8) * (1.0 / 16777216.0); }
-// Lattice values for value noise: one multiply and an xor-shift per corner (enough for a
-// texture; the per-pixel noise below uses the full hash).
+// Lattice values for value noise: the top 24 bits of one multiply per corner (enough for a
+// texture; the per-pixel noise below uses the full hash). An xor-shift by 15 before taking them
+// changed only bits below the top 15 (values by under 2^-15) and cost 3.5% of the 2D frame.
 float lattice(uint x) {
   x *= 0x9e3779b1u;
-  return float(int((x ^ (x >> 15)) >> 8)) * (1.0 / 16777216.0);
+  return float(int(x >> 8)) * (1.0 / 16777216.0);
 }
 float vnoise(vec2 q, uint seed) {
   vec2 i = floor(q);

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <thread>
 
 #include "scenarios/config_error.hpp"
 #include "scenarios/scenario.hpp"
@@ -239,6 +240,46 @@ TEST(TrialSpecFromScenario, ImpossibleMarkingAndRefreshValuesAreRefusedByName) {
   refused("marking.overdraw_mm=-1", "marking.overdraw_mm");
   refused("marking.move_speed_m_s=0", "marking.move_speed_m_s");
   refused("relocalization.line_frames=1", "relocalization.line_frames");
-  refused("refresh.min_s=4", "refresh.min_s > refresh.lead_s");
+  refused("refresh.min_s=4", "refresh.min_s must be < refresh.lead_s");
+  // Equal is refused by the scenario's names too (the controller needs lead > min).
+  refused("refresh.min_s=2.5", "refresh.min_s must be < refresh.lead_s");
   refused("refresh.crop_half_mm=abc", "refresh.crop_half_mm");
+}
+
+// The twin renders with its thread's renderer (one OpenGL context and one set of compiled
+// programs for every trial on the thread). Nothing of one trial may reach the next through it:
+// the same trial on a thread that has just rendered another gives the same result, to the bit,
+// as on a thread of its own.
+TEST(TrialDeterminism, ATrialAfterAnotherOnTheSameThreadIsTheSameAsAlone) {
+  const app::TrialSpec spec = shortLine("fused");
+  app::TrialResult alone, after;
+  std::thread([&] { alone = calibrateAndRun(spec, 1000); }).join();
+  std::thread([&] {
+    const app::TrialResult other = calibrateAndRun(shortLine("fused", {"billet.length_m=7"}), 1001);
+    ASSERT_EQ(other.error, "");
+    after = calibrateAndRun(spec, 1000);
+  }).join();
+  ASSERT_EQ(alone.error, "");
+  ASSERT_EQ(after.error, "");
+  ASSERT_EQ(alone.flaws.size(), after.flaws.size());
+  ASSERT_EQ(alone.flaws.size(), 1u);
+  for (std::size_t i = 0; i < alone.flaws.size(); ++i) {
+    const app::FlawResult& a = alone.flaws[i];
+    const app::FlawResult& b = after.flaws[i];
+    ASSERT_TRUE(a.record.has_value()) << "not detected";
+    ASSERT_TRUE(b.record.has_value()) << "not detected after the other trial";
+    EXPECT_EQ(a.outcome, b.outcome);
+    EXPECT_EQ(a.record->detection.x2d_mm, b.record->detection.x2d_mm);
+    EXPECT_EQ(a.record->detection.start_mm, b.record->detection.start_mm);
+    EXPECT_EQ(a.record->detection.width_mm, b.record->detection.width_mm);
+    ASSERT_TRUE(a.record->p_cam.has_value());
+    ASSERT_TRUE(b.record->p_cam.has_value());
+    EXPECT_EQ(*a.record->p_cam, *b.record->p_cam);
+    EXPECT_EQ(a.record->descriptor_distance, b.record->descriptor_distance);
+    EXPECT_EQ(a.deviation.mean_abs_dev_m, b.deviation.mean_abs_dev_m);
+    EXPECT_EQ(a.deviation.max_abs_dev_m, b.deviation.max_abs_dev_m);
+    EXPECT_EQ(a.deviation.samples_with_chalk, b.deviation.samples_with_chalk);
+  }
+  EXPECT_EQ(alone.false_detections.size(), after.false_detections.size());
+  EXPECT_EQ(alone.strokes.size(), after.strokes.size());
 }

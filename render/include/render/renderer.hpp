@@ -61,6 +61,11 @@ class Renderer {
   std::unique_ptr<Impl> impl_;
 };
 
+/// This thread's Renderer: one OpenGL context and one set of compiled programs for everything
+/// that renders on this thread (the twins of successive trials share it, so a sweep compiles its
+/// shaders once per worker, not once per trial).
+Renderer& threadRenderer();
+
 /// One frame with this thread's Renderer.
 MtImage render(const SceneState& scene, const MtCameraConfig& camera, std::uint64_t frame_seed);
 DepthCapture render(const SceneState& scene, const DepthCameraConfig& camera,
