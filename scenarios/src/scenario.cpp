@@ -261,7 +261,7 @@ Scenario build(Leaves leaves, const std::string& origin, const std::vector<std::
   if (s.flaw_max_length_mm < s.flaw_min_length_mm) throw ConfigError(origin + ": flaws.max_length_mm < flaws.min_length_mm");
   if (s.flaw_max_width_mm < s.flaw_min_width_mm) throw ConfigError(origin + ": flaws.max_width_mm < flaws.min_width_mm");
   if (s.flaw_max_contrast < s.flaw_min_contrast) throw ConfigError(origin + ": flaws.max_contrast < flaws.min_contrast");
-  if (s.refresh_min_s > s.refresh_lead_s) throw ConfigError(origin + ": refresh.min_s > refresh.lead_s");
+  if (s.refresh_min_s >= s.refresh_lead_s) throw ConfigError(origin + ": refresh.min_s must be < refresh.lead_s");
   if (s.flaw_max_length_mm > s.billet_length_m * 1e3 - 2500) {
     throw ConfigError(origin + ": flaws.max_length_mm does not fit on a " + std::to_string(s.billet_length_m) + " m billet");
   }

@@ -90,8 +90,8 @@ TEST(Controller, ConfigurationIsCheckedByName) {
   c.tick_s = 0;
   c.fusion.h2_m = 0;
   const std::string e = c.validate();
-  EXPECT_NE(e.find("line.chalk_offset_m"), std::string::npos);
-  EXPECT_NE(e.find("line.tick_s"), std::string::npos);
+  EXPECT_NE(e.find("controller.chalk_offset_m"), std::string::npos);
+  EXPECT_NE(e.find("controller.tick_s"), std::string::npos);
   EXPECT_NE(e.find("h2"), std::string::npos);
 }
 
