@@ -4,12 +4,19 @@
 // Target (issue 5): <= 10 s wall, one trial at a time. The calibration in the twin runs once
 // before the timing, as `run` and `sweep` do. cpu_s_all_threads is the process CPU time per
 // trial over every thread (llvmpipe's included): on a 2-core machine that others share, wall time
-// swings with their load, this much less. sweep_200_min is the 200-trial sweep this rate implies
-// on both cores (two trials at a time, each paying its CPU on one core).
+// swings with their load, this much less. sweep_200_min_cpu_bound is the 200-trial sweep this
+// CPU time implies on both cores if two trials at a time each paid it on one core: a lower bound.
+// BM_TwoTrialsAtOnce measures that pace instead: two worker threads, as `billetmark sweep` runs
+// them, each with its renderer compiled before the timing (a sweep's worker compiles once for all
+// its trials), run two trials each at once; its sweep_200_min is 200 trials at that pace.
 #include <benchmark/benchmark.h>
 
+#include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <ctime>
+#include <thread>
+#include <vector>
 #include <string>
 
 #include "trial.hpp"
@@ -54,10 +61,56 @@ void BM_DefaultTrial(benchmark::State& state) {
   state.counters["render_s"] = render_s / n;
   state.counters["peak_rss_mb"] = rss;
   state.counters["flaws"] = flaws / n;
-  state.counters["sweep_200_min"] = 200.0 * cpu / 2.0 / 60.0;
+  state.counters["sweep_200_min_cpu_bound"] = 200.0 * cpu / 2.0 / 60.0;
 }
 
 BENCHMARK(BM_DefaultTrial)->Unit(benchmark::kSecond)->UseRealTime()->Iterations(1)->Repetitions(3);
+
+void BM_TwoTrialsAtOnce(benchmark::State& state) {
+  const scenarios::Scenario sc = scenarios::loadScenario(std::string(BILLETMARK_SOURCE_DIR) + "/scenarios/nominal.yaml");
+  const app::TrialSpec spec = app::scenarioTrialSpec(sc);
+  constexpr int kWorkers = 2, kTrialsEach = 2;
+  std::uint64_t seed = sc.seed + 100;
+  for (auto _ : state) {
+    std::atomic<int> ready{0};
+    std::atomic<bool> go{false};
+    std::vector<std::string> errors(kWorkers);
+    std::vector<std::thread> pool;
+    for (int w = 0; w < kWorkers; ++w) {
+      const std::uint64_t first = seed + static_cast<std::uint64_t>(w * kTrialsEach);
+      pool.emplace_back([&, w, first] {
+        // The calibration renders on this thread: its renderer is compiled before the timing.
+        const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, sc.seed,
+                                                                 sc.calibration_points, sc.picking_error_mm * 1e-3);
+        if (!cal.error.empty()) errors[static_cast<std::size_t>(w)] = cal.error;
+        ++ready;
+        while (!go.load()) std::this_thread::yield();
+        for (int k = 0; k < kTrialsEach && cal.error.empty(); ++k) {
+          const app::TrialResult r = app::runTrial(spec, cal, first + static_cast<std::uint64_t>(k));
+          if (!r.error.empty()) errors[static_cast<std::size_t>(w)] = r.error;
+        }
+      });
+    }
+    while (ready.load() < kWorkers) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    const auto t0 = std::chrono::steady_clock::now();
+    go = true;
+    for (std::thread& t : pool) t.join();
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    seed += kWorkers * kTrialsEach;
+    for (const std::string& e : errors) {
+      if (!e.empty()) {
+        state.SkipWithError(e.c_str());
+        return;
+      }
+    }
+    state.SetIterationTime(wall);
+    const double per_trial = wall / (kWorkers * kTrialsEach);  // wall time per trial at the sweep's pace
+    state.counters["wall_s_per_trial"] = per_trial;
+    state.counters["sweep_200_min"] = 200.0 * per_trial / 60.0;
+  }
+}
+
+BENCHMARK(BM_TwoTrialsAtOnce)->Unit(benchmark::kSecond)->UseManualTime()->Iterations(1)->Repetitions(2);
 
 }  // namespace
 
