@@ -79,6 +79,7 @@ Json flawJson(const FlawResult& f, int trial) {
   const auto& d = f.deviation;
   auto num = [](double v) { return std::isfinite(v) ? Json(rounded(v * 1e3, 1e-4)) : Json(nullptr); };
   j["mean_abs_dev_mm"] = num(d.mean_abs_dev_m);
+  j["mean_dev_mm"] = num(d.mean_dev_m);
   j["max_abs_dev_mm"] = num(d.samples_with_chalk ? d.max_abs_dev_m : std::numeric_limits<double>::quiet_NaN());
   j["covered_fraction"] = rounded(d.covered_fraction, 1e-4);
   j["fully_covered"] = d.fully_covered;
@@ -136,7 +137,7 @@ void writeFlawsCsv(const fs::path& path, const std::vector<TrialResult>& trials,
   std::ofstream out(path);
   out << "trial,mode,billet,flaw_id,face,truth_across_mm,truth_start_mm,truth_length_mm,truth_width_mm,"
          "x2d_mm,est_start_mm,method,fusion_branch,outcome,reason,mean_abs_dev_mm,max_abs_dev_mm,"
-         "covered_fraction,fully_covered\n";
+         "covered_fraction,fully_covered,mean_dev_mm\n";
   out << std::fixed << std::setprecision(4);
   for (size_t t = 0; t < trials.size(); ++t) {
     for (const auto& f : trials[t].flaws) {
@@ -156,7 +157,9 @@ void writeFlawsCsv(const fs::path& path, const std::vector<TrialResult>& trials,
       if (std::isfinite(f.deviation.mean_abs_dev_m)) out << f.deviation.mean_abs_dev_m * 1e3;
       out << ",";
       if (f.deviation.samples_with_chalk) out << f.deviation.max_abs_dev_m * 1e3;
-      out << "," << f.deviation.covered_fraction << "," << (f.deviation.fully_covered ? 1 : 0) << "\n";
+      out << "," << f.deviation.covered_fraction << "," << (f.deviation.fully_covered ? 1 : 0) << ",";
+      if (std::isfinite(f.deviation.mean_dev_m)) out << f.deviation.mean_dev_m * 1e3;
+      out << "\n";
     }
   }
 }

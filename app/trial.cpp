@@ -7,6 +7,7 @@
 #include <cmath>
 #include <random>
 #include <sstream>
+#include <vector>
 
 #include "pipeline/geometry.hpp"
 #include "render/billet_surface.hpp"
@@ -44,15 +45,41 @@ bool newBrightBlob(const std::vector<std::uint8_t>& before, const std::vector<st
 
 /// The 3D point of pixel (u, v): a plane fitted to the valid depth around it, cut by its ray.
 bool pointFromDepth(const render::DepthCapture& c, double u, double v, Eigen::Vector3d& out) {
-  pipeline::PlaneAccumulator acc;
+  // The depth points of a 9 x 9 window (about 3.5 mm) around the dot. One speckle outlier or
+  // flying pixel among them would tilt a least-squares plane past the flatness check and lose the
+  // dot: points farther than 3 mm in depth from the window's median go first (the window spans
+  // under 2.5 mm of depth on a face at 45 degrees), then those off the first plane by more than
+  // three times its RMS (and 0.5 mm).
   const int uc = static_cast<int>(std::lround(u)), vc = static_cast<int>(std::lround(v));
+  std::vector<Eigen::Vector3d> pts;
+  pts.reserve(81);
   for (int dv = -4; dv <= 4; ++dv) {
     for (int du = -4; du <= 4; ++du) {
       Eigen::Vector3d p;
-      if (c.pointAt(uc + du, vc + dv, p)) acc.add(p);
+      if (c.pointAt(uc + du, vc + dv, p)) pts.push_back(p);
     }
   }
+  if (pts.size() < 10) return false;
+  std::vector<double> z;
+  z.reserve(pts.size());
+  for (const Eigen::Vector3d& p : pts) z.push_back(p.z());
+  std::nth_element(z.begin(), z.begin() + static_cast<std::ptrdiff_t>(z.size() / 2), z.end());
+  const double z_med = z[z.size() / 2];
+  pipeline::PlaneAccumulator first;
+  for (const Eigen::Vector3d& p : pts) {
+    if (std::abs(p.z() - z_med) <= 0.003) first.add(p);
+  }
   pipeline::Plane pl;
+  if (first.n < 10 || !first.fit(pl)) return false;
+  double ss = 0.0;
+  for (const Eigen::Vector3d& p : pts) {
+    if (std::abs(p.z() - z_med) <= 0.003) ss += std::pow(pl.normal.dot(p) + pl.offset_m, 2);
+  }
+  const double gate = std::max(0.0005, 3.0 * std::sqrt(ss / first.n));
+  pipeline::PlaneAccumulator acc;
+  for (const Eigen::Vector3d& p : pts) {
+    if (std::abs(pl.normal.dot(p) + pl.offset_m) <= gate) acc.add(p);
+  }
   if (acc.n < 10 || !acc.fit(pl)) return false;
   const auto& k = c.intrinsics;
   const Eigen::Vector3d ray((u - k.cx_px) / k.fx_px, (v - k.cy_px) / k.fy_px, 1.0);

@@ -10,7 +10,7 @@ FlawDeviation measureDeviation(const sim::FlawLine& flaw, const std::vector<Chal
                                double chalk_width_m, const MetricsConfig& cfg) {
   FlawDeviation out;
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  out.mean_abs_dev_m = out.start_offset_m = out.end_offset_m = nan;
+  out.mean_abs_dev_m = out.mean_dev_m = out.start_offset_m = out.end_offset_m = nan;
   // The chalk on this face, sorted along the billet.
   std::vector<ChalkSample> pts;
   for (const ChalkSample& c : chalk) {
@@ -20,7 +20,7 @@ FlawDeviation measureDeviation(const sim::FlawLine& flaw, const std::vector<Chal
             [](const ChalkSample& a, const ChalkSample& b) { return a.along_m < b.along_m; });
   const double step = cfg.sample_step_m;
   out.samples = std::max(1, static_cast<int>(std::floor(flaw.length_m / step)) + 1);
-  double sum = 0.0;
+  double sum = 0.0, sum_signed = 0.0;
   int covered = 0;
   for (int i = 0; i < out.samples; ++i) {
     const double y = flaw.start_m + std::min(i * step, flaw.length_m);
@@ -37,10 +37,14 @@ FlawDeviation measureDeviation(const sim::FlawLine& flaw, const std::vector<Chal
     const double d = s / n - flaw.across_m;
     ++out.samples_with_chalk;
     sum += std::abs(d);
+    sum_signed += d;
     out.max_abs_dev_m = std::max(out.max_abs_dev_m, std::abs(d));
     if (std::abs(d) + 0.5 * flaw.width_m <= 0.5 * chalk_width_m + 1e-12) ++covered;
   }
-  if (out.samples_with_chalk > 0) out.mean_abs_dev_m = sum / out.samples_with_chalk;
+  if (out.samples_with_chalk > 0) {
+    out.mean_abs_dev_m = sum / out.samples_with_chalk;
+    out.mean_dev_m = sum_signed / out.samples_with_chalk;
+  }
   out.covered_fraction = static_cast<double>(covered) / out.samples;
   out.fully_covered = out.covered_fraction >= cfg.fully_covered_fraction;
   // Start and end offsets of the chalk near this flaw (its contacts within the chalk's reach).

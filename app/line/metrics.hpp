@@ -32,6 +32,8 @@ struct FlawDeviation {
   int samples = 0;               ///< points along the flaw evaluated
   int samples_with_chalk = 0;
   double mean_abs_dev_m = 0.0;   ///< over the samples with chalk (NaN when none)
+  double mean_dev_m = 0.0;       ///< signed: chalk minus flaw across the face (sim's across_m
+                                 ///< direction), over the samples with chalk (NaN when none)
   double max_abs_dev_m = 0.0;
   double covered_fraction = 0.0;
   bool fully_covered = false;

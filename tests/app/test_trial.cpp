@@ -283,3 +283,16 @@ TEST(TrialDeterminism, ATrialAfterAnotherOnTheSameThreadIsTheSameAsAlone) {
   EXPECT_EQ(alone.false_detections.size(), after.false_detections.size());
   EXPECT_EQ(alone.strokes.size(), after.strokes.size());
 }
+
+// The calibration's dots are found in the 3D frame by the depth around them. A speckle outlier
+// or a flying pixel in that window once tilted the fitted plane past its flatness check and lost
+// the dot: with the nominal line's seed 3, 3 of 8 dots were lost.
+TEST(TrialCalibration, EveryDotIsFoundThoughItsDepthWindowHoldsOutliers) {
+  const scenarios::Scenario sc = scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {"seed=3"});
+  const app::TrialSpec spec = app::scenarioTrialSpec(sc);
+  const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 3, 8, 0.0);
+  ASSERT_EQ(cal.error, "");
+  EXPECT_EQ(cal.points, 8);
+  EXPECT_EQ(cal.flagged, 0);
+  EXPECT_LT(cal.rms_mm, 0.5);
+}

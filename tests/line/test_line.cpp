@@ -55,6 +55,21 @@ TEST(Metrics, CoverageIsDeviationPlusHalfFlawWithinHalfChalk) {
   EXPECT_NEAR(out.max_abs_dev_m, 0.0036, 1e-9);
 }
 
+TEST(Metrics, SignedDeviationTellsTheSideOfTheFlawTheChalkIsOn) {
+  // Chalk 3.5 mm past the flaw in the face's across direction, then 2 mm short of it.
+  const auto past = measureDeviation(flaw(), chalkLine(BilletFace::kA, 0.0535, 0.99, 1.11), 0.008);
+  EXPECT_NEAR(past.mean_dev_m, 0.0035, 1e-9);
+  const auto short_of = measureDeviation(flaw(), chalkLine(BilletFace::kA, 0.048, 0.99, 1.11), 0.008);
+  EXPECT_NEAR(short_of.mean_dev_m, -0.002, 1e-9);
+  EXPECT_NEAR(short_of.mean_abs_dev_m, 0.002, 1e-9);
+  // A chalk line that crosses the flaw: the sides cancel in the signed mean, not in |d|.
+  std::vector<ChalkSample> slanted;
+  for (double a = 0.99; a <= 1.11 + 1e-12; a += 0.0005) slanted.push_back({BilletFace::kA, 0.050 + 0.02 * (a - 1.05), a});
+  const auto cross = measureDeviation(flaw(), slanted, 0.008);
+  EXPECT_NEAR(cross.mean_dev_m, 0.0, 1e-5);
+  EXPECT_GT(cross.mean_abs_dev_m, 0.0004);
+}
+
 TEST(Metrics, ChalkThatStopsHalfWayCoversHalf) {
   const auto d = measureDeviation(flaw(), chalkLine(BilletFace::kA, 0.050, 0.99, 1.050), 0.008);
   EXPECT_NEAR(d.covered_fraction, 0.5, 0.02);
@@ -65,6 +80,7 @@ TEST(Metrics, ChalkOnTheOtherFaceDoesNotCount) {
   const auto d = measureDeviation(flaw(), chalkLine(BilletFace::kB, 0.050, 0.99, 1.11), 0.008);
   EXPECT_EQ(d.samples_with_chalk, 0);
   EXPECT_TRUE(std::isnan(d.mean_abs_dev_m));
+  EXPECT_TRUE(std::isnan(d.mean_dev_m));
   EXPECT_EQ(d.covered_fraction, 0.0);
 }
 
