@@ -468,6 +468,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   p.groove_asymmetry_sigma_rad = s.groove_asymmetry_sigma_deg * 3.14159265358979323846 / 180.0;
   p.push_force_sigma_n = Eigen::Vector3d(s.push_force_sigma_n[0], s.push_force_sigma_n[1], s.push_force_sigma_n[2]);
   p.push_torque_sigma_nm = Eigen::Vector3d(s.push_torque_sigma_nm[0], s.push_torque_sigma_nm[1], s.push_torque_sigma_nm[2]);
+  if (s.fixed_installation) p.installation_seed = s.seed;
   t.line.twin.max_run_time_s = 1e6;
   t.line.trigger_every_mm = s.trigger_every_mm;
   t.line.acquisition_s = s.acquisition_ms * 1e-3;

@@ -190,6 +190,7 @@ const std::map<std::string, Field>& schema() {
       {"perturbations.roller_lateral_sigma_mm", number(&Scenario::roller_lateral_sigma_mm, 0, 20)},
       {"perturbations.roller_eccentricity_sigma_mm", number(&Scenario::roller_eccentricity_sigma_mm, 0, 10)},
       {"perturbations.groove_asymmetry_sigma_deg", number(&Scenario::groove_asymmetry_sigma_deg, 0, 10)},
+      {"perturbations.fixed_installation", boolean(&Scenario::fixed_installation)},
       {"perturbations.push_force_sigma_n", vec3(&Scenario::push_force_sigma_n, 0, 1e5)},
       {"perturbations.push_torque_sigma_nm", vec3(&Scenario::push_torque_sigma_nm, 0, 1e5)},
       {"sensors.trigger_every_mm", number(&Scenario::trigger_every_mm, 10, 1000)},

@@ -258,11 +258,12 @@ Twin::Impl::Impl(const TwinConfig& c, std::uint64_t s) : config(c), seed(s) {
   // Rollers, with their perturbations drawn in roller order (a prefix stays the same when the
   // line gets longer).
   const PerturbationConfig& pert = config.perturbations;
-  detail::RandomStream h_rng(detail::streamSeed(seed, kStreamRollerHeight));
-  detail::RandomStream l_rng(detail::streamSeed(seed, kStreamRollerLateral));
-  detail::RandomStream e_rng(detail::streamSeed(seed, kStreamRollerEccentricity));
+  const std::uint64_t site = pert.installation_seed.value_or(seed);
+  detail::RandomStream h_rng(detail::streamSeed(site, kStreamRollerHeight));
+  detail::RandomStream l_rng(detail::streamSeed(site, kStreamRollerLateral));
+  detail::RandomStream e_rng(detail::streamSeed(site, kStreamRollerEccentricity));
   detail::RandomStream p_rng(detail::streamSeed(seed, kStreamRollerPhase));
-  detail::RandomStream a_rng(detail::streamSeed(seed, kStreamGrooveAsymmetry));
+  detail::RandomStream a_rng(detail::streamSeed(site, kStreamGrooveAsymmetry));
   roller_omega_rad_s = line.roller_surface_speed_m_s / line.roller_contact_radius_m;
   const std::vector<double> ys = line.rollerYs();
   rollers.resize(ys.size());

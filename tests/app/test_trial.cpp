@@ -226,6 +226,16 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_EQ(set.controller.validate(), "");
 }
 
+TEST(TrialSpecFromScenario, AFixedInstallationIsTheScenarioSeedsRollerTable) {
+  const std::string nominal = std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml";
+  const app::TrialSpec own = app::scenarioTrialSpec(scenarios::loadScenario(nominal));
+  EXPECT_FALSE(own.line.twin.perturbations.installation_seed.has_value());
+  const app::TrialSpec site = app::scenarioTrialSpec(
+      scenarios::loadScenario(nominal, {"perturbations.fixed_installation=true", "seed=9"}));
+  ASSERT_TRUE(site.line.twin.perturbations.installation_seed.has_value());
+  EXPECT_EQ(*site.line.twin.perturbations.installation_seed, 9u);
+}
+
 TEST(TrialSpecFromScenario, ImpossibleMarkingAndRefreshValuesAreRefusedByName) {
   const std::string nominal = std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml";
   auto refused = [&](const std::string& set, const std::string& named) {

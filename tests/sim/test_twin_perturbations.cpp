@@ -98,6 +98,37 @@ TEST(TwinPerturbations, OffIsZeroAndEachHasItsOwnStream) {
   }
 }
 
+// One site, one roller table: twins of different seeds that carry the same installation seed
+// have the same rollers (height, lateral, out-of-round amplitude, groove asymmetry), each with
+// its own eccentricity phase; without it every seed is its own roller table.
+TEST(TwinPerturbations, AnInstallationSeedFixesTheRollerTableAcrossTwins) {
+  TwinConfig c;
+  c.perturbations.roller_height_sigma_m = 0.0005;
+  c.perturbations.roller_lateral_sigma_m = 0.0005;
+  c.perturbations.roller_eccentricity_sigma_m = 0.0002;
+  c.perturbations.groove_asymmetry_sigma_rad = 0.003;
+  const Twin own5(c, 5), own6(c, 6);
+  c.perturbations.installation_seed = 77;
+  const Twin site5(c, 5), site6(c, 6);
+  ASSERT_EQ(site5.rollers().size(), site6.rollers().size());
+  ASSERT_GE(site5.rollers().size(), 3u);
+  int phases_differ = 0, own_differ = 0;
+  for (std::size_t k = 0; k < site5.rollers().size(); ++k) {
+    const RollerTruth& a = site5.rollers()[k];
+    const RollerTruth& b = site6.rollers()[k];
+    EXPECT_EQ(a.height_offset_m, b.height_offset_m);
+    EXPECT_EQ(a.lateral_offset_m, b.lateral_offset_m);
+    EXPECT_EQ(a.eccentricity_m, b.eccentricity_m);
+    EXPECT_EQ(a.groove_asymmetry_rad, b.groove_asymmetry_rad);
+    phases_differ += a.eccentricity_phase_rad != b.eccentricity_phase_rad;
+    // The phase is the twin's own: the same as without the installation seed.
+    EXPECT_EQ(a.eccentricity_phase_rad, own5.rollers()[k].eccentricity_phase_rad);
+    own_differ += own5.rollers()[k].height_offset_m != own6.rollers()[k].height_offset_m;
+  }
+  EXPECT_EQ(phases_differ, static_cast<int>(site5.rollers().size()));
+  EXPECT_EQ(own_differ, static_cast<int>(site5.rollers().size()));
+}
+
 TEST(TwinPerturbations, GroovesMoveWithTheirEccentricity) {
   TwinConfig c;
   c.perturbations.roller_eccentricity_sigma_m = 0.0003;

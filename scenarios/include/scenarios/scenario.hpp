@@ -55,6 +55,9 @@ struct Scenario {
   double roller_lateral_sigma_mm = 0.0;
   double roller_eccentricity_sigma_mm = 0.0;
   double groove_asymmetry_sigma_deg = 0.0;
+  /// One roller table for the calibration and every trial (its tolerances drawn from `seed`);
+  /// false: a new roller table for every trial and for the calibration.
+  bool fixed_installation = false;
   std::vector<double> push_force_sigma_n{0, 0, 0};
   std::vector<double> push_torque_sigma_nm{0, 0, 0};
   // sensors

@@ -10,6 +10,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -95,6 +96,12 @@ struct PerturbationConfig {
   double push_correlation_length_m = 1.0;  ///< cell length along the section, m
   double push_correlation_time_s = 0.5;    ///< OU correlation time of each component, s
   int push_history_every_steps = 10;       ///< record the pushes on each billet every n steps; 0 = off
+  /// The roller table's installation tolerances (height and lateral misalignment, out-of-round
+  /// amplitude, groove asymmetry) drawn from this seed: every twin that carries the same one
+  /// runs on the same roller table (one site). Unset: drawn from the twin's own seed, a new
+  /// roller table for every twin. The eccentricity's phase always comes from the twin's seed
+  /// (where each roller stands in its turn when a billet arrives).
+  std::optional<std::uint64_t> installation_seed;
 
   /// Whether any cleaning push is switched on.
   bool pushesOn() const;
