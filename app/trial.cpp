@@ -60,22 +60,24 @@ bool pointFromDepth(const render::DepthCapture& c, double u, double v, Eigen::Ve
     }
   }
   if (pts.size() < 10) return false;
+  constexpr double kDepthGateM = 0.003, kMinResidualGateM = 0.0005;
   std::vector<double> z;
   z.reserve(pts.size());
   for (const Eigen::Vector3d& p : pts) z.push_back(p.z());
   std::nth_element(z.begin(), z.begin() + static_cast<std::ptrdiff_t>(z.size() / 2), z.end());
   const double z_med = z[z.size() / 2];
-  pipeline::PlaneAccumulator first;
+  std::vector<Eigen::Vector3d> near;
+  near.reserve(pts.size());
   for (const Eigen::Vector3d& p : pts) {
-    if (std::abs(p.z() - z_med) <= 0.003) first.add(p);
+    if (std::abs(p.z() - z_med) <= kDepthGateM) near.push_back(p);
   }
+  pipeline::PlaneAccumulator first;
+  for (const Eigen::Vector3d& p : near) first.add(p);
   pipeline::Plane pl;
   if (first.n < 10 || !first.fit(pl)) return false;
   double ss = 0.0;
-  for (const Eigen::Vector3d& p : pts) {
-    if (std::abs(p.z() - z_med) <= 0.003) ss += std::pow(pl.normal.dot(p) + pl.offset_m, 2);
-  }
-  const double gate = std::max(0.0005, 3.0 * std::sqrt(ss / first.n));
+  for (const Eigen::Vector3d& p : near) ss += std::pow(pl.normal.dot(p) + pl.offset_m, 2);
+  const double gate = std::max(kMinResidualGateM, 3.0 * std::sqrt(ss / first.n));
   pipeline::PlaneAccumulator acc;
   for (const Eigen::Vector3d& p : pts) {
     if (std::abs(pl.normal.dot(p) + pl.offset_m) <= gate) acc.add(p);
