@@ -85,6 +85,19 @@ Json flawJson(const FlawResult& f, int trial) {
   j["fully_covered"] = d.fully_covered;
   j["start_offset_mm"] = num(d.start_offset_m);
   j["end_offset_mm"] = num(d.end_offset_m);
+  if (f.budget) {
+    const DeviationBudget& b = *f.budget;
+    j["audit_budget_mm"] = {{"relocalization", rounded(b.relocalization_mm, 1e-4)},
+                            {"calibration", rounded(b.calibration_mm, 1e-4)},
+                            {"transport", rounded(b.transport_mm, 1e-4)},
+                            {"refresh", rounded(b.refresh_mm, 1e-4)},
+                            {"chalk", rounded(b.chalk_mm, 1e-4)},
+                            {"capture_lateral", rounded(b.capture_lateral_mm, 1e-4)},
+                            {"capture_height", rounded(b.capture_height_mm, 1e-4)},
+                            {"capture_roll_deg", rounded(b.capture_roll_deg, 1e-5)}};
+  } else {
+    j["audit_budget_mm"] = nullptr;
+  }
   return j;
 }
 
@@ -201,7 +214,8 @@ int runCommand(const RunOptions& o) {
   }
   Progress progress(trials);
   const CalibrationOutcome cal = calibrateInTwin(spec.line, spec.controller.chalk_offset_m, sc.seed,
-                                                 sc.calibration_points, sc.picking_error_mm * 1e-3);
+                                                 sc.calibration_points, sc.picking_error_mm * 1e-3,
+                               sc.calibration_approach_m, sc.calibration_approach_speed_m_s);
   if (!cal.error.empty()) throw CliError(cal.error);
   // Sample frames of the first trial, for people to look at.
   fs::create_directories(dir / "samples", ec);
@@ -313,6 +327,10 @@ int runCommand(const RunOptions& o) {
             << s.fully << " fully covered; mean |d| " << std::fixed << std::setprecision(3) << s.mean_dev_mm
             << " mm, p95 " << s.p95_dev_mm << " mm, max " << s.max_dev_mm << " mm\n";
   std::cout << "calibration in the twin: " << cal.points << " dots, RMS " << cal.rms_mm << " mm\n";
+  if (!s.budgets.empty()) {
+    std::cout << "where the signed deviation came from (twin audit, mean +- sd, mm):\n";
+    for (const auto& [face, v] : s.budgets) std::cout << "  " << budgetLine(face, v) << "\n";
+  }
   std::cout << "report: " << (dir / "report.json").string() << "\n";
   if (!broken.empty()) {
     for (const auto& b : broken) std::cerr << "billetmark: expect broken: " << sc.name << ": " << b << "\n";
@@ -341,7 +359,8 @@ int fig9Command(const Fig9Options& o) {
   if (!err.empty()) throw CliError(sc.origin + ": " + err);
   Progress progress(2 * o.trials);
   const CalibrationOutcome cal = calibrateInTwin(base.line, base.controller.chalk_offset_m, sc.seed,
-                                                 sc.calibration_points, sc.picking_error_mm * 1e-3);
+                                                 sc.calibration_points, sc.picking_error_mm * 1e-3,
+                               sc.calibration_approach_m, sc.calibration_approach_speed_m_s);
   if (!cal.error.empty()) throw CliError(cal.error);
   // One flaw per trial, faces alternating A, B; the same seed with and without relocalization.
   // Job 2i is trial i with relocalization, 2i + 1 the same trial without.

@@ -39,6 +39,7 @@ Summary summarize(const std::vector<TrialResult>& trials) {
       if (f.outcome == "marked_fallback") ++s.fallback;
       if (f.outcome == "unmarked") ++s.unmarked;
       if (f.deviation.fully_covered) ++s.fully;
+      if (f.budget) s.budgets[sim::toString(f.truth.face)].push_back(*f.budget);
       if (std::isfinite(f.deviation.mean_abs_dev_m)) devs.push_back(f.deviation.mean_abs_dev_m * 1e3);
       s.max_dev_mm = std::max(s.max_dev_mm, f.deviation.max_abs_dev_m * 1e3);
     }
@@ -48,6 +49,38 @@ Summary summarize(const std::vector<TrialResult>& trials) {
   s.mean_dev_mm = devs.empty() ? std::numeric_limits<double>::quiet_NaN() : sum / devs.size();
   s.p95_dev_mm = quantile(devs, 0.95);
   return s;
+}
+
+std::vector<std::pair<const char*, double>> budgetTerms(const DeviationBudget& b) {
+  return {{"relocalization", b.relocalization_mm}, {"calibration", b.calibration_mm}, {"transport", b.transport_mm},
+          {"refresh", b.refresh_mm}, {"chalk", b.chalk_mm}};
+}
+
+namespace {
+struct MeanSd {
+  double mean = 0, sd = 0;
+};
+MeanSd meanSd(const std::vector<DeviationBudget>& v, size_t term) {
+  MeanSd m;
+  if (v.empty()) return m;
+  for (const auto& b : v) m.mean += budgetTerms(b)[term].second;
+  m.mean /= v.size();
+  for (const auto& b : v) m.sd += std::pow(budgetTerms(b)[term].second - m.mean, 2);
+  m.sd = std::sqrt(m.sd / v.size());
+  return m;
+}
+}  // namespace
+
+std::string budgetLine(const std::string& face, const std::vector<DeviationBudget>& v) {
+  std::string out = "face " + face + " (" + std::to_string(v.size()) + " flaws):";
+  const size_t n = budgetTerms(DeviationBudget{}).size();
+  for (size_t k = 0; k < n; ++k) {
+    const MeanSd m = meanSd(v, k);
+    char buf[96];
+    std::snprintf(buf, sizeof buf, "%s %s %+.2f +- %.2f", k ? "," : "", budgetTerms(DeviationBudget{})[k].first, m.mean, m.sd);
+    out += buf;
+  }
+  return out;
 }
 
 Json summaryJson(const Summary& s, int trials) {
@@ -74,6 +107,19 @@ Json summaryJson(const Summary& s, int trials) {
               {"max_ms", num(*std::max_element(v.begin(), v.end()))}};
   }
   j["latency"] = lat;
+  // Where the signed deviation came from, by the twin's truth (DeviationBudget), per face.
+  Json bud = Json::object();
+  for (const auto& [face, v] : s.budgets) {
+    Json f;
+    f["flaws"] = static_cast<int>(v.size());
+    const size_t n = budgetTerms(DeviationBudget{}).size();
+    for (size_t k = 0; k < n; ++k) {
+      const MeanSd m = meanSd(v, k);
+      f[budgetTerms(DeviationBudget{})[k].first] = {{"mean", rounded(m.mean, 1e-4)}, {"sd", rounded(m.sd, 1e-4)}};
+    }
+    bud[face] = f;
+  }
+  j["audit_budget_mm"] = bud;
   return j;
 }
 

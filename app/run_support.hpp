@@ -28,7 +28,13 @@ struct Summary {
   double mean_dev_mm = 0, p95_dev_mm = 0, max_dev_mm = 0;
   std::map<std::string, int> branches;
   std::map<std::string, std::vector<double>> latency_ms;
+  std::map<std::string, std::vector<DeviationBudget>> budgets;  ///< per face ("A", "B")
 };
+
+/// The budget's terms by name, in report order.
+std::vector<std::pair<const char*, double>> budgetTerms(const DeviationBudget& b);
+/// "face A (n flaws): relocalization -0.07 +- 0.20, ..." (mean +- standard deviation, mm).
+std::string budgetLine(const std::string& face, const std::vector<DeviationBudget>& v);
 
 Summary summarize(const std::vector<TrialResult>& trials);
 Json summaryJson(const Summary& s, int trials);

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <sstream>
 #include <vector>
@@ -120,12 +121,35 @@ std::string TrialSpec::validate() const {
   return out;
 }
 
+namespace {
+/// A calibration billet with its head at about head_y_m, brought there as calibrateInTwin says.
+int placeCalibrationBillet(sim::Twin& twin, const sim::BilletGeometry& g, double head_y_m, double speed_m_s,
+                           double approach_m) {
+  if (!(approach_m > 0.0) || !(speed_m_s > 0.0)) {
+    const int id = twin.addBillet(g, {}, head_y_m);
+    twin.stepFor(0.5);
+    return id;
+  }
+  twin.setRollerSurfaceSpeed(speed_m_s);
+  const int id = twin.addBillet(g, {}, head_y_m - approach_m);
+  const double t_max = twin.timeS() + 3.0 * approach_m / speed_m_s + 1.0;
+  while (twin.billetPose(id).translation().y() < head_y_m && twin.timeS() < t_max) twin.step();
+  twin.setRollerSurfaceSpeed(0.0);
+  twin.stepFor(1.0);
+  return id;
+}
+}  // namespace
+
 CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_offset_m, std::uint64_t seed,
-                                   int points, double picking_error_m) {
+                                   int points, double picking_error_m, double approach_m,
+                                   double approach_speed_m_s) {
   CalibrationOutcome out;
   hal::SimLineConfig rest = line;
   rest.twin.line.roller_surface_speed_m_s = 0.0;  // the billet rests for the procedure
   rest.twin.travel_m = 0.0;
+  // The line is stopped for the procedure, and with it the cleaning section's brushes and jets.
+  rest.twin.perturbations.push_force_sigma_n.setZero();
+  rest.twin.perturbations.push_torque_sigma_nm.setZero();
   rest.camera3d.noise_enabled = line.camera3d.noise_enabled;
   sim::BilletGeometry g;
   const double chalk_y = rest.twin.line.chalk_y_m;
@@ -137,8 +161,10 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
   // 1. Dots on the resting billet under the chalk, the robot's contact positions in M.
   hal::SimLine mark(rest, seed);
   sim::Twin& tm = mark.twin();
-  const int b = tm.addBillet(g, {}, head_mark);
-  tm.stepFor(0.5);
+  // Carried at the line's speed, but no faster than a creep: a billet run into place at 2 m/s
+  // slides most of a metre once the rollers stop.
+  const double speed = std::min(line.twin.line.roller_surface_speed_m_s, approach_speed_m_s);
+  const int b = placeCalibrationBillet(tm, g, head_mark, speed, approach_m);
   struct Dot {
     sim::BilletFace face;
     double across_m, along_m;
@@ -150,10 +176,14 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
     Dot d;
     d.face = i % 2 ? sim::BilletFace::kB : sim::BilletFace::kA;
     d.across_m = 0.025 + 0.045 * ((i / 2) % 3);
-    d.along_m = 1.0 + 0.06 * (i - 0.5 * (points - 1));
+    // Along the billet over the same 0.42 m whatever their number (the workspace is +-0.4 m).
+    d.along_m = 1.0 + (points > 1 ? 0.42 * (static_cast<double>(i) / (points - 1) - 0.5) : 0.0);
     const Eigen::Vector3d p_b = sim::deformBilletPoint(g, sim::facePointStraight(g, d.face, d.across_m, d.along_m));
     const Eigen::Vector3d aim_m = T_wm.inverse() * tm.billetPointWorld(b, p_b);
-    if (!tm.moveTo(aim_m + 0.004 * axis, 0.3).empty()) continue;
+    if (!tm.moveTo(aim_m + 0.004 * axis, 0.3).empty()) {
+      tm.clearFault();  // a dot out of reach is skipped; the next may be made
+      continue;
+    }
     waitIdle(tm, 10.0);
     tm.penDown(-1);
     tm.stepFor(pen_time + 0.2);
@@ -176,8 +206,7 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
   // 2. The billet moved back by the chalk offset, under the 3D camera; each dot found as what
   //    became brighter when it was drawn, its 3D point from the depth around it.
   hal::SimLine cap(rest, seed);
-  const int bc = cap.twin().addBillet(g, {}, head_mark - chalk_offset_m);
-  cap.twin().stepFor(0.5);
+  const int bc = placeCalibrationBillet(cap.twin(), g, head_mark - chalk_offset_m, speed, approach_m);
   std::mt19937_64 rng(seed ^ 0xCA11u);
   std::normal_distribution<double> pick(0.0, picking_error_m);
   std::vector<pipeline::PointPair> pairs;
@@ -255,6 +284,87 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
   }
   return out;
 }
+
+namespace {
+
+/// FlawResult::budget for flaw `t` on billet `b`: see DeviationBudget.
+std::optional<DeviationBudget> deviationBudget(const hal::SimLine& simline, const TrialSpec& spec,
+                                               const line::ControllerConfig& cc, int b, const sim::FlawLine& t,
+                                               const line::FlawRecord& r, const line::FlawDeviation& dev) {
+  if (!r.p_cam || r.targets_m.size() != 1 || r.outcome != line::Outcome::kMarked || !std::isfinite(dev.mean_dev_m))
+    return std::nullopt;
+  const auto pose_capture = simline.billetPoseAt(b, r.t_capture_s);
+  if (!pose_capture) return std::nullopt;
+  const sim::BilletGeometry& g = spec.billet;
+  const Eigen::Isometry3d& T_wc = spec.line.camera3d.T_world_camera;
+  const Eigen::Isometry3d& T_wm = spec.line.twin.manipulator.T_world_M;
+  const Eigen::Vector3d axis_w = (T_wm.linear() * spec.line.twin.manipulator.tool_axis_in_m).normalized();
+  const Eigen::Vector3d n_b = sim::faceNormalStraight(t.face);
+  const Eigen::Vector3d p0_b = sim::facePointStraight(g, t.face, 0.0, 0.0);
+  const Eigen::Vector3d u_b = sim::facePointStraight(g, t.face, 1.0, 0.0) - p0_b;  // unit, across
+  // Across-face coordinate where the tool's axis through target_w meets the face of the billet
+  // at pose T (straight billet: the same at every along).
+  auto landing = [&](const Eigen::Isometry3d& T, const Eigen::Vector3d& target_w) {
+    const Eigen::Vector3d n = T.linear() * n_b;
+    const double den = n.dot(axis_w);
+    if (std::abs(den) < 1e-6) return std::numeric_limits<double>::quiet_NaN();
+    const Eigen::Vector3d x = target_w + axis_w * (n.dot(T * p0_b - target_w) / den);
+    return (T.inverse() * x - p0_b).dot(u_b);
+  };
+  Eigen::Isometry3d shift = Eigen::Isometry3d::Identity();
+  shift.translation() = Eigen::Vector3d(0, cc.chalk_offset_m, 0);
+  const Eigen::Isometry3d at_chalk_ideal = shift * *pose_capture;
+  const Eigen::Vector3d p_cam_w = T_wc * *r.p_cam;
+  const Eigen::Vector3d calibrated_w = T_wm * cc.cam3d_to_manip.apply(*r.p_cam);
+  const Eigen::Vector3d commanded_w = T_wm * r.targets_m.front();
+  // The billet as each point along the flaw passes under the chalk: when that point has
+  // travelled the chalk offset plus its distance behind the start since the capture.
+  const double speed = std::max(1e-3, spec.line.twin.line.roller_surface_speed_m_s);
+  const Eigen::Vector3d start_b = sim::facePointStraight(g, t.face, t.across_m, t.start_m);
+  const double y0 = (*pose_capture * start_b).y();
+  const int n_samples = 8;
+  double transported = 0.0, refreshed = 0.0;
+  int used = 0;
+  double ts = r.t_capture_s;
+  const double dt = spec.line.truth_history_every_s;
+  for (int k = 0; k < n_samples; ++k) {
+    const double along = t.length_m * (k + 0.5) / n_samples;
+    const Eigen::Vector3d q_b = sim::facePointStraight(g, t.face, t.across_m, t.start_m + along);
+    const double y_goal = y0 + cc.chalk_offset_m;  // where the chalk stands, along Y
+    std::optional<Eigen::Isometry3d> pose;
+    const double t_max = r.t_capture_s + 4.0 * (cc.chalk_offset_m + t.length_m) / speed;
+    for (; ts < t_max; ts += dt) {
+      pose = simline.billetPoseAt(b, ts);
+      if (!pose) break;
+      if ((*pose * q_b).y() >= y_goal) break;
+    }
+    if (!pose || ts >= t_max) break;
+    transported += landing(*pose, calibrated_w);
+    refreshed += landing(*pose, commanded_w);
+    ++used;
+  }
+  if (used < n_samples) return std::nullopt;
+  transported /= used;
+  refreshed /= used;
+  const double s_reloc = landing(at_chalk_ideal, p_cam_w + shift.translation());
+  const double s_cal = landing(at_chalk_ideal, calibrated_w);
+  DeviationBudget d;
+  d.relocalization_mm = (s_reloc - t.across_m) * 1e3;
+  d.calibration_mm = (s_cal - s_reloc) * 1e3;
+  d.transport_mm = (transported - s_cal) * 1e3;
+  d.refresh_mm = (refreshed - transported) * 1e3;
+  d.chalk_mm = (dev.mean_dev_m - (refreshed - t.across_m)) * 1e3;
+  const Eigen::Vector3d ridge_w = *pose_capture * Eigen::Vector3d(0, -t.start_m, 0);
+  d.capture_lateral_mm = ridge_w.x() * 1e3;
+  d.capture_height_mm = (ridge_w.z() - spec.line.layout.ridgeZ()) * 1e3;
+  const Eigen::Matrix3d& R = pose_capture->linear();
+  d.capture_roll_deg = std::atan2(R(0, 2), R(2, 2)) * 180.0 / 3.14159265358979323846;
+  for (double v : {d.relocalization_mm, d.calibration_mm, d.transport_mm, d.refresh_mm, d.chalk_mm})
+    if (!std::isfinite(v)) return std::nullopt;
+  return d;
+}
+
+}  // namespace
 
 TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::uint64_t seed) {
   TrialResult res;
@@ -429,6 +539,7 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
         }
       }
       fr.deviation = line::measureDeviation(t, chalk, chalk_w);
+      if (fr.record) fr.budget = deviationBudget(simline, spec, cc, b, t, *fr.record, fr.deviation);
       if (!fr.record) {
         fr.outcome = "unmarked";
         fr.reason = "not detected by the 2D cameras";
@@ -512,6 +623,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.preposition = s.preposition;
   t.controller.acquisition_timeout_s = s.acquisition_timeout_ms * 1e-3;
   t.controller.line_samples = s.line_frames;
+  pipeline::parseProjectionScale(s.projection_scale, t.controller.projection.scale);
   t.controller.refresh_lead_s = s.refresh_lead_s;
   t.controller.refresh_min_s = s.refresh_min_s;
   t.controller.refresh_guard_s = s.refresh_guard_s;

@@ -50,8 +50,34 @@ struct CalibrationOutcome {
 /// in its intensity and depth, and the SVD fit (Eqs. 7-10) solves R, t. picking_error_m adds the
 /// error of a person picking the dots by hand (Gaussian per axis). The static calibration of the
 /// 2D cameras for mode `none`: dots on each face seen by its MT camera at the detection station.
+///
+/// approach_m > 0: the billet is carried into each place by the rollers from approach_m
+/// upstream, at the line's speed but at most approach_speed_m_s, and stopped there, as the line
+/// brings one (a billet set down at rest stays where static friction holds it, not where a
+/// moving billet seats itself in the grooves); 0: set down in place at rest. Either way the
+/// cleaning section's pushes are off: the line is stopped for the procedure.
 CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_offset_m,
-                                   std::uint64_t seed, int points, double picking_error_m);
+                                   std::uint64_t seed, int points, double picking_error_m,
+                                   double approach_m = 0.0, double approach_speed_m_s = 0.2);
+
+/// Where a marked flaw's signed offset (chalk minus flaw across its face) came from, by the
+/// twin's truth: each term is how far the chalk's landing point across the face moved at that
+/// step, mm. Evaluated along the flaw on the straight billet's faces, where the tool's axis
+/// through the target meets them.
+///  - relocalization: the relocalized point against the flaw (true camera pose, billet as at
+///    the capture, moved by the chalk offset);
+///  - calibration: the target by the calibration found against that point put through the twin's
+///    true camera and manipulator poses;
+///  - transport: the billet as it passes under the chalk against the billet as at the capture
+///    moved by the chalk offset (roll, lateral, height and yaw picked up on the way);
+///  - refresh: the pose refresh's correction of the target (0 without it);
+///  - chalk: the rest (repeatability, the holder, the trace's sampling).
+struct DeviationBudget {
+  double relocalization_mm = 0.0, calibration_mm = 0.0, transport_mm = 0.0, refresh_mm = 0.0, chalk_mm = 0.0;
+  /// The billet's ridge at the flaw's start, at the capture, against the nominal pose:
+  /// across the line (+X), height (+Z) in mm and roll about +Y in degrees.
+  double capture_lateral_mm = 0.0, capture_height_mm = 0.0, capture_roll_deg = 0.0;
+};
 
 struct FlawResult {
   int billet = 0;
@@ -63,6 +89,8 @@ struct FlawResult {
   int chalk_points = 0;                     ///< contact points of its strokes on the billet
   int chalk_missed_steps = 0;               ///< pen down but no surface within reach
   int chalk_bottomed_steps = 0;             ///< holder compressed beyond its travel
+  /// Marked from a relocalized point with one target (not mode line, not a fallback), in the twin.
+  std::optional<DeviationBudget> budget;
 };
 
 /// One pen-down episode as the twin recorded it (the audit trail of the chalk).

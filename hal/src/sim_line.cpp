@@ -1,5 +1,6 @@
 #include "hal/sim_line.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <deque>
@@ -38,6 +39,7 @@ std::string SimLineConfig::validate() const {
   if (!d.empty()) s << d << "; ";
   if (!(trigger_every_mm > 0.0)) s << "sensors.trigger_every_mm must be > 0; ";
   if (!(acquisition_s >= 0.0)) s << "sensors.acquisition_s must be >= 0; ";
+  if (!(truth_history_every_s > 0.0)) s << "sensors.truth_history_every_s must be > 0; ";
   if (!(camera3d_fail_probability >= 0.0 && camera3d_fail_probability <= 1.0)) {
     s << "sensors.camera3d_fail_probability must be in [0, 1]; ";
   }
@@ -364,8 +366,24 @@ struct SimLine::Impl {
     return s;
   }
 
-  /// After every physics step: the 2D cameras' encoder trigger.
+  /// Billet poses every truth_history_every_s (audit only).
+  struct PoseSample {
+    double t_s = 0.0;
+    std::vector<Eigen::Isometry3d> poses;  ///< per billet present then
+  };
+  std::vector<PoseSample> history;
+  void recordPoses() {
+    const double t = twin.timeS();
+    if (!history.empty() && t < history.back().t_s + cfg.truth_history_every_s - 1e-12) return;
+    PoseSample s;
+    s.t_s = t;
+    for (int b = 0; b < twin.billetCount(); ++b) s.poses.push_back(twin.billetPose(b));
+    history.push_back(std::move(s));
+  }
+
+  /// After every physics step: the pose history and the 2D cameras' encoder trigger.
   void afterStep() {
+    recordPoses();
     const std::int64_t c = e1.value();
     if (!trigger_primed) {
       last_trigger_count = c;
@@ -427,6 +445,32 @@ Encoder& SimLine::e1() { return impl_->e1; }
 Encoder& SimLine::e2() { return impl_->e2; }
 Manipulator& SimLine::manipulator() { return impl_->manip; }
 IoBus& SimLine::io() { return impl_->io; }
+std::optional<Eigen::Isometry3d> SimLine::billetPoseAt(int billet, double t_s) const {
+  const auto& h = impl_->history;
+  if (billet < 0 || h.empty() || !std::isfinite(t_s)) return std::nullopt;
+  const auto has = [&](size_t i) { return static_cast<size_t>(billet) < h[i].poses.size(); };
+  // The first sample at or after t_s.
+  const auto it = std::lower_bound(h.begin(), h.end(), t_s, [](const auto& s, double t) { return s.t_s < t; });
+  if (it == h.end()) {
+    if (std::abs(h.back().t_s - t_s) < 1e-9 && has(h.size() - 1)) return h.back().poses[static_cast<size_t>(billet)];
+    return std::nullopt;
+  }
+  const size_t i1 = static_cast<size_t>(it - h.begin());
+  if (!has(i1)) return std::nullopt;
+  if (i1 == 0 || std::abs(h[i1].t_s - t_s) < 1e-12) {
+    if (std::abs(h[i1].t_s - t_s) > impl_->cfg.truth_history_every_s) return std::nullopt;
+    return h[i1].poses[static_cast<size_t>(billet)];
+  }
+  const size_t i0 = i1 - 1;
+  if (!has(i0)) return h[i1].poses[static_cast<size_t>(billet)];
+  const Eigen::Isometry3d& a = h[i0].poses[static_cast<size_t>(billet)];
+  const Eigen::Isometry3d& b = h[i1].poses[static_cast<size_t>(billet)];
+  const double w = (t_s - h[i0].t_s) / (h[i1].t_s - h[i0].t_s);
+  Eigen::Isometry3d p = Eigen::Isometry3d::Identity();
+  p.linear() = Eigen::Quaterniond(a.linear()).slerp(w, Eigen::Quaterniond(b.linear())).toRotationMatrix();
+  p.translation() = (1 - w) * a.translation() + w * b.translation();
+  return p;
+}
 double SimLine::renderSeconds() const { return impl_->render_s; }
 
 }  // namespace billetmark::hal

@@ -107,7 +107,10 @@ RelocalizationConfig parseRelocalizationConfig(const std::string& yaml, const st
   }
   if (const YAML::Node pr = root["projection"]; pr.IsDefined()) {
     doc.requireMap(pr, "projection");
-    readBindings(doc, pr, "projection", projectionBindings(cfg.projection), {"edge_a", "edge_b"});
+    readBindings(doc, pr, "projection", projectionBindings(cfg.projection), {"edge_a", "edge_b", "scale"});
+    const std::string scale = doc.text(pr, "projection", "scale", pipeline::toString(cfg.projection.scale));
+    if (!pipeline::parseProjectionScale(scale, cfg.projection.scale))
+      doc.error(pr["scale"], "projection.scale", "expected nominal or measured, got '" + scale + "'");
     cfg.projection.edge_a = edgeOf(doc, pr, "edge_a", cfg.projection.edge_a);
     cfg.projection.edge_b = edgeOf(doc, pr, "edge_b", cfg.projection.edge_b);
     if (const std::string why = cfg.projection.validate(); !why.empty())
@@ -141,6 +144,7 @@ std::string defaultRelocalizationConfigYaml() {
     out << YAML::Key << b.key << YAML::Value << *b.real / b.scale;
   out << YAML::Key << "edge_a" << YAML::Value << pipeline::toString(cfg.projection.edge_a);
   out << YAML::Key << "edge_b" << YAML::Value << pipeline::toString(cfg.projection.edge_b);
+  out << YAML::Key << "scale" << YAML::Value << pipeline::toString(cfg.projection.scale);
   out << YAML::EndMap << YAML::EndMap;
   return std::string(out.c_str()) + "\n";
 }

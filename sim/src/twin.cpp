@@ -173,6 +173,8 @@ struct Twin::Impl {
   std::vector<RollerTruth> roller_truths;
   std::vector<std::pair<double, double>> billet_spans;  // Y extent of each billet, reused per step
   double roller_omega_rad_s = 0.0;
+  /// The rollers' turn angle is phase_base + omega (t - phase_t0): the speed may change.
+  double roller_phase_base_rad = 0.0, roller_phase_t0_s = 0.0;
   std::vector<std::unique_ptr<Billet>> billets;
   std::vector<PushCell> cells;
   double push_rho = 0.0;
@@ -339,7 +341,8 @@ Twin::Impl::~Impl() {
 
 Eigen::Isometry3d Twin::Impl::grooveAt(const RollerTruth& r, double t) const {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  const double bob = r.eccentricity_m * std::cos(roller_omega_rad_s * t + r.eccentricity_phase_rad);
+  const double turned = roller_phase_base_rad + roller_omega_rad_s * (t - roller_phase_t0_s);
+  const double bob = r.eccentricity_m * std::cos(turned + r.eccentricity_phase_rad);
   T.translation() = Eigen::Vector3d(r.lateral_offset_m, r.y_m, config.line.pass_line_z_m + r.height_offset_m + bob);
   // Turning the 90 degree V by -asymmetry / 2 about +Y steepens the +X wall by asymmetry / 2.
   T.linear() = Eigen::AngleAxisd(-0.5 * r.groove_asymmetry_rad, Eigen::Vector3d::UnitY()).toRotationMatrix();
@@ -653,7 +656,7 @@ int Twin::addBillet(const BilletGeometry& geometry, std::vector<FlawLine> flaws,
   b->body->setWorldTransform(T_W_body);
   b->body->setInterpolationWorldTransform(T_W_body);
   if (im.config.physics.billet_starts_at_line_speed) {
-    const btVector3 v(0.0, im.config.line.roller_surface_speed_m_s, 0.0);
+    const btVector3 v(0.0, im.groove_params.surface_speed_m_s, 0.0);
     b->body->setLinearVelocity(v);
     b->body->setInterpolationLinearVelocity(v);
   }
@@ -698,6 +701,18 @@ Eigen::Vector3d Twin::billetPointWorld(int id, const Eigen::Vector3d& p_b) const
 }
 
 void Twin::step() { impl_->doStep(); }
+
+void Twin::setRollerSurfaceSpeed(double speed_m_s) {
+  if (!std::isfinite(speed_m_s) || speed_m_s < 0.0)
+    throw std::invalid_argument("roller surface speed must be finite and >= 0, got " + std::to_string(speed_m_s));
+  Impl& im = *impl_;
+  im.roller_phase_base_rad += im.roller_omega_rad_s * (im.time_s - im.roller_phase_t0_s);
+  im.roller_phase_t0_s = im.time_s;
+  im.roller_omega_rad_s = speed_m_s / im.config.line.roller_contact_radius_m;
+  im.groove_params.surface_speed_m_s = speed_m_s;
+}
+
+double Twin::rollerSurfaceSpeed() const { return impl_->groove_params.surface_speed_m_s; }
 
 void Twin::stepFor(double seconds) {
   const double dt = impl_->config.physics.time_step_s;

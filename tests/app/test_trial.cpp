@@ -306,3 +306,36 @@ TEST(TrialCalibration, EveryDotIsFoundThoughItsDepthWindowHoldsOutliers) {
   EXPECT_EQ(cal.flagged, 0);
   EXPECT_LT(cal.rms_mm, 0.5);
 }
+
+// The deviation budget (audit against the twin's truth): a calibration made wrong on purpose by
+// 1 mm along the world's X shows as the calibration term, by where a vertical tool lands on a
+// 45 degree face (sqrt 2 mm across it), and leaves the other terms as they were.
+TEST(DeviationBudget, AMiscalibrationShowsAsTheCalibrationTerm) {
+  const app::TrialSpec spec = shortLine("fused");
+  const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 1, 8, 0.0);
+  ASSERT_EQ(cal.error, "");
+  app::CalibrationOutcome off = cal;
+  // +1 mm along world X, in M: p_M + R_MW (1 mm, 0, 0).
+  off.cam3d_to_manip.t += spec.line.twin.manipulator.T_world_M.linear().transpose() * Eigen::Vector3d(0.001, 0, 0);
+  const app::TrialResult a = app::runTrial(spec, cal, 1000);
+  const app::TrialResult b = app::runTrial(spec, off, 1000);
+  ASSERT_EQ(a.error, "");
+  ASSERT_EQ(b.error, "");
+  ASSERT_EQ(a.flaws.size(), 1u);
+  ASSERT_EQ(b.flaws.size(), 1u);
+  ASSERT_TRUE(a.flaws[0].budget.has_value()) << a.flaws[0].outcome << " " << a.flaws[0].reason;
+  ASSERT_TRUE(b.flaws[0].budget.has_value()) << b.flaws[0].outcome << " " << b.flaws[0].reason;
+  const app::DeviationBudget& ga = *a.flaws[0].budget;
+  const app::DeviationBudget& gb = *b.flaws[0].budget;
+  // Quiet line: every term small with the calibration found.
+  for (double v : {ga.relocalization_mm, ga.calibration_mm, ga.transport_mm, ga.chalk_mm}) EXPECT_LT(std::abs(v), 0.3);
+  EXPECT_NEAR(ga.refresh_mm, 0.0, 1e-9);
+  EXPECT_NEAR(gb.calibration_mm - ga.calibration_mm, std::sqrt(2.0), 0.02);
+  EXPECT_NEAR(gb.relocalization_mm, ga.relocalization_mm, 1e-9);
+  EXPECT_NEAR(gb.transport_mm, ga.transport_mm, 0.05);
+  // The chalk really went there: the signed deviation moved by as much.
+  EXPECT_NEAR((b.flaws[0].deviation.mean_dev_m - a.flaws[0].deviation.mean_dev_m) * 1e3, std::sqrt(2.0), 0.1);
+  // The terms add up to the signed deviation by construction (chalk is the rest).
+  EXPECT_NEAR(gb.relocalization_mm + gb.calibration_mm + gb.transport_mm + gb.refresh_mm + gb.chalk_mm,
+              b.flaws[0].deviation.mean_dev_m * 1e3, 1e-6);
+}

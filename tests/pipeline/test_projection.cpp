@@ -22,13 +22,22 @@ FaceFit faceBetween(double x0, double z0, double x1, double z1) {
   f.x_min_m = std::min(x0, x1);
   f.x_max_m = std::max(x0, x1);
   f.width_x_m = f.x_max_m - f.x_min_m;
+  f.edge_min_at_y0 = x0 < x1 ? Eigen::Vector3d(x0, 0.0, z0) : Eigen::Vector3d(x1, 0.0, z1);
+  f.edge_max_at_y0 = x0 < x1 ? Eigen::Vector3d(x1, 0.0, z1) : Eigen::Vector3d(x0, 0.0, z0);
+  f.width_m = std::hypot(x1 - x0, z1 - z0);
   return f;
+}
+
+ProjectionConfig measured() {
+  ProjectionConfig c;
+  c.scale = ProjectionScale::kMeasured;
+  return c;
 }
 
 TEST(Projection, WorkedExampleEq5) {
   // Face from x = -0.099 (z = 0.649) to the ridge x = 0 (z = 0.55): L' = 99 mm.
   const FaceFit a = faceBetween(-0.099, 0.649, 0.0, 0.55);
-  const ProjectionResult r = projectFlawStart(a, Face::kA, 0.035);  // x_2d = 35 mm of L = 140
+  const ProjectionResult r = projectFlawStart(a, Face::kA, 0.035, measured());  // x_2d = 35 mm of L = 140
   ASSERT_TRUE(r.ok) << r.message;
   // x' = x_max - x_2d L' / L = 0 - 0.035 * 0.099 / 0.140 = -0.02475
   EXPECT_NEAR(r.point_cam_m.x(), -0.02475, 1e-12);
@@ -37,9 +46,43 @@ TEST(Projection, WorkedExampleEq5) {
   EXPECT_NEAR(r.width_x_m, 0.099, 1e-12);
 }
 
+// The outer edge as the 3D camera found it, a pixel short of the sharp corner (0.6 mm along the
+// face): Eq. 4's scale shrinks with it, and a flaw near that edge moves by most of the pixel;
+// counted from the ridge at the nominal width, it does not move.
+TEST(Projection, NominalScaleCountsFromTheRidgeWhateverTheOuterEdgeFound) {
+  const double c = std::sqrt(0.5), L = 0.140, short_by = 0.0006;
+  const FaceFit exact = faceBetween(-L * c, 0.55 + L * c, 0.0, 0.55);
+  const FaceFit shorter = faceBetween(-(L - short_by) * c, 0.55 + (L - short_by) * c, 0.0, 0.55);
+  const double x2d = 0.125;
+  const ProjectionResult truth = projectFlawStart(exact, Face::kA, x2d, measured());
+  const ProjectionResult eq4 = projectFlawStart(shorter, Face::kA, x2d, measured());
+  const ProjectionResult nominal = projectFlawStart(shorter, Face::kA, x2d);
+  ASSERT_TRUE(truth.ok && eq4.ok && nominal.ok);
+  EXPECT_NEAR(truth.point_cam_m.x(), -x2d * c, 1e-12);
+  // Eq. 4: off by x2d / L of the shortfall, across the face.
+  EXPECT_NEAR((eq4.point_cam_m - truth.point_cam_m).norm(), x2d / L * short_by, 1e-9);
+  EXPECT_NEAR((nominal.point_cam_m - truth.point_cam_m).norm(), 0.0, 1e-12);
+  EXPECT_NEAR(nominal.width_x_m, L * c, 1e-12);
+  // Face B counts from its outer corner (edge_b = x_max): from the ridge that is L - x_2d.
+  const FaceFit b = faceBetween(0.0, 0.55, (L - short_by) * c, 0.55 + (L - short_by) * c);
+  const ProjectionResult rb = projectFlawStart(b, Face::kB, 0.030);
+  ASSERT_TRUE(rb.ok);
+  EXPECT_NEAR(rb.point_cam_m.x(), (L - 0.030) * c, 1e-12);
+  EXPECT_NEAR(x2dFromProjected(b, Face::kB, rb.point_cam_m.x()), 0.030, 1e-12);
+}
+
+TEST(Projection, ScaleNamesParse) {
+  ProjectionScale s = ProjectionScale::kMeasured;
+  EXPECT_TRUE(parseProjectionScale("nominal", s));
+  EXPECT_EQ(s, ProjectionScale::kNominal);
+  EXPECT_TRUE(parseProjectionScale(toString(ProjectionScale::kMeasured), s));
+  EXPECT_EQ(s, ProjectionScale::kMeasured);
+  EXPECT_FALSE(parseProjectionScale("metric", s));
+}
+
 TEST(Projection, ReferenceEdgeIsConfigurablePerFace) {
   const FaceFit b = faceBetween(0.0, 0.55, 0.099, 0.649);
-  ProjectionConfig cfg;
+  ProjectionConfig cfg = measured();
   const ProjectionResult from_max = projectFlawStart(b, Face::kB, 0.0, cfg);
   cfg.edge_b = ReferenceEdge::kXMin;
   const ProjectionResult from_min = projectFlawStart(b, Face::kB, 0.0, cfg);
@@ -55,9 +98,11 @@ TEST(Projection, RoundTripWithInverse) {
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<double> u(0.0, 0.14);
   const FaceFit a = faceBetween(-0.095, 0.66, 0.004, 0.548);
-  for (ReferenceEdge e : {ReferenceEdge::kXMax, ReferenceEdge::kXMin}) {
+  for (ReferenceEdge e : {ReferenceEdge::kXMax, ReferenceEdge::kXMin})
+  for (ProjectionScale sc : {ProjectionScale::kMeasured, ProjectionScale::kNominal}) {
     ProjectionConfig cfg;
     cfg.edge_a = e;
+    cfg.scale = sc;
     for (int i = 0; i < 200; ++i) {
       const double x2d = u(rng);
       const ProjectionResult r = projectFlawStart(a, Face::kA, x2d, cfg);
@@ -92,7 +137,7 @@ TEST(Projection, ReproducesTable4FaceA) {
       face_b.push_back(q);
       continue;
     }
-    const ProjectionResult r = projectFlawStart(a, Face::kA, row.x2d * 1e-3);
+    const ProjectionResult r = projectFlawStart(a, Face::kA, row.x2d * 1e-3, measured());
     ASSERT_TRUE(r.ok) << r.message;
     EXPECT_NEAR(r.point_cam_m.x() * 1e3, q.x(), 0.1) << "A x2d=" << row.x2d;
     EXPECT_NEAR(r.point_cam_m.z() * 1e3, q.z(), 0.1) << "A x2d=" << row.x2d;

@@ -44,6 +44,36 @@ TEST(TwinPhysics, SettlesInTheGrooveAtThePredictedHeight) {
   }
 }
 
+// The line stopping and starting again (the calibration procedure brings its billet into place
+// this way): the billet stops with the rollers, stays, and goes on at the new speed; a roller's
+// out-of-round turn keeps its phase across the stop.
+TEST(TwinPhysics, StoppingTheRollersStopsTheBilletAndStartingThemCarriesItOn) {
+  TwinConfig c;
+  c.line.roller_surface_speed_m_s = 0.2;
+  c.perturbations.roller_eccentricity_sigma_m = 0.0002;
+  Twin twin(c, 1);
+  const int id = twin.addBillet(billetOfLength(6.0), {}, 2.0);
+  twin.stepFor(1.0);
+  EXPECT_NEAR(twin.billetVelocity(id).linear_m_s.y(), 0.2, 0.002);
+  EXPECT_DOUBLE_EQ(twin.rollerSurfaceSpeed(), 0.2);
+  const double z_before = twin.rollerGroovePose(2).translation().z();
+  twin.setRollerSurfaceSpeed(0.0);
+  // The groove does not jump when the speed changes.
+  EXPECT_DOUBLE_EQ(twin.rollerGroovePose(2).translation().z(), z_before);
+  twin.stepFor(1.0);
+  EXPECT_NEAR(twin.billetVelocity(id).linear_m_s.norm(), 0.0, 1e-3);
+  const double stopped_at = twin.billetTravel(id);
+  const Eigen::Vector3d groove_stopped = twin.rollerGroovePose(2).translation();
+  twin.stepFor(2.0);
+  EXPECT_NEAR(twin.billetTravel(id), stopped_at, 1e-4) << "stays where it stopped";
+  EXPECT_NEAR((twin.rollerGroovePose(2).translation() - groove_stopped).norm(), 0.0, 1e-12) << "rollers at rest";
+  twin.setRollerSurfaceSpeed(0.4);
+  twin.stepFor(1.0);
+  EXPECT_NEAR(twin.billetVelocity(id).linear_m_s.y(), 0.4, 0.004);
+  EXPECT_THROW(twin.setRollerSurfaceSpeed(-0.1), std::invalid_argument);
+  EXPECT_THROW(twin.setRollerSurfaceSpeed(std::nan("")), std::invalid_argument);
+}
+
 TEST(TwinPhysics, FrictionFromTheRollersDrivesTheBilletAtTheirSurfaceSpeed) {
   for (double speed : {0.2, 0.5}) {
     TwinConfig c;

@@ -13,6 +13,7 @@
 //   (its plane y_3d = 0) and at the chalk.
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -38,6 +39,7 @@ struct SimLineConfig {
   bool camera3d_fails = false;                ///< sensor dropout: every 3D fetch fails
   double camera3d_fail_probability = 0.0;     ///< ... or this share of them
   double camera2d_drop_probability = 0.0;     ///< share of 2D frames lost (blank)
+  double truth_history_every_s = 0.005;       ///< billet poses kept for audits every this, s
   std::string validate() const;
 };
 
@@ -78,6 +80,10 @@ class SimLine {
   Encoder& e2();
   Manipulator& manipulator();
   IoBus& io();
+  /// Ground truth for audits, never read by the controller: billet `billet`'s pose (T_world_B)
+  /// at time t_s, interpolated in the history kept every truth_history_every_s; nullopt before
+  /// the billet was added or after the last physics step.
+  std::optional<Eigen::Isometry3d> billetPoseAt(int billet, double t_s) const;
   /// Time spent rendering, s of wall time (for the report).
   double renderSeconds() const;
 

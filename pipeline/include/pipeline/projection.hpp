@@ -16,11 +16,25 @@ namespace billetmark::pipeline {
 enum class ReferenceEdge { kXMax, kXMin };
 const char* toString(ReferenceEdge e);
 
+/// How x_2d becomes a distance across the face in the 3D frame.
+///  - kMeasured: the paper's Eq. 4, x_2d / L = x'_3d / L', with L' between the ridge and the
+///    outer edge the 3D camera found. That edge is where the face's last pixel ends: it moves
+///    with the pixel grid's phase on the corner, by up to a pixel (0.6 mm along the face at the
+///    default camera), and the error grows with the distance from the ridge.
+///  - kNominal: x_2d counted along the fitted face from the ridge, the two planes' intersection
+///    (fitted on thousands of points: sub-pixel), at the face width L. The outer edge is still
+///    measured, to check the face. A billet off its nominal width by dL puts flaws off by at
+///    most dL / 2 when x_2d comes from the face's centre (detection.track_face_edges).
+enum class ProjectionScale { kMeasured, kNominal };
+const char* toString(ProjectionScale s);
+bool parseProjectionScale(const std::string& s, ProjectionScale& out);
+
 struct ProjectionConfig {
   double face_width_m = 0.140;                ///< L of Eq. 4: the width the 2D camera measures
+  ProjectionScale scale = ProjectionScale::kNominal;
   /// Rounded corners: the outer edge the 3D camera finds lies this far (along the face) inside
   /// the sharp corner x_2d counts from. For a corner of radius r seen from above, where the arc
-  /// turns away from the camera: (2 - sqrt 2) r. 0 for sharp corners.
+  /// turns away from the camera: (2 - sqrt 2) r. 0 for sharp corners. Used by kMeasured only.
   double outer_edge_inset_m = 0.0;
   ReferenceEdge edge_a = ReferenceEdge::kXMax;///< where x_2d = 0 lies on face A
   ReferenceEdge edge_b = ReferenceEdge::kXMax;///< where x_2d = 0 lies on face B

@@ -83,6 +83,9 @@ struct Scenario {
   double stroke_gap_mm = 50.0;        ///< strokes closer than this along share the chalk (the later is unmarked)
   double acquisition_timeout_ms = 3000.0;  ///< a 3D acquisition that takes longer is a failure
   int line_frames = 3;                ///< mode line: 3D frames along the flaw
+  /// How x_2d is scaled onto the 3D face: nominal (from the ridge at the face width) or
+  /// measured (the paper's Eq. 4 between the edges the 3D camera found); pipeline/projection.hpp.
+  std::string projection_scale = "nominal";
   // pose refresh (line.pose_refresh)
   double refresh_lead_s = 2.5;        ///< the refresh frame is taken this long before the press
   double refresh_min_s = 1.3;         ///< ... and not later than this
@@ -92,6 +95,11 @@ struct Scenario {
   // calibration (Section 6.1 in the twin)
   int calibration_points = 8;
   double picking_error_mm = 0.0;
+  /// The calibration billet is carried into each of its two places by the rollers from this far
+  /// upstream and stopped there, as the line would bring it (0: set down at rest in place; over
+  /// six seeds of the nominal line the two were as far from the truth, 0.32 and 0.34 mm).
+  double calibration_approach_m = 0.0;
+  double calibration_approach_speed_m_s = 0.2;  ///< ... at the line's speed, but at most this
 
   ScenarioExpect expect;
 };

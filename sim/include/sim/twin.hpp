@@ -188,6 +188,11 @@ class Twin {
   // ---- time ------------------------------------------------------------------------------------
   /// Advances one physics step of config.physics.time_step_s.
   void step();
+  /// Changes the rollers' surface speed from now on (the line stopping or starting; the
+  /// eccentricities keep their phase). Throws std::invalid_argument for a negative or
+  /// non-finite speed.
+  void setRollerSurfaceSpeed(double speed_m_s);
+  double rollerSurfaceSpeed() const;
   /// Steps until timeS() has advanced by at least `seconds`.
   void stepFor(double seconds);
   /// Steps until every billet travelled config.travel_m (or max_run_time_s passed).
