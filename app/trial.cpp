@@ -299,17 +299,32 @@ std::optional<DeviationBudget> deviationBudget(const hal::SimLine& simline, cons
   const Eigen::Isometry3d& T_wc = spec.line.camera3d.T_world_camera;
   const Eigen::Isometry3d& T_wm = spec.line.twin.manipulator.T_world_M;
   const Eigen::Vector3d axis_w = (T_wm.linear() * spec.line.twin.manipulator.tool_axis_in_m).normalized();
-  const Eigen::Vector3d n_b = sim::faceNormalStraight(t.face);
-  const Eigen::Vector3d p0_b = sim::facePointStraight(g, t.face, 0.0, 0.0);
-  const Eigen::Vector3d u_b = sim::facePointStraight(g, t.face, 1.0, 0.0) - p0_b;  // unit, across
-  // Across-face coordinate where the tool's axis through target_w meets the face of the billet
-  // at pose T (straight billet: the same at every along).
-  auto landing = [&](const Eigen::Isometry3d& T, const Eigen::Vector3d& target_w) {
-    const Eigen::Vector3d n = T.linear() * n_b;
+  // The face at `along` behind the head on the actual (bent, twisted) billet, in B: its point
+  // at across 0, unit across direction and outward normal.
+  struct FaceFrame {
+    Eigen::Vector3d p0, u, n;
+  };
+  auto faceAt = [&](double along) {
+    const double h = 1e-3;
+    auto point = [&](double across, double a) {
+      return sim::deformBilletPoint(g, sim::facePointStraight(g, t.face, across, a));
+    };
+    FaceFrame f;
+    f.p0 = point(0.0, along);
+    f.u = (point(h, along) - f.p0).normalized();
+    f.n = f.u.cross(point(0.0, along + h) - f.p0).normalized();
+    if (f.n.dot(sim::faceNormalStraight(t.face)) < 0.0) f.n = -f.n;
+    return f;
+  };
+  // Across-face coordinate where the tool's axis through target_w meets the face at `along` of
+  // the billet at pose T.
+  auto landing = [&](const Eigen::Isometry3d& T, const Eigen::Vector3d& target_w, double along) {
+    const FaceFrame f = faceAt(along);
+    const Eigen::Vector3d n = T.linear() * f.n;
     const double den = n.dot(axis_w);
     if (std::abs(den) < 1e-6) return std::numeric_limits<double>::quiet_NaN();
-    const Eigen::Vector3d x = target_w + axis_w * (n.dot(T * p0_b - target_w) / den);
-    return (T.inverse() * x - p0_b).dot(u_b);
+    const Eigen::Vector3d x = target_w + axis_w * (n.dot(T * f.p0 - target_w) / den);
+    return (T.inverse() * x - f.p0).dot(f.u);
   };
   Eigen::Isometry3d shift = Eigen::Isometry3d::Identity();
   shift.translation() = Eigen::Vector3d(0, cc.chalk_offset_m, 0);
@@ -320,7 +335,7 @@ std::optional<DeviationBudget> deviationBudget(const hal::SimLine& simline, cons
   // The billet as each point along the flaw passes under the chalk: when that point has
   // travelled the chalk offset plus its distance behind the start since the capture.
   const double speed = std::max(1e-3, spec.line.twin.line.roller_surface_speed_m_s);
-  const Eigen::Vector3d start_b = sim::facePointStraight(g, t.face, t.across_m, t.start_m);
+  const Eigen::Vector3d start_b = sim::deformBilletPoint(g, sim::facePointStraight(g, t.face, t.across_m, t.start_m));
   const double y0 = (*pose_capture * start_b).y();
   const int n_samples = 8;
   double transported = 0.0, refreshed = 0.0;
@@ -329,7 +344,7 @@ std::optional<DeviationBudget> deviationBudget(const hal::SimLine& simline, cons
   const double dt = spec.line.truth_history_every_s;
   for (int k = 0; k < n_samples; ++k) {
     const double along = t.length_m * (k + 0.5) / n_samples;
-    const Eigen::Vector3d q_b = sim::facePointStraight(g, t.face, t.across_m, t.start_m + along);
+    const Eigen::Vector3d q_b = sim::deformBilletPoint(g, sim::facePointStraight(g, t.face, t.across_m, t.start_m + along));
     const double y_goal = y0 + cc.chalk_offset_m;  // where the chalk stands, along Y
     std::optional<Eigen::Isometry3d> pose;
     const double t_max = r.t_capture_s + 4.0 * (cc.chalk_offset_m + t.length_m) / speed;
@@ -339,15 +354,15 @@ std::optional<DeviationBudget> deviationBudget(const hal::SimLine& simline, cons
       if ((*pose * q_b).y() >= y_goal) break;
     }
     if (!pose || ts >= t_max) break;
-    transported += landing(*pose, calibrated_w);
-    refreshed += landing(*pose, commanded_w);
+    transported += landing(*pose, calibrated_w, t.start_m + along);
+    refreshed += landing(*pose, commanded_w, t.start_m + along);
     ++used;
   }
   if (used < n_samples) return std::nullopt;
   transported /= used;
   refreshed /= used;
-  const double s_reloc = landing(at_chalk_ideal, p_cam_w + shift.translation());
-  const double s_cal = landing(at_chalk_ideal, calibrated_w);
+  const double s_reloc = landing(at_chalk_ideal, p_cam_w + shift.translation(), t.start_m);
+  const double s_cal = landing(at_chalk_ideal, calibrated_w, t.start_m);
   DeviationBudget d;
   d.relocalization_mm = (s_reloc - t.across_m) * 1e3;
   d.calibration_mm = (s_cal - s_reloc) * 1e3;

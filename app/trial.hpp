@@ -62,8 +62,8 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
 
 /// Where a marked flaw's signed offset (chalk minus flaw across its face) came from, by the
 /// twin's truth: each term is how far the chalk's landing point across the face moved at that
-/// step, mm. Evaluated along the flaw on the straight billet's faces, where the tool's axis
-/// through the target meets them.
+/// step, mm. Evaluated along the flaw on the billet's faces as they are (bow and twist
+/// included), where the tool's axis through the target meets them.
 ///  - relocalization: the relocalized point against the flaw (true camera pose, billet as at
 ///    the capture, moved by the chalk offset);
 ///  - calibration: the target by the calibration found against that point put through the twin's
