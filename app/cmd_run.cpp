@@ -87,14 +87,12 @@ Json flawJson(const FlawResult& f, int trial) {
   j["end_offset_mm"] = num(d.end_offset_m);
   if (f.budget) {
     const DeviationBudget& b = *f.budget;
-    j["audit_budget_mm"] = {{"relocalization", rounded(b.relocalization_mm, 1e-4)},
-                            {"calibration", rounded(b.calibration_mm, 1e-4)},
-                            {"transport", rounded(b.transport_mm, 1e-4)},
-                            {"refresh", rounded(b.refresh_mm, 1e-4)},
-                            {"chalk", rounded(b.chalk_mm, 1e-4)},
-                            {"capture_lateral", rounded(b.capture_lateral_mm, 1e-4)},
-                            {"capture_height", rounded(b.capture_height_mm, 1e-4)},
-                            {"capture_roll_deg", rounded(b.capture_roll_deg, 1e-5)}};
+    Json a;
+    for (const BudgetTerm& t : budgetTerms()) a[t.name] = rounded(b.*t.mm, 1e-4);
+    a["capture_lateral"] = rounded(b.capture_lateral_mm, 1e-4);
+    a["capture_height"] = rounded(b.capture_height_mm, 1e-4);
+    a["capture_roll_deg"] = rounded(b.capture_roll_deg, 1e-5);
+    j["audit_budget_mm"] = a;
   } else {
     j["audit_budget_mm"] = nullptr;
   }
@@ -215,7 +213,7 @@ int runCommand(const RunOptions& o) {
   Progress progress(trials);
   const CalibrationOutcome cal = calibrateInTwin(spec.line, spec.controller.chalk_offset_m, sc.seed,
                                                  sc.calibration_points, sc.picking_error_mm * 1e-3,
-                               sc.calibration_approach_m, sc.calibration_approach_speed_m_s);
+                                                 sc.calibration_approach_m, sc.calibration_approach_speed_m_s);
   if (!cal.error.empty()) throw CliError(cal.error);
   // Sample frames of the first trial, for people to look at.
   fs::create_directories(dir / "samples", ec);
@@ -360,7 +358,7 @@ int fig9Command(const Fig9Options& o) {
   Progress progress(2 * o.trials);
   const CalibrationOutcome cal = calibrateInTwin(base.line, base.controller.chalk_offset_m, sc.seed,
                                                  sc.calibration_points, sc.picking_error_mm * 1e-3,
-                               sc.calibration_approach_m, sc.calibration_approach_speed_m_s);
+                                                 sc.calibration_approach_m, sc.calibration_approach_speed_m_s);
   if (!cal.error.empty()) throw CliError(cal.error);
   // One flaw per trial, faces alternating A, B; the same seed with and without relocalization.
   // Job 2i is trial i with relocalization, 2i + 1 the same trial without.

@@ -51,21 +51,25 @@ Summary summarize(const std::vector<TrialResult>& trials) {
   return s;
 }
 
-std::vector<std::pair<const char*, double>> budgetTerms(const DeviationBudget& b) {
-  return {{"relocalization", b.relocalization_mm}, {"calibration", b.calibration_mm}, {"transport", b.transport_mm},
-          {"refresh", b.refresh_mm}, {"chalk", b.chalk_mm}};
+const std::vector<BudgetTerm>& budgetTerms() {
+  static const std::vector<BudgetTerm> terms = {{"relocalization", &DeviationBudget::relocalization_mm},
+                                                {"calibration", &DeviationBudget::calibration_mm},
+                                                {"transport", &DeviationBudget::transport_mm},
+                                                {"refresh", &DeviationBudget::refresh_mm},
+                                                {"chalk", &DeviationBudget::chalk_mm}};
+  return terms;
 }
 
 namespace {
 struct MeanSd {
   double mean = 0, sd = 0;
 };
-MeanSd meanSd(const std::vector<DeviationBudget>& v, size_t term) {
+MeanSd meanSd(const std::vector<DeviationBudget>& v, double DeviationBudget::*term) {
   MeanSd m;
   if (v.empty()) return m;
-  for (const auto& b : v) m.mean += budgetTerms(b)[term].second;
+  for (const auto& b : v) m.mean += b.*term;
   m.mean /= v.size();
-  for (const auto& b : v) m.sd += std::pow(budgetTerms(b)[term].second - m.mean, 2);
+  for (const auto& b : v) m.sd += std::pow(b.*term - m.mean, 2);
   m.sd = std::sqrt(m.sd / v.size());
   return m;
 }
@@ -73,12 +77,13 @@ MeanSd meanSd(const std::vector<DeviationBudget>& v, size_t term) {
 
 std::string budgetLine(const std::string& face, const std::vector<DeviationBudget>& v) {
   std::string out = "face " + face + " (" + std::to_string(v.size()) + " flaws):";
-  const size_t n = budgetTerms(DeviationBudget{}).size();
-  for (size_t k = 0; k < n; ++k) {
-    const MeanSd m = meanSd(v, k);
+  const char* sep = "";
+  for (const BudgetTerm& t : budgetTerms()) {
+    const MeanSd m = meanSd(v, t.mm);
     char buf[96];
-    std::snprintf(buf, sizeof buf, "%s %s %+.2f +- %.2f", k ? "," : "", budgetTerms(DeviationBudget{})[k].first, m.mean, m.sd);
+    std::snprintf(buf, sizeof buf, "%s %s %+.2f +- %.2f", sep, t.name, m.mean, m.sd);
     out += buf;
+    sep = ",";
   }
   return out;
 }
@@ -112,10 +117,9 @@ Json summaryJson(const Summary& s, int trials) {
   for (const auto& [face, v] : s.budgets) {
     Json f;
     f["flaws"] = static_cast<int>(v.size());
-    const size_t n = budgetTerms(DeviationBudget{}).size();
-    for (size_t k = 0; k < n; ++k) {
-      const MeanSd m = meanSd(v, k);
-      f[budgetTerms(DeviationBudget{})[k].first] = {{"mean", rounded(m.mean, 1e-4)}, {"sd", rounded(m.sd, 1e-4)}};
+    for (const BudgetTerm& t : budgetTerms()) {
+      const MeanSd m = meanSd(v, t.mm);
+      f[t.name] = {{"mean", rounded(m.mean, 1e-4)}, {"sd", rounded(m.sd, 1e-4)}};
     }
     bud[face] = f;
   }

@@ -32,7 +32,11 @@ struct Summary {
 };
 
 /// The budget's terms by name, in report order.
-std::vector<std::pair<const char*, double>> budgetTerms(const DeviationBudget& b);
+struct BudgetTerm {
+  const char* name;
+  double DeviationBudget::*mm;
+};
+const std::vector<BudgetTerm>& budgetTerms();
 /// "face A (n flaws): relocalization -0.07 +- 0.20, ..." (mean +- standard deviation, mm).
 std::string budgetLine(const std::string& face, const std::vector<DeviationBudget>& v);
 

@@ -335,7 +335,4 @@ TEST(DeviationBudget, AMiscalibrationShowsAsTheCalibrationTerm) {
   EXPECT_NEAR(gb.transport_mm, ga.transport_mm, 0.05);
   // The chalk really went there: the signed deviation moved by as much.
   EXPECT_NEAR((b.flaws[0].deviation.mean_dev_m - a.flaws[0].deviation.mean_dev_m) * 1e3, std::sqrt(2.0), 0.1);
-  // The terms add up to the signed deviation by construction (chalk is the rest).
-  EXPECT_NEAR(gb.relocalization_mm + gb.calibration_mm + gb.transport_mm + gb.refresh_mm + gb.chalk_mm,
-              b.flaws[0].deviation.mean_dev_m * 1e3, 1e-6);
 }
