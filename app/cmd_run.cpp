@@ -212,8 +212,7 @@ int runCommand(const RunOptions& o) {
   }
   Progress progress(trials);
   const CalibrationOutcome cal = calibrateInTwin(spec.line, spec.controller.chalk_offset_m, sc.seed,
-                                                 sc.calibration_points, sc.picking_error_mm * 1e-3,
-                                                 sc.calibration_approach_m, sc.calibration_approach_speed_m_s);
+                                                 scenarioCalibration(sc));
   if (!cal.error.empty()) throw CliError(cal.error);
   // Sample frames of the first trial, for people to look at.
   fs::create_directories(dir / "samples", ec);
@@ -324,7 +323,8 @@ int runCommand(const RunOptions& o) {
             << s.marked << " marked, " << s.fallback << " marked_fallback, " << s.unmarked << " unmarked; "
             << s.fully << " fully covered; mean |d| " << std::fixed << std::setprecision(3) << s.mean_dev_mm
             << " mm, p95 " << s.p95_dev_mm << " mm, max " << s.max_dev_mm << " mm\n";
-  std::cout << "calibration in the twin: " << cal.points << " dots, RMS " << cal.rms_mm << " mm\n";
+  std::cout << "calibration in the twin: " << cal.points << " dots at " << cal.placements << " placements, RMS "
+            << cal.rms_mm << " mm\n";
   if (!s.budgets.empty()) {
     std::cout << "where the signed deviation came from (twin audit, mean +- sd, mm):\n";
     for (const auto& [face, v] : s.budgets) std::cout << "  " << budgetLine(face, v) << "\n";
@@ -357,8 +357,7 @@ int fig9Command(const Fig9Options& o) {
   if (!err.empty()) throw CliError(sc.origin + ": " + err);
   Progress progress(2 * o.trials);
   const CalibrationOutcome cal = calibrateInTwin(base.line, base.controller.chalk_offset_m, sc.seed,
-                                                 sc.calibration_points, sc.picking_error_mm * 1e-3,
-                                                 sc.calibration_approach_m, sc.calibration_approach_speed_m_s);
+                                                 scenarioCalibration(sc));
   if (!cal.error.empty()) throw CliError(cal.error);
   // One flaw per trial, faces alternating A, B; the same seed with and without relocalization.
   // Job 2i is trial i with relocalization, 2i + 1 the same trial without.

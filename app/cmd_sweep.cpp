@@ -455,8 +455,7 @@ int sweepCommand(const SweepOptions& o) {
         const int v = vals[static_cast<size_t>(k)];
         const auto& sc = scs[static_cast<size_t>(v)];
         return calibrateInTwin(specs[static_cast<size_t>(v)].line, specs[static_cast<size_t>(v)].controller.chalk_offset_m,
-                               sc.seed, sc.calibration_points, sc.picking_error_mm * 1e-3,
-                               sc.calibration_approach_m, sc.calibration_approach_speed_m_s);
+                               sc.seed, scenarioCalibration(sc));
       },
       [&](int k, const CalibrationOutcome&) {
         progress.update(++done, "calibration, " + plan.param + "=" + plan.values[static_cast<size_t>(vals[static_cast<size_t>(k)])]);

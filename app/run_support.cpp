@@ -129,6 +129,7 @@ Json summaryJson(const Summary& s, int trials) {
 
 Json calibrationJson(const CalibrationOutcome& c) {
   return {{"points", c.points},
+          {"placements", c.placements},
           {"flagged", c.flagged},
           {"rms_mm", rounded(c.rms_mm, 1e-4)},
           {"R", mat(c.cam3d_to_manip.R)},

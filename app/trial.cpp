@@ -140,10 +140,26 @@ int placeCalibrationBillet(sim::Twin& twin, const sim::BilletGeometry& g, double
 }
 }  // namespace
 
+std::string CalibrationProcedure::validate() const {
+  std::ostringstream s;
+  if (points < 4) s << "calibration.points must be >= 4; ";
+  if (!(picking_error_m >= 0.0)) s << "calibration.picking_error_mm must be >= 0; ";
+  if (placements < 1) s << "calibration.placements must be >= 1; ";
+  if (!(placement_spacing_m >= 0.0)) s << "calibration.placement_spacing_m must be >= 0; ";
+  if (!(approach_m >= 0.0)) s << "calibration.approach_m must be >= 0; ";
+  if (!(approach_speed_m_s > 0.0)) s << "calibration.approach_speed_m_s must be > 0; ";
+  std::string out = s.str();
+  if (!out.empty()) out.resize(out.size() - 2);
+  return out;
+}
+
 CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_offset_m, std::uint64_t seed,
-                                   int points, double picking_error_m, double approach_m,
-                                   double approach_speed_m_s) {
+                                   const CalibrationProcedure& proc) {
   CalibrationOutcome out;
+  if (const std::string e = proc.validate(); !e.empty()) {
+    out.error = "calibration: " + e;
+    return out;
+  }
   hal::SimLineConfig rest = line;
   rest.twin.line.roller_surface_speed_m_s = 0.0;  // the billet rests for the procedure
   rest.twin.travel_m = 0.0;
@@ -153,75 +169,97 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
   rest.camera3d.noise_enabled = line.camera3d.noise_enabled;
   sim::BilletGeometry g;
   const double chalk_y = rest.twin.line.chalk_y_m;
-  const double head_mark = chalk_y + 1.0;
   const Eigen::Isometry3d T_wm = rest.twin.manipulator.T_world_M;  // aims the dots only
   const Eigen::Vector3d axis = rest.twin.manipulator.tool_axis_in_m.normalized();
   const double pen_time = rest.twin.manipulator.pen_time_s;
-
-  // 1. Dots on the resting billet under the chalk, the robot's contact positions in M.
-  hal::SimLine mark(rest, seed);
-  sim::Twin& tm = mark.twin();
   // Carried at the line's speed, but no faster than a creep: a billet run into place at 2 m/s
   // slides most of a metre once the rollers stop.
-  const double speed = std::min(line.twin.line.roller_surface_speed_m_s, approach_speed_m_s);
-  const int b = placeCalibrationBillet(tm, g, head_mark, speed, approach_m);
+  const double speed = std::min(line.twin.line.roller_surface_speed_m_s, proc.approach_speed_m_s);
+  // The last placement must still hold the billet on the rollers with its dots on it.
+  const double last_offset = proc.placement_spacing_m * (proc.placements - 1);
+  if (chalk_y + 1.0 + last_offset > rest.twin.line.last_roller_y_m) {
+    out.error = "calibration: calibration.placements x calibration.placement_spacing_m (" +
+                std::to_string(last_offset) + " m) puts the calibration billet's head past the last roller";
+    return out;
+  }
+  if (1.0 + last_offset + 0.21 > g.length_m - 0.3) {
+    out.error = "calibration: calibration.placements x calibration.placement_spacing_m (" +
+                std::to_string(last_offset) + " m) puts the dots off the " + std::to_string(g.length_m) +
+                " m calibration billet";
+    return out;
+  }
   struct Dot {
     sim::BilletFace face;
     double across_m, along_m;
     Eigen::Vector3d p_manip;
     sim::ChalkStroke stroke;
   };
-  std::vector<Dot> dots;
-  for (int i = 0; i < points; ++i) {
-    Dot d;
-    d.face = i % 2 ? sim::BilletFace::kB : sim::BilletFace::kA;
-    d.across_m = 0.025 + 0.045 * ((i / 2) % 3);
-    // Along the billet over the same 0.42 m whatever their number (the workspace is +-0.4 m).
-    d.along_m = 1.0 + (points > 1 ? 0.42 * (static_cast<double>(i) / (points - 1) - 0.5) : 0.0);
-    const Eigen::Vector3d p_b = sim::deformBilletPoint(g, sim::facePointStraight(g, d.face, d.across_m, d.along_m));
-    const Eigen::Vector3d aim_m = T_wm.inverse() * tm.billetPointWorld(b, p_b);
-    if (!tm.moveTo(aim_m + 0.004 * axis, 0.3).empty()) {
-      tm.clearFault();  // a dot out of reach is skipped; the next may be made
-      continue;
-    }
-    waitIdle(tm, 10.0);
-    tm.penDown(-1);
-    tm.stepFor(pen_time + 0.2);
-    const sim::ManipulatorState st = tm.manipulatorState();
-    const bool touching = st.chalk.touching;
-    const Eigen::Vector3d contact_w = st.chalk.point_world;
-    tm.penUp();
-    tm.stepFor(pen_time + 0.1);
-    if (!touching || tm.chalkStrokes().empty()) continue;
-    d.p_manip = T_wm.inverse() * contact_w;  // what the robot reports of its own tool tip
-    d.stroke = tm.chalkStrokes().back().stroke;
-    if (d.stroke.points.empty()) continue;
-    dots.push_back(d);
-  }
-  if (dots.size() < 4) {
-    out.error = "calibration: only " + std::to_string(dots.size()) + " chalk dots could be made";
-    return out;
-  }
-
-  // 2. The billet moved back by the chalk offset, under the 3D camera; each dot found as what
-  //    became brighter when it was drawn, its 3D point from the depth around it.
-  hal::SimLine cap(rest, seed);
-  const int bc = placeCalibrationBillet(cap.twin(), g, head_mark - chalk_offset_m, speed, approach_m);
-  std::mt19937_64 rng(seed ^ 0xCA11u);
-  std::normal_distribution<double> pick(0.0, picking_error_m);
+  std::vector<Dot> first_dots;  // the first placement's, for the static 2D calibration
   std::vector<pipeline::PointPair> pairs;
-  render::DepthCapture prev = cap.capture3d(seed);
-  for (size_t i = 0; i < dots.size(); ++i) {
-    cap.addChalk(bc, dots[i].stroke);
-    render::DepthCapture now = cap.capture3d(seed);
-    double u = 0, v = 0;
-    Eigen::Vector3d q;
-    if (newBrightBlob(prev.intensity, now.intensity, now.intrinsics.width, u, v) &&
-        pointFromDepth(now, u, v, q)) {
-      if (picking_error_m > 0) q += Eigen::Vector3d(pick(rng), pick(rng), pick(rng));
-      pairs.push_back({static_cast<int>(i + 1), dots[i].p_manip, q});
+  std::mt19937_64 rng(seed ^ 0xCA11u);
+  std::normal_distribution<double> pick(0.0, proc.picking_error_m);
+  int made = 0;
+  for (int k = 0; k < proc.placements; ++k) {
+    // The billet's head 1 m past the chalk, and further downstream at each placement; the dots
+    // stay under the chalk, so they sit further back on the billet (CalibrationProcedure).
+    const double offset = proc.placement_spacing_m * k;
+    const double head_mark = chalk_y + 1.0 + offset;
+
+    // 1. Dots on the resting billet under the chalk, the robot's contact positions in M.
+    hal::SimLine mark(rest, seed);
+    sim::Twin& tm = mark.twin();
+    const int b = placeCalibrationBillet(tm, g, head_mark, speed, proc.approach_m);
+    std::vector<Dot> dots;
+    for (int i = 0; i < proc.points; ++i) {
+      Dot d;
+      d.face = i % 2 ? sim::BilletFace::kB : sim::BilletFace::kA;
+      d.across_m = 0.025 + 0.045 * ((i / 2) % 3);
+      // Along the billet over the same 0.42 m whatever their number (the workspace is +-0.4 m).
+      d.along_m = 1.0 + offset +
+                  (proc.points > 1 ? 0.42 * (static_cast<double>(i) / (proc.points - 1) - 0.5) : 0.0);
+      const Eigen::Vector3d p_b = sim::deformBilletPoint(g, sim::facePointStraight(g, d.face, d.across_m, d.along_m));
+      const Eigen::Vector3d aim_m = T_wm.inverse() * tm.billetPointWorld(b, p_b);
+      if (!tm.moveTo(aim_m + 0.004 * axis, 0.3).empty()) {
+        tm.clearFault();  // a dot out of reach is skipped; the next may be made
+        continue;
+      }
+      waitIdle(tm, 10.0);
+      tm.penDown(-1);
+      tm.stepFor(pen_time + 0.2);
+      const sim::ManipulatorState st = tm.manipulatorState();
+      const bool touching = st.chalk.touching;
+      const Eigen::Vector3d contact_w = st.chalk.point_world;
+      tm.penUp();
+      tm.stepFor(pen_time + 0.1);
+      if (!touching || tm.chalkStrokes().empty()) continue;
+      d.p_manip = T_wm.inverse() * contact_w;  // what the robot reports of its own tool tip
+      d.stroke = tm.chalkStrokes().back().stroke;
+      if (d.stroke.points.empty()) continue;
+      dots.push_back(d);
     }
-    prev = std::move(now);
+    made += static_cast<int>(dots.size());
+
+    // 2. The billet moved back by the chalk offset, under the 3D camera; each dot found as what
+    //    became brighter when it was drawn, its 3D point from the depth around it.
+    hal::SimLine cap(rest, seed);
+    const int bc = placeCalibrationBillet(cap.twin(), g, head_mark - chalk_offset_m, speed, proc.approach_m);
+    render::DepthCapture prev = cap.capture3d(seed);
+    for (const Dot& d : dots) {
+      cap.addChalk(bc, d.stroke);
+      render::DepthCapture now = cap.capture3d(seed);
+      double u = 0, v = 0;
+      Eigen::Vector3d q;
+      if (newBrightBlob(prev.intensity, now.intensity, now.intrinsics.width, u, v) && pointFromDepth(now, u, v, q)) {
+        if (proc.picking_error_m > 0) q += Eigen::Vector3d(pick(rng), pick(rng), pick(rng));
+        pairs.push_back({static_cast<int>(pairs.size() + 1), d.p_manip, q});
+      }
+      prev = std::move(now);
+    }
+    if (k == 0) first_dots = std::move(dots);
+  }
+  if (made < 4) {
+    out.error = "calibration: only " + std::to_string(made) + " chalk dots could be made";
+    return out;
   }
   const pipeline::CalibrationResult cr = pipeline::calibrate(pairs, {}, true);
   const pipeline::RigidFit& fit = cr.without_outliers ? *cr.without_outliers : cr.all_pairs;
@@ -232,6 +270,7 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
   out.cam3d_to_manip = fit.T_manip_cam3d;
   out.rms_mm = fit.rms_m * 1e3;
   out.points = static_cast<int>(pairs.size());
+  out.placements = proc.placements;
   out.flagged = static_cast<int>(cr.outliers.size());
   // Audit against the twin's geometry (never used by a run): T_M_C3 true, for the chalk offset.
   Eigen::Isometry3d shift = Eigen::Isometry3d::Identity();
@@ -246,7 +285,7 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
     const render::MtCameraConfig& mc = face == sim::BilletFace::kA ? rest.camera_a : rest.camera_b;
     const hal::MtCameraGeometry geo = hal::mtCameraGeometry(mc, face, rest.layout);
     std::vector<std::pair<double, Eigen::Vector3d>> obs;  // (x2d m, p_M)
-    for (const Dot& d : dots) {
+    for (const Dot& d : first_dots) {
       if (d.face != face) continue;
       hal::SimLine det(rest, seed);
       const int bd = det.twin().addBillet(g, {}, geo.row0_y_m + d.along_m - 0.05);
@@ -584,6 +623,17 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
   res.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   res.peak_rss_mb = peakRssMb();
   return res;
+}
+
+CalibrationProcedure scenarioCalibration(const scenarios::Scenario& s) {
+  CalibrationProcedure p;
+  p.points = s.calibration_points;
+  p.picking_error_m = s.picking_error_mm * 1e-3;
+  p.placements = s.calibration_placements;
+  p.placement_spacing_m = s.calibration_placement_spacing_m;
+  p.approach_m = s.calibration_approach_m;
+  p.approach_speed_m_s = s.calibration_approach_speed_m_s;
+  return p;
 }
 
 TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {

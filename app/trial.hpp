@@ -38,27 +38,42 @@ struct CalibrationOutcome {
   std::string error;                        ///< empty on success
   pipeline::RigidTransform cam3d_to_manip;
   double rms_mm = 0.0;
-  int points = 0;
+  int points = 0;                           ///< pairs found, over every placement
+  int placements = 0;                       ///< where the calibration billet rested
   int flagged = 0;                          ///< outliers the leave-one-out rule dropped
   line::StaticFaceCalibration static_a, static_b;
   double angle_to_truth_deg = 0.0;          ///< audit only: against the twin's true geometry
   double translation_to_truth_mm = 0.0;
 };
 
-/// Section 6.1 in the twin: the manipulator chalks `points` dots on a resting billet at the chalk
-/// station, the billet is moved back by the chalk offset under the 3D camera, the dots are found
-/// in its intensity and depth, and the SVD fit (Eqs. 7-10) solves R, t. picking_error_m adds the
-/// error of a person picking the dots by hand (Gaussian per axis). The static calibration of the
-/// 2D cameras for mode `none`: dots on each face seen by its MT camera at the detection station.
-///
-/// approach_m > 0: the billet is carried into each place by the rollers from approach_m
-/// upstream, at the line's speed but at most approach_speed_m_s, and stopped there, as the line
-/// brings one (a billet set down at rest stays where static friction holds it, not where a
-/// moving billet seats itself in the grooves); 0: set down in place at rest. Either way the
-/// cleaning section's pushes are off: the line is stopped for the procedure.
+/// How Section 6.1 is run in the twin (scenario keys `calibration.*`).
+struct CalibrationProcedure {
+  int points = 8;                ///< chalk dots at each placement
+  double picking_error_m = 0.0;  ///< a person picking the dots by hand: Gaussian per axis, m
+  /// The calibration billet is set down (or carried in) at this many places along the line, each
+  /// `placement_spacing_m` further downstream, with its dots always under the chalk and the 3D
+  /// camera (so further back on the billet at each), and one SVD fit takes the pairs of all. A
+  /// resting billet sits as the rollers under it put it, and that pose differs between the
+  /// chalk and the camera by up to millimetres; a running billet's flaws pass there from every
+  /// part of the billet and at every phase of the roller pitch. The default 8 x 1.75 m puts the
+  /// dots from 1 to 13.25 m behind the head, at 8 phases of the 2 m pitch.
+  int placements = 8;
+  double placement_spacing_m = 1.75;
+  /// > 0: the billet is carried into each place by the rollers from this far upstream, at the
+  /// line's speed but at most approach_speed_m_s, and stopped there; 0: set down at rest.
+  double approach_m = 0.0;
+  double approach_speed_m_s = 0.2;
+  std::string validate() const;  ///< empty when valid
+};
+
+/// Section 6.1 in the twin: at each placement the manipulator chalks `points` dots on a resting
+/// billet at the chalk station, the billet is moved back by the chalk offset under the 3D camera,
+/// the dots are found in its intensity and depth, and the SVD fit (Eqs. 7-10) over all pairs
+/// solves R, t. The static calibration of the 2D cameras for mode `none`: the first placement's
+/// dots on each face seen by its MT camera at the detection station. The cleaning section's
+/// pushes are off: the line is stopped for the procedure.
 CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_offset_m,
-                                   std::uint64_t seed, int points, double picking_error_m,
-                                   double approach_m = 0.0, double approach_speed_m_s = 0.2);
+                                   std::uint64_t seed, const CalibrationProcedure& procedure = {});
 
 /// Where a marked flaw's signed offset (chalk minus flaw across its face) came from, by the
 /// twin's truth: each term is how far the chalk's landing point across the face moved at that
@@ -124,5 +139,7 @@ namespace billetmark::app {
 
 /// The trial a scenario file describes (the twin, its sensors and the controller's settings).
 TrialSpec scenarioTrialSpec(const scenarios::Scenario& scenario);
+/// The scenario's `calibration.*` keys.
+CalibrationProcedure scenarioCalibration(const scenarios::Scenario& scenario);
 
 }  // namespace billetmark::app

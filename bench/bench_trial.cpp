@@ -36,8 +36,7 @@ void BM_DefaultTrial(benchmark::State& state) {
   const scenarios::Scenario sc = scenarios::loadScenario(std::string(BILLETMARK_SOURCE_DIR) + "/scenarios/nominal.yaml");
   const app::TrialSpec spec = app::scenarioTrialSpec(sc);
   const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, sc.seed,
-                                                           sc.calibration_points, sc.picking_error_mm * 1e-3,
-                                                           sc.calibration_approach_m, sc.calibration_approach_speed_m_s);
+                                                           app::scenarioCalibration(sc));
   if (!cal.error.empty()) {
     state.SkipWithError(cal.error.c_str());
     return;
@@ -82,8 +81,7 @@ void BM_TwoTrialsAtOnce(benchmark::State& state) {
       pool.emplace_back([&, w, first] {
         // The calibration renders on this thread: its renderer is compiled before the timing.
         const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, sc.seed,
-                                                                 sc.calibration_points, sc.picking_error_mm * 1e-3,
-                                                           sc.calibration_approach_m, sc.calibration_approach_speed_m_s);
+                                                                 app::scenarioCalibration(sc));
         if (!cal.error.empty()) errors[static_cast<std::size_t>(w)] = cal.error;
         ++ready;
         while (!go.load()) std::this_thread::yield();

@@ -224,6 +224,8 @@ const std::map<std::string, Field>& schema() {
       {"calibration.picking_error_mm", number(&Scenario::picking_error_mm, 0, 100)},
       {"calibration.approach_m", number(&Scenario::calibration_approach_m, 0, 10)},
       {"calibration.approach_speed_m_s", number(&Scenario::calibration_approach_speed_m_s, 0.01, 5.0)},
+      {"calibration.placements", integer(&Scenario::calibration_placements, 1, 20)},
+      {"calibration.placement_spacing_m", number(&Scenario::calibration_placement_spacing_m, 0, 5)},
       {"expect.p95_dev_mm_max", expectNumber(&ScenarioExpect::p95_dev_mm_max)},
       {"expect.mean_dev_mm_max", expectNumber(&ScenarioExpect::mean_dev_mm_max)},
       {"expect.fully_covered_min", expectNumber(&ScenarioExpect::fully_covered_min)},

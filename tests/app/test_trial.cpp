@@ -46,7 +46,11 @@ app::TrialResult calibrateAndRun(const app::TrialSpec& spec, std::uint64_t seed 
   app::TrialResult r;
   r.error = spec.validate();
   if (!r.error.empty()) return r;
-  const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 1, 8, 0.0);
+  // A quiet line's rollers are all alike: every placement of the calibration billet rests it
+  // the same way, so one is enough.
+  app::CalibrationProcedure one_placement;
+  one_placement.placements = 1;
+  const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 1, one_placement);
   if (!cal.error.empty()) {
     r.error = "calibration: " + cal.error;
     return r;
@@ -300,11 +304,67 @@ TEST(TrialDeterminism, ATrialAfterAnotherOnTheSameThreadIsTheSameAsAlone) {
 TEST(TrialCalibration, EveryDotIsFoundThoughItsDepthWindowHoldsOutliers) {
   const scenarios::Scenario sc = scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {"seed=3"});
   const app::TrialSpec spec = app::scenarioTrialSpec(sc);
-  const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 3, 8, 0.0);
+  app::CalibrationProcedure one_placement;
+  one_placement.placements = 1;
+  const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 3, one_placement);
   ASSERT_EQ(cal.error, "");
   EXPECT_EQ(cal.points, 8);
   EXPECT_EQ(cal.flagged, 0);
   EXPECT_LT(cal.rms_mm, 0.5);
+}
+
+namespace {
+/// How far the calibration's T_M_C3 puts a point on the billet's ridge under the 3D camera from
+/// where the twin's true poses put it, mm (audit).
+double errorAtTheRidgeMm(const app::TrialSpec& spec, const app::CalibrationOutcome& cal) {
+  const auto& line = spec.line;
+  Eigen::Isometry3d shift = Eigen::Isometry3d::Identity();
+  shift.translation() = Eigen::Vector3d(0, spec.controller.chalk_offset_m, 0);
+  const Eigen::Isometry3d T_true = line.twin.manipulator.T_world_M.inverse() * shift * line.camera3d.T_world_camera;
+  // The ridge of a 140 mm billet seated in a 90 degree groove: about 0.19 m above the apex.
+  const Eigen::Vector3d ridge_w(0.0, line.twin.line.camera3d_y_m, line.twin.line.pass_line_z_m + 0.19);
+  const Eigen::Vector3d q = line.camera3d.T_world_camera.inverse() * ridge_w;
+  return ((cal.cam3d_to_manip.R * q + cal.cam3d_to_manip.t) - T_true * q).norm() * 1e3;
+}
+}  // namespace
+
+// A resting billet sits as the rollers under it put it. With the rollers 3 mm out of line
+// (`lateral_drift`, seed 2) that pose differs between the chalk and the 3D camera by millimetres,
+// and the calibration of one placement carries it into every flaw. Placements along the line,
+// so that the dots lie all along the billet and at every phase of the roller pitch, average it
+// out, as a running billet's flaws do.
+TEST(TrialCalibration, PlacementsAlongTheLineAverageOutTheRestingPose) {
+  const scenarios::Scenario sc =
+      scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/lateral_drift.yaml", {"seed=2"});
+  const app::TrialSpec spec = app::scenarioTrialSpec(sc);
+  app::CalibrationProcedure one = app::scenarioCalibration(sc);
+  one.placements = 1;
+  const app::CalibrationProcedure spread = app::scenarioCalibration(sc);
+  ASSERT_GT(spread.placements, 1);
+  const app::CalibrationOutcome a = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 2, one);
+  const app::CalibrationOutcome b = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 2, spread);
+  ASSERT_EQ(a.error, "");
+  ASSERT_EQ(b.error, "");
+  EXPECT_EQ(a.placements, 1);
+  EXPECT_EQ(b.placements, spread.placements);
+  EXPECT_EQ(b.points, spread.placements * spread.points);
+  const double err_one = errorAtTheRidgeMm(spec, a), err_spread = errorAtTheRidgeMm(spec, b);
+  EXPECT_GT(err_one, 2.0);
+  EXPECT_LT(err_spread, 0.25 * err_one);
+}
+
+TEST(TrialCalibration, AnImpossibleProcedureIsRefusedByName) {
+  const app::TrialSpec spec = shortLine("fused");
+  app::CalibrationProcedure p;
+  p.placements = 0;
+  p.placement_spacing_m = -1.0;
+  const app::CalibrationOutcome c = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 1, p);
+  EXPECT_NE(c.error.find("calibration.placements"), std::string::npos) << c.error;
+  EXPECT_NE(c.error.find("calibration.placement_spacing_m"), std::string::npos) << c.error;
+  app::CalibrationProcedure too_far;
+  too_far.placement_spacing_m = 3.0;  // 21 m: the dots would lie off a 14 m billet
+  const app::CalibrationOutcome f = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 1, too_far);
+  EXPECT_NE(f.error.find("calibration.placement_spacing_m"), std::string::npos) << f.error;
 }
 
 // The deviation budget (audit against the twin's truth): a calibration made wrong on purpose by
@@ -312,7 +372,7 @@ TEST(TrialCalibration, EveryDotIsFoundThoughItsDepthWindowHoldsOutliers) {
 // 45 degree face (sqrt 2 mm across it), and leaves the other terms as they were.
 TEST(DeviationBudget, AMiscalibrationShowsAsTheCalibrationTerm) {
   const app::TrialSpec spec = shortLine("fused");
-  const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 1, 8, 0.0);
+  const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 1);
   ASSERT_EQ(cal.error, "");
   app::CalibrationOutcome off = cal;
   // +1 mm along world X, in M: p_M + R_MW (1 mm, 0, 0).

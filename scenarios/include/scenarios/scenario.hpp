@@ -95,11 +95,16 @@ struct Scenario {
   // calibration (Section 6.1 in the twin)
   int calibration_points = 8;
   double picking_error_mm = 0.0;
-  /// The calibration billet is carried into each of its two places by the rollers from this far
+  /// The calibration billet is carried into each of its places by the rollers from this far
   /// upstream and stopped there, as the line would bring it (0: set down at rest in place; over
   /// six seeds of the nominal line the two were as far from the truth, 0.32 and 0.34 mm).
   double calibration_approach_m = 0.0;
   double calibration_approach_speed_m_s = 0.2;  ///< ... at the line's speed, but at most this
+  /// The calibration billet rests at this many places, each this much further downstream (its
+  /// dots always under the chalk, so further back on the billet), and one fit takes the pairs of
+  /// all: a single resting pose sets the transfer by up to millimetres.
+  int calibration_placements = 8;
+  double calibration_placement_spacing_m = 1.75;
 
   ScenarioExpect expect;
 };
