@@ -333,7 +333,7 @@ double errorAtTheRidgeMm(const app::TrialSpec& spec, const app::CalibrationOutco
 // and the calibration of one placement carries it into every flaw. Placements along the line,
 // so that the dots lie all along the billet and at every phase of the roller pitch, average it
 // out, as a running billet's flaws do.
-TEST(TrialCalibration, PlacementsAlongTheLineAverageOutTheRestingPose) {
+TEST(TrialCalibrationAccuracy, PlacementsAlongTheLineAverageOutTheRestingPose) {
   const scenarios::Scenario sc =
       scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/lateral_drift.yaml", {"seed=2"});
   const app::TrialSpec spec = app::scenarioTrialSpec(sc);
