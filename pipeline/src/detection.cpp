@@ -797,13 +797,37 @@ struct FlawDetector::Impl {
 
       // Peaks: local maxima above threshold, with their half-maximum extent.
       std::vector<StripPeak> strip_peaks;
+      int last_r = c_lo;  // the half-maximum run of the last peak ends here
       for (int c = c_lo + 1; c < c_hi; ++c) {
-        const double v = residual[static_cast<size_t>(c)];
-        if (v <= thr || v < residual[static_cast<size_t>(c - 1)] || v <= residual[static_cast<size_t>(c + 1)]) continue;
-        const double half = med + 0.5 * (v - med);
+        if (residual[static_cast<size_t>(c)] <= thr || residual[static_cast<size_t>(c)] < residual[static_cast<size_t>(c - 1)] ||
+            residual[static_cast<size_t>(c)] <= residual[static_cast<size_t>(c + 1)]) {
+          continue;
+        }
+        // A maximum whose half-maximum run holds a higher one is a shoulder of that one (noise on
+        // the flank of the indication's halo, say): the peak is the run's highest point. Climb
+        // to it; a run that leads back to the last peak adds nothing.
+        const int scan = c;
+        double v = 0.0, half = 0.0;
         int l = c, r = c;
-        while (l > c_lo && residual[static_cast<size_t>(l - 1)] > half && c - l <= 4 * max_w_px) --l;
-        while (r < c_hi && residual[static_cast<size_t>(r + 1)] > half && r - c <= 4 * max_w_px) ++r;
+        for (int climb = 0; climb < 8; ++climb) {
+          v = residual[static_cast<size_t>(c)];
+          half = med + 0.5 * (v - med);
+          l = c;
+          r = c;
+          while (l > c_lo && residual[static_cast<size_t>(l - 1)] > half && c - l <= 4 * max_w_px) --l;
+          while (r < c_hi && residual[static_cast<size_t>(r + 1)] > half && r - c <= 4 * max_w_px) ++r;
+          int top = c;
+          for (int i = l; i <= r; ++i) {
+            if (residual[static_cast<size_t>(i)] > residual[static_cast<size_t>(top)]) top = i;
+          }
+          if (top == c) break;
+          c = top;
+        }
+        if (c <= last_r) {
+          c = std::max(scan, r);
+          continue;
+        }
+        last_r = r;
         // Sub-pixel half-maximum edges and the centroid above half.
         auto edge = [&](int inside, int outside) {
           const double a = residual[static_cast<size_t>(inside)], b = residual[static_cast<size_t>(outside)];
@@ -825,7 +849,7 @@ struct FlawDetector::Impl {
         p.snr = (v - med) / sigma;
         p.width_px = std::max(1.0, re - le);
         strip_peaks.push_back(p);
-        c = r;  // one peak per half-maximum run
+        c = std::max(scan, r);  // one peak per half-maximum run; the scan never goes back
       }
 
       // Link to open lines: strongest peaks first, nearest predicted line within tolerance.

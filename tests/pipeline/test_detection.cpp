@@ -232,13 +232,20 @@ TEST(Detection, FaceEdgesFollowABilletShiftedAcrossWithABrightFlawBesideAnEdge) 
     ASSERT_GE(j, 0) << "flaw at x_2d " << t.x2d_mm << " not found";
     EXPECT_NEAR(r.flaws[static_cast<size_t>(j)].x2d_mm, t.x2d_mm, 0.3);
   }
-  // From the calibrated origin alone, both are off by the shift.
+  // From the calibrated origin alone, both are off by the shift. (The glow of the edge drawn
+  // 12 mm inside the calibrated face is then a line as narrow as a flaw, along the whole billet:
+  // telling it from a flaw is what tracking the edges is for.)
   DetectionConfig fixed;
   fixed.track_face_edges = false;
   const StreamRun u = detect(s, fixed, cam, true);
-  ASSERT_FALSE(u.flaws.empty());
+  for (MtFlaw t : s.flaws) {
+    t.x2d_mm += 12.0;
+    const int j = matchOf(t, u.flaws);
+    ASSERT_GE(j, 0) << "flaw drawn at x_2d " << t.x2d_mm << " not found";
+    EXPECT_NEAR(u.flaws[static_cast<size_t>(j)].x2d_mm, t.x2d_mm, 0.3);
+  }
   for (const DetectedFlaw& f : u.flaws) {
-    EXPECT_TRUE(std::abs(f.x2d_mm - 63.0) > 5.0 && std::abs(f.x2d_mm - 12.0) > 5.0) << f.x2d_mm;
+    EXPECT_TRUE(std::abs(f.x2d_mm - 63.0) > 5.0) << f.x2d_mm;
   }
 }
 
@@ -312,6 +319,61 @@ TEST(Detection, BlindFrameInterruptsAndIsFlagged) {
   EXPECT_TRUE(std::any_of(flaws.begin(), flaws.end(),
                           [](const DetectedFlaw& f) { return f.crosses_blind_frame; }));
   EXPECT_EQ(d.frames()[3].status, FrameStatus::kBlank);
+}
+
+// The indication's faint halo (the leakage field either side of the line) is above the peak
+// threshold; where noise or a particle puts a local maximum on its flank, the half-maximum run
+// from that maximum covers the line beside it. That maximum is not a peak of its own: the peak
+// is the line's. Before, such strips gave a wide peak, tracked apart and rejected as too wide,
+// and the flaw began where the flank stopped having maxima (9.5 mm late on a rendered frame).
+TEST(Detection, AMaximumOnTheHalosFlankIsNotAPeakBesideTheLine) {
+  constexpr double kMmPerPx = 0.1, kStep = 40.0, kX = 30.0, kStart = 100.0, kLength = 80.0;
+  constexpr int kW = 640, kH = 400;
+  DetectionCameraConfig cam;
+  cam.width_px = kW;
+  cam.height_px = kH;
+  cam.mm_per_px = cam.mm_per_px_along = kMmPerPx;
+  cam.x_origin_px = 20.0;
+  cam.counts_per_mm = 1.0;
+  cam.face_min_x2d_mm = 0.0;
+  cam.face_max_x2d_mm = 60.0;
+  cam.billet_length_mm = 300.0;
+  FlawDetector d(Face::kA, cam, DetectionConfig{});
+  cv::RNG rng(7);
+  std::vector<DetectedFlaw> found;
+  for (int k = 0; k * kStep < cam.billet_length_mm; ++k) {
+    cv::Mat img(kH, kW, CV_8UC1);
+    for (int r = 0; r < kH; ++r) {
+      const double along = k * kStep + r * kMmPerPx;
+      const bool on = along >= kStart && along <= kStart + kLength;
+      // A bump on the halo's left flank over the flaw's first 10 mm.
+      const bool bump = on && along <= kStart + 10.0;
+      for (int c = 0; c < kW; ++c) {
+        const double u = (c - cam.x_origin_px) * kMmPerPx - kX;
+        double v = 30.0 + rng.gaussian(2.0);
+        if (on) {
+          const double a = 0.548 * 1.6, q = (u / a) * (u / a);
+          v += 90.0 * std::exp(-q * q) + 12.0 * std::exp(-0.5 * std::pow(u / 2.72, 2));
+        }
+        if (bump) v += 6.0 * std::exp(-0.5 * std::pow((u + 2.4) / 0.25, 2));
+        img.at<std::uint8_t>(r, c) = cv::saturate_cast<std::uint8_t>(v);
+      }
+    }
+    d.push(img, static_cast<std::int64_t>(k * kStep));
+    for (auto& f : d.takeFlaws()) found.push_back(std::move(f));
+  }
+  d.finish();
+  for (auto& f : d.takeFlaws()) found.push_back(std::move(f));
+  ASSERT_EQ(found.size(), 1u);
+  EXPECT_NEAR(found[0].x2d_mm, kX, 0.15);
+  EXPECT_NEAR(found[0].start_mm, kStart, 1.0);
+  EXPECT_NEAR(found[0].length_mm, kLength, 2.0);
+  EXPECT_NEAR(found[0].width_mm, 1.6, 0.4);
+  // Noise on the halo's far flank may chain into short tracks; nothing is tracked on the line.
+  for (const auto& rej : d.rejected()) {
+    EXPECT_GT(std::abs(rej.x2d_mm - kX), 2.0) << "a second line on the flaw, rejected as " << toString(rej.reason)
+                                              << " from " << rej.start_mm << " mm, " << rej.width_mm << " mm wide";
+  }
 }
 
 TEST(Detection, SameFramesGiveTheSameReport) {
