@@ -31,12 +31,16 @@ struct HeldFrame {
   cv::Mat image;
   double base_mm = 0.0;  // along position of processing index 0 (the smallest along)
   int index = 0;
+  double shift_px = 0.0;  // the face's centre in this frame minus where it was calibrated
 };
 
+/// Lines are tracked in face columns: image columns less the frame's shift_px (the column the
+/// point would have with the face where it was calibrated). A billet pushed across between two
+/// frames moves its lines in the image, not on its face.
 struct TrackPoint {
   long strip;
   double along_mm;
-  double x_px;
+  double x_px;  ///< face column
   double amplitude;
   double snr;
   double width_px;
@@ -300,10 +304,13 @@ struct FlawDetector::Impl {
   double stripMm() const { return cfg.strip_rows * cam.mm_per_px_along; }
   int rowOf(int k) const { return cam.rows_toward_tail ? k : cam.height_px - 1 - k; }
   double toX2d(double col) const { return toX2dWith(col, 0.5 * (edge_col_min + edge_col_max)); }
-  /// x_2d of `col` in the strip at `along_mm`: from the face's centre as it was seen there (a
-  /// twisted billet's face moves across the image along its length; a long line's start and
-  /// middle are measured against the edges of their own frames, not of the frame it ended in).
-  double toX2dAt(double col, double along_mm) const { return toX2dWith(col, centreColAt(along_mm)); }
+  /// x_2d of a face column (TrackPoint): the frame's shift is out of it, so the calibrated
+  /// mapping holds. With the edges tracked, that is x_2d from the face's centre as seen in the
+  /// line's own frames (a twisted billet's face moves across the image along its length, and a
+  /// pushed billet from one frame to the next).
+  double faceColToX2d(double face_col) const {
+    return (cam.flip_columns ? (cam.x_origin_px - face_col) : (face_col - cam.x_origin_px)) * cam.mm_per_px;
+  }
   double toX2dWith(double col, double centre_col) const {
     if (edges_valid) {
       // Eq. 4's x_2d from the face's centre as seen, midway between the glow of its two corners
@@ -313,19 +320,6 @@ struct FlawDetector::Impl {
       return centre_mm + (cam.flip_columns ? (centre_col - col) : (col - centre_col)) * cam.mm_per_px;
     }
     return (cam.flip_columns ? (cam.x_origin_px - col) : (col - cam.x_origin_px)) * cam.mm_per_px;
-  }
-  /// The face centre's column around `along_mm`: the median over the 9 frames whose middles lie
-  /// nearest it (the running median's when there are none).
-  double centreColAt(double along_mm) const {
-    if (centre_hist.empty()) return 0.5 * (edge_col_min + edge_col_max);
-    std::vector<std::pair<double, double>> near;
-    near.reserve(centre_hist.size());
-    for (const auto& [a, c] : centre_hist) near.emplace_back(std::abs(a - along_mm), c);
-    const size_t n = std::min<size_t>(near.size(), 9);
-    std::partial_sort(near.begin(), near.begin() + static_cast<std::ptrdiff_t>(n), near.end());
-    std::vector<double> c;
-    for (size_t i = 0; i < n; ++i) c.push_back(near[i].second);
-    return medianOf(c);
   }
   double nominalCol(double x2d) const {
     return cam.flip_columns ? cam.x_origin_px - x2d / cam.mm_per_px
@@ -338,12 +332,13 @@ struct FlawDetector::Impl {
   std::deque<double> edge_hist_min, edge_hist_max;
   std::vector<double> frame_profile;
   std::vector<double> edge_prefix;
-  std::vector<std::pair<double, double>> centre_hist;  // (along of a frame's middle, its face centre column)
 
-  /// Finds the glow peak near each nominal face edge in the frame's column profile.
+  /// Finds the glow peak near each nominal face edge in the frame's column profile, and returns
+  /// the frame's shift_px: its own pair's centre when found within the pair tolerance of the
+  /// running medians' (a jump beyond that is taken for a misread edge), else theirs.
   template <typename T>
-  void trackEdges(const cv::Mat& img, double along_mid_mm) {
-    if (!cfg.track_face_edges || !faceKnown()) return;
+  double trackEdges(const cv::Mat& img) {
+    if (!cfg.track_face_edges || !faceKnown()) return 0.0;
     const int W = img.cols;
     frame_profile.assign(static_cast<size_t>(W), 0.0);
     for (int r = 0; r < img.rows; r += 4) {
@@ -393,10 +388,12 @@ struct FlawDetector::Impl {
       const double mean = (edge_prefix[static_cast<size_t>(hi) + 1] - edge_prefix[static_cast<size_t>(lo)]) / (hi - lo + 1);
       return smooth(c) > 1.3 * mean;
     };
+    const double nominal_centre = 0.5 * (ca + cb);
+    double centre = edges_valid ? 0.5 * (edge_col_min + edge_col_max) : nominal_centre;
     if (ba >= 0 && distinct(ba) && distinct(bb) &&
         std::abs(bb - ba) > 0.5 * (cam.face_max_x2d_mm - cam.face_min_x2d_mm) / cam.mm_per_px) {
       const double a = ba, b = bb;
-      centre_hist.emplace_back(along_mid_mm, 0.5 * (a + b));
+      if (!edges_valid || std::abs(0.5 * (a + b) - centre) <= tol) centre = 0.5 * (a + b);
       edge_hist_min.push_back(a);
       edge_hist_max.push_back(b);
       if (edge_hist_min.size() > 9) {
@@ -409,6 +406,7 @@ struct FlawDetector::Impl {
       edge_col_max = medianOf(vb);
       edges_valid = true;
     }
+    return centre - nominal_centre;
   }
   double toCol(double x2d) const {
     if (edges_valid) {
@@ -447,14 +445,14 @@ struct FlawDetector::Impl {
     return nullptr;
   }
 
-  /// Band residual of one row at column x: mean over the band minus the darker side window.
+  /// Band residual of one row at face column x: mean over the band minus the darker side window.
   bool bandResidual(double along, double x_col, int half_band, double& value) const {
     if (cam.billet_length_mm > 0.0 && along > cam.billet_length_mm) return false;
     int k = 0;
     const HeldFrame* f = frameAt(along, k);
     if (!f) return false;
     const int r = rowOf(k);
-    const int c = static_cast<int>(std::lround(x_col));
+    const int c = static_cast<int>(std::lround(x_col + f->shift_px));
     const int g = bgGuardPx() + half_band, w = bgWindowPx();
     if (c - g - w < 0 || c + g + w >= f->image.cols) return false;
     double band = 0, left = 0, right = 0;
@@ -556,7 +554,7 @@ struct FlawDetector::Impl {
       k = static_cast<int>(std::lround((t.start_mm - f->base_mm) / cam.mm_per_px_along));
     }
     FaceToImage map;
-    map.col0 = t.xAt(t.start_mm);
+    map.col0 = t.xAt(t.start_mm) + f->shift_px;
     map.row0 = rowOf(k) + ((t.start_mm - f->base_mm) / cam.mm_per_px_along - k) *
                               (cam.rows_toward_tail ? 1.0 : -1.0);
     map.dcol_dacross = (cam.flip_columns ? -1.0 : 1.0) / cam.mm_per_px;
@@ -615,9 +613,9 @@ struct FlawDetector::Impl {
     for (double v : contrasts) contrast += v;
     score /= static_cast<double>(snrs.size());
     contrast /= static_cast<double>(contrasts.size());
-    const double x2d = toX2dAt(t.xAt(t.start_mm), t.start_mm);
+    const double x2d = faceColToX2d(t.xAt(t.start_mm));
     const double mid_mm = 0.5 * (t.start_mm + end_mm);
-    const double x2d_mid = toX2dAt(t.xAt(mid_mm), mid_mm);
+    const double x2d_mid = faceColToX2d(t.xAt(mid_mm));
     const double length = std::max(0.0, end_mm - t.start_mm);
     const double spanned = static_cast<double>(t.last_strip - t.first_strip + 1);
     const double fill = static_cast<double>(t.stripsWithPoints()) / spanned;
@@ -743,7 +741,7 @@ struct FlawDetector::Impl {
   }
 
   template <typename T>
-  void processStrips(const cv::Mat& img, double base_mm, int k0, int k_end) {
+  void processStrips(const cv::Mat& img, double base_mm, double shift_px, int k0, int k_end) {
     const int W = img.cols;
     const int g = bgGuardPx(), w = bgWindowPx();
     const int max_w_px = static_cast<int>(std::ceil(cfg.max_width_mm / cam.mm_per_px));
@@ -883,13 +881,13 @@ struct FlawDetector::Impl {
               continue;  // a speck, clump or scratch crossing the line, not the line itself
             }
           }
-          const double d = std::abs(p.x_px - t.predict(along, tan_tol / cam.mm_per_px));
+          const double d = std::abs(p.x_px - shift_px - t.predict(along, tan_tol / cam.mm_per_px));
           if (d <= tol && d < best_d) {
             best = static_cast<int>(i);
             best_d = d;
           }
         }
-        const TrackPoint tp{strip_id, p.along_mm, p.x_px, p.amplitude, p.snr, p.width_px, pixel_sigma};
+        const TrackPoint tp{strip_id, p.along_mm, p.x_px - shift_px, p.amplitude, p.snr, p.width_px, pixel_sigma};
         if (best >= 0) {
           open[static_cast<size_t>(best)].add(tp);
           taken[static_cast<size_t>(best)] = 1;
@@ -909,7 +907,7 @@ struct FlawDetector::Impl {
           Track& t = open[i];
           if (t.wide || taken[i]) continue;
           const double x = t.predict(along, tan_tol / cam.mm_per_px);
-          if (std::abs(x - p.x_px) <= 0.5 * p.width_px) t.occluded_mm = along;
+          if (std::abs(x - (p.x_px - shift_px)) <= 0.5 * p.width_px) t.occluded_mm = along;
         }
       }
       covered_until = base_mm + (s_end - 0.5) * cam.mm_per_px_along;
@@ -1029,14 +1027,16 @@ FrameReport FlawDetector::push(const cv::Mat& frame, std::int64_t encoder_count)
   hf.image = frame.clone();
   hf.base_mm = base;
   hf.index = rep.index;
+  hf.shift_px = m.held.empty() ? 0.0 : m.held.back().shift_px;  // a frame with no new rows keeps the last shift
   m.held.push_back(std::move(hf));
   if (k0 < k_end) {
+    HeldFrame& h = m.held.back();
     if (frame.depth() == CV_8U) {
-      m.trackEdges<unsigned char>(m.held.back().image, base + 0.5 * frame.rows * mpa);
-      m.processStrips<unsigned char>(m.held.back().image, base, k0, k_end);
+      h.shift_px = m.trackEdges<unsigned char>(h.image);
+      m.processStrips<unsigned char>(h.image, base, h.shift_px, k0, k_end);
     } else {
-      m.trackEdges<std::uint16_t>(m.held.back().image, base + 0.5 * frame.rows * mpa);
-      m.processStrips<std::uint16_t>(m.held.back().image, base, k0, k_end);
+      h.shift_px = m.trackEdges<std::uint16_t>(h.image);
+      m.processStrips<std::uint16_t>(h.image, base, h.shift_px, k0, k_end);
     }
   }
   m.settleStarts();

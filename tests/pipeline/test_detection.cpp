@@ -321,58 +321,105 @@ TEST(Detection, BlindFrameInterruptsAndIsFlagged) {
   EXPECT_EQ(d.frames()[3].status, FrameStatus::kBlank);
 }
 
+/// Frames drawn by hand, with what the generator lacks: the indication's halo, a bump on it,
+/// and a billet pushed across between frames. The face spans x_2d 0..60 mm, with corner glow.
+struct HandStream {
+  static constexpr double kMmPerPx = 0.1, kStep = 40.0;
+  static constexpr int kW = 900, kH = 400;
+  double line_x = 30.0, line_start = 100.0, line_length = 80.0;
+  double bump_until_mm = 0.0;  ///< a bump on the halo's left flank from the start to here
+  bool glow = false;           ///< corner glow at both edges
+  int shift_from_frame = -1;   ///< from this frame on, the billet lies shift_mm further across
+  double shift_mm = 0.0;
+
+  DetectionCameraConfig camera() const {
+    DetectionCameraConfig cam;
+    cam.width_px = kW;
+    cam.height_px = kH;
+    cam.mm_per_px = cam.mm_per_px_along = kMmPerPx;
+    cam.x_origin_px = 150.0;
+    cam.counts_per_mm = 1.0;
+    cam.face_min_x2d_mm = 0.0;
+    cam.face_max_x2d_mm = 60.0;
+    cam.billet_length_mm = 300.0;
+    return cam;
+  }
+  std::vector<DetectedFlaw> run(FlawDetector& d) const {
+    const DetectionCameraConfig cam = camera();
+    cv::RNG rng(7);
+    std::vector<DetectedFlaw> found;
+    for (int k = 0; k * kStep < cam.billet_length_mm; ++k) {
+      const double shift = shift_from_frame >= 0 && k >= shift_from_frame ? shift_mm : 0.0;
+      cv::Mat img(kH, kW, CV_8UC1);
+      for (int r = 0; r < kH; ++r) {
+        const double along = k * kStep + r * kMmPerPx;
+        const bool on = along >= line_start && along <= line_start + line_length;
+        const bool bump = on && along <= bump_until_mm;
+        for (int c = 0; c < kW; ++c) {
+          const double x = (c - cam.x_origin_px) * kMmPerPx - shift;  // on the face
+          const double u = x - line_x;
+          double v = (x >= 0.0 && x <= 60.0 ? 30.0 : 10.0) + rng.gaussian(2.0);
+          if (glow) v += 60.0 * (std::exp(-0.5 * std::pow(x / 1.2, 2)) + std::exp(-0.5 * std::pow((x - 60.0) / 1.2, 2)));
+          if (on) {
+            const double a = 0.548 * 1.6, q = (u / a) * (u / a);
+            v += 90.0 * std::exp(-q * q) + 12.0 * std::exp(-0.5 * std::pow(u / 2.72, 2));
+          }
+          if (bump) v += 6.0 * std::exp(-0.5 * std::pow((u + 2.4) / 0.25, 2));
+          img.at<std::uint8_t>(r, c) = cv::saturate_cast<std::uint8_t>(v);
+        }
+      }
+      d.push(img, static_cast<std::int64_t>(k * kStep));
+      for (auto& f : d.takeFlaws()) found.push_back(std::move(f));
+    }
+    d.finish();
+    for (auto& f : d.takeFlaws()) found.push_back(std::move(f));
+    return found;
+  }
+};
+
 // The indication's faint halo (the leakage field either side of the line) is above the peak
 // threshold; where noise or a particle puts a local maximum on its flank, the half-maximum run
 // from that maximum covers the line beside it. That maximum is not a peak of its own: the peak
 // is the line's. Before, such strips gave a wide peak, tracked apart and rejected as too wide,
 // and the flaw began where the flank stopped having maxima (9.5 mm late on a rendered frame).
 TEST(Detection, AMaximumOnTheHalosFlankIsNotAPeakBesideTheLine) {
-  constexpr double kMmPerPx = 0.1, kStep = 40.0, kX = 30.0, kStart = 100.0, kLength = 80.0;
-  constexpr int kW = 640, kH = 400;
-  DetectionCameraConfig cam;
-  cam.width_px = kW;
-  cam.height_px = kH;
-  cam.mm_per_px = cam.mm_per_px_along = kMmPerPx;
-  cam.x_origin_px = 20.0;
-  cam.counts_per_mm = 1.0;
-  cam.face_min_x2d_mm = 0.0;
-  cam.face_max_x2d_mm = 60.0;
-  cam.billet_length_mm = 300.0;
-  FlawDetector d(Face::kA, cam, DetectionConfig{});
-  cv::RNG rng(7);
-  std::vector<DetectedFlaw> found;
-  for (int k = 0; k * kStep < cam.billet_length_mm; ++k) {
-    cv::Mat img(kH, kW, CV_8UC1);
-    for (int r = 0; r < kH; ++r) {
-      const double along = k * kStep + r * kMmPerPx;
-      const bool on = along >= kStart && along <= kStart + kLength;
-      // A bump on the halo's left flank over the flaw's first 10 mm.
-      const bool bump = on && along <= kStart + 10.0;
-      for (int c = 0; c < kW; ++c) {
-        const double u = (c - cam.x_origin_px) * kMmPerPx - kX;
-        double v = 30.0 + rng.gaussian(2.0);
-        if (on) {
-          const double a = 0.548 * 1.6, q = (u / a) * (u / a);
-          v += 90.0 * std::exp(-q * q) + 12.0 * std::exp(-0.5 * std::pow(u / 2.72, 2));
-        }
-        if (bump) v += 6.0 * std::exp(-0.5 * std::pow((u + 2.4) / 0.25, 2));
-        img.at<std::uint8_t>(r, c) = cv::saturate_cast<std::uint8_t>(v);
-      }
-    }
-    d.push(img, static_cast<std::int64_t>(k * kStep));
-    for (auto& f : d.takeFlaws()) found.push_back(std::move(f));
-  }
-  d.finish();
-  for (auto& f : d.takeFlaws()) found.push_back(std::move(f));
+  HandStream s;
+  s.bump_until_mm = s.line_start + 10.0;
+  FlawDetector d(Face::kA, s.camera(), DetectionConfig{});
+  const std::vector<DetectedFlaw> found = s.run(d);
   ASSERT_EQ(found.size(), 1u);
-  EXPECT_NEAR(found[0].x2d_mm, kX, 0.15);
-  EXPECT_NEAR(found[0].start_mm, kStart, 1.0);
-  EXPECT_NEAR(found[0].length_mm, kLength, 2.0);
+  EXPECT_NEAR(found[0].x2d_mm, s.line_x, 0.15);
+  EXPECT_NEAR(found[0].start_mm, s.line_start, 1.0);
+  EXPECT_NEAR(found[0].length_mm, s.line_length, 2.0);
   EXPECT_NEAR(found[0].width_mm, 1.6, 0.4);
   // Noise on the halo's far flank may chain into short tracks; nothing is tracked on the line.
   for (const auto& rej : d.rejected()) {
-    EXPECT_GT(std::abs(rej.x2d_mm - kX), 2.0) << "a second line on the flaw, rejected as " << toString(rej.reason)
-                                              << " from " << rej.start_mm << " mm, " << rej.width_mm << " mm wide";
+    EXPECT_GT(std::abs(rej.x2d_mm - s.line_x), 2.0) << "a second line on the flaw, rejected as " << toString(rej.reason)
+                                                   << " from " << rej.start_mm << " mm, " << rej.width_mm << " mm wide";
+  }
+}
+
+// The cleaning section's brushes push the billet across while it is still under the 2D cameras:
+// from one frame to the next a line moves across the image with its face. Tracked on the face
+// (the frame's corner glow gives its shift), it stays one line at its place on the face. Before,
+// a 1.5 mm push split a 490 mm flaw in two, and its second half was a false detection.
+TEST(Detection, ALineStaysOneWhenTheBilletIsPushedAcrossBetweenFrames) {
+  for (const double shift : {1.5, -2.0}) {
+    HandStream s;
+    s.glow = true;
+    s.line_x = 22.0;
+    s.line_start = 60.0;
+    s.line_length = 200.0;
+    s.shift_from_frame = 4;  // frames 3 and 4 meet at 160 mm, on the line
+    s.shift_mm = shift;
+    DetectionConfig cfg;
+    cfg.track_face_edges = true;
+    FlawDetector d(Face::kA, s.camera(), cfg);
+    const std::vector<DetectedFlaw> found = s.run(d);
+    ASSERT_EQ(found.size(), 1u) << "push " << shift << " mm";
+    EXPECT_NEAR(found[0].x2d_mm, s.line_x, 0.15) << "push " << shift << " mm";
+    EXPECT_NEAR(found[0].start_mm, s.line_start, 1.0) << "push " << shift << " mm";
+    EXPECT_NEAR(found[0].length_mm, s.line_length, 2.0) << "push " << shift << " mm";
   }
 }
 
