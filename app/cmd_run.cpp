@@ -148,7 +148,10 @@ void writeFlawsCsv(const fs::path& path, const std::vector<TrialResult>& trials,
   std::ofstream out(path);
   out << "trial,mode,billet,flaw_id,face,truth_across_mm,truth_start_mm,truth_length_mm,truth_width_mm,"
          "x2d_mm,est_start_mm,method,fusion_branch,outcome,reason,mean_abs_dev_mm,max_abs_dev_mm,"
-         "covered_fraction,fully_covered,mean_dev_mm\n";
+         "covered_fraction,fully_covered,mean_dev_mm";
+  // The twin's audit of the signed deviation (empty where there is none: see FlawResult::budget).
+  for (const BudgetTerm& t : budgetTerms()) out << ",budget_" << t.name << "_mm";
+  out << ",capture_lateral_mm,capture_height_mm,capture_roll_deg\n";
   out << std::fixed << std::setprecision(4);
   for (size_t t = 0; t < trials.size(); ++t) {
     for (const auto& f : trials[t].flaws) {
@@ -170,6 +173,14 @@ void writeFlawsCsv(const fs::path& path, const std::vector<TrialResult>& trials,
       if (f.deviation.samples_with_chalk) out << f.deviation.max_abs_dev_m * 1e3;
       out << "," << f.deviation.covered_fraction << "," << (f.deviation.fully_covered ? 1 : 0) << ",";
       if (std::isfinite(f.deviation.mean_dev_m)) out << f.deviation.mean_dev_m * 1e3;
+      if (f.budget) {
+        const DeviationBudget& b = *f.budget;
+        for (const BudgetTerm& bt : budgetTerms()) out << "," << b.*bt.mm;
+        out << "," << b.capture_lateral_mm << "," << b.capture_height_mm << "," << std::setprecision(5)
+            << b.capture_roll_deg << std::setprecision(4);
+      } else {
+        for (size_t i = 0; i < budgetTerms().size() + 3; ++i) out << ",";
+      }
       out << "\n";
     }
   }

@@ -122,6 +122,10 @@ std::string TrialSpec::validate() const {
 }
 
 namespace {
+/// The calibration dots lie along the billet over this span, centred 1 m behind its head plus the
+/// placement's offset (the manipulator's workspace is +-0.4 m along).
+constexpr double kDotSpanM = 0.42;
+
 /// A calibration billet with its head at about head_y_m, brought there as calibrateInTwin says.
 int placeCalibrationBillet(sim::Twin& twin, const sim::BilletGeometry& g, double head_y_m, double speed_m_s,
                            double approach_m) {
@@ -182,7 +186,7 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
                 std::to_string(last_offset) + " m) puts the calibration billet's head past the last roller";
     return out;
   }
-  if (1.0 + last_offset + 0.21 > g.length_m - 0.3) {
+  if (1.0 + last_offset + 0.5 * kDotSpanM > g.length_m - 0.3) {
     out.error = "calibration: calibration.placements x calibration.placement_spacing_m (" +
                 std::to_string(last_offset) + " m) puts the dots off the " + std::to_string(g.length_m) +
                 " m calibration billet";
@@ -214,9 +218,9 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
       Dot d;
       d.face = i % 2 ? sim::BilletFace::kB : sim::BilletFace::kA;
       d.across_m = 0.025 + 0.045 * ((i / 2) % 3);
-      // Along the billet over the same 0.42 m whatever their number (the workspace is +-0.4 m).
+      // Along the billet over the same span whatever their number.
       d.along_m = 1.0 + offset +
-                  (proc.points > 1 ? 0.42 * (static_cast<double>(i) / (proc.points - 1) - 0.5) : 0.0);
+                  (proc.points > 1 ? kDotSpanM * (static_cast<double>(i) / (proc.points - 1) - 0.5) : 0.0);
       const Eigen::Vector3d p_b = sim::deformBilletPoint(g, sim::facePointStraight(g, d.face, d.across_m, d.along_m));
       const Eigen::Vector3d aim_m = T_wm.inverse() * tm.billetPointWorld(b, p_b);
       if (!tm.moveTo(aim_m + 0.004 * axis, 0.3).empty()) {
