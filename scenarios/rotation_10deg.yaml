@@ -8,8 +8,8 @@ billet:
 trials: 4
 flaws:
   per_billet: 10
-# Measured on this build (README, "Where the line stands"), 4 trials, 40 flaws: all 40 marked,
-# 31 fully covered, mean 1.68 mm, p95 3.78 mm. The issue's target is p95 <= 1.5 mm.
+# Measured on this build (README, "Figures measured"), 4 trials, 40 flaws: all 40 marked,
+# 31 fully covered, mean 1.60 mm, p95 3.92 mm. The issue's target is p95 <= 1.5 mm.
 expect:
   detected_min: 0.95
   marked_min: 0.95

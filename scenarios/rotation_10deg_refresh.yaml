@@ -4,8 +4,8 @@ base: rotation_10deg.yaml
 name: rotation_10deg_refresh
 line:
   pose_refresh: true
-# Measured on this build, 4 trials, 40 flaws: all 40 marked, 35 fully covered, mean 1.10 mm,
-# p95 3.33 mm (trial 0 alone: 1.63 mm). The issue's target is p95 <= 1.5 mm.
+# Measured on this build, 4 trials, 40 flaws: all 40 marked, 35 fully covered, mean 1.23 mm,
+# p95 3.32 mm (trial 0 alone, on an earlier build: 1.63 mm). The issue's target is p95 <= 1.5 mm.
 expect:
   mean_dev_mm_max: 1.4
   p95_dev_mm_max: 4.0
