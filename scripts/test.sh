@@ -30,5 +30,5 @@ cmake --preset debug >/dev/null
 cmake --build --preset debug -j "$jobs"
 seed_costs debug
 # The accuracy sweeps and the scenario suite (whole trials of the twin) are the release run's
-# job: unoptimised they take many minutes and add no checks.
+# job: under the sanitizers they take many minutes and add no checks.
 ctest --preset debug -j "$jobs" -E 'Accuracy|AgreesWithPaper|^scenario_'
