@@ -57,6 +57,7 @@ Json flawJson(const FlawResult& f, int trial) {
     j["has_d2d"] = r.detection.descriptor.has_value();
     j["late"] = r.late;
     j["refresh_shift_cam_mm"] = vecMm(r.refresh_shift_cam);
+    if (r.refresh_turn_deg) j["refresh_twist_turn_deg"] = rounded(*r.refresh_turn_deg, 1e-4);
     if (!r.refresh_note.empty()) j["refresh_note"] = r.refresh_note;
     Json lat = Json::object();
     for (const auto& l : r.latencies) lat[l.step + "_ms"] = rounded(l.ms, 1e-3);

@@ -56,6 +56,7 @@ const std::vector<BudgetTerm>& budgetTerms() {
                                                 {"calibration", &DeviationBudget::calibration_mm},
                                                 {"transport", &DeviationBudget::transport_mm},
                                                 {"refresh", &DeviationBudget::refresh_mm},
+                                                {"after_refresh", &DeviationBudget::after_refresh_mm},
                                                 {"chalk", &DeviationBudget::chalk_mm}};
   return terms;
 }

@@ -411,13 +411,24 @@ std::optional<DeviationBudget> deviationBudget(const hal::SimLine& simline, cons
   d.calibration_mm = (s_cal - s_reloc) * 1e3;
   d.transport_mm = (transported - s_cal) * 1e3;
   d.refresh_mm = (refreshed - transported) * 1e3;
+  // With a refresh: the transport until its frame, which the refresh can see, and the motion
+  // after it, which it cannot (the start carried on from the billet's pose at the refresh).
+  if (r.t_refresh_s && r.refresh_shift_cam) {
+    if (const auto pose_refresh = simline.billetPoseAt(b, *r.t_refresh_s)) {
+      Eigen::Isometry3d on = Eigen::Isometry3d::Identity();
+      on.translation() = Eigen::Vector3d(0, y0 + cc.chalk_offset_m - (*pose_refresh * start_b).y(), 0);
+      const double s_at_refresh = landing(on * *pose_refresh, calibrated_w, t.start_m);
+      d.transport_mm = (s_at_refresh - s_cal) * 1e3;
+      d.after_refresh_mm = (transported - s_at_refresh) * 1e3;
+    }
+  }
   d.chalk_mm = (dev.mean_dev_m - (refreshed - t.across_m)) * 1e3;
   const Eigen::Vector3d ridge_w = *pose_capture * Eigen::Vector3d(0, -t.start_m, 0);
   d.capture_lateral_mm = ridge_w.x() * 1e3;
   d.capture_height_mm = (ridge_w.z() - spec.line.layout.ridgeZ()) * 1e3;
   const Eigen::Matrix3d& R = pose_capture->linear();
   d.capture_roll_deg = std::atan2(R(0, 2), R(2, 2)) * 180.0 / 3.14159265358979323846;
-  for (double v : {d.relocalization_mm, d.calibration_mm, d.transport_mm, d.refresh_mm, d.chalk_mm})
+  for (double v : {d.relocalization_mm, d.calibration_mm, d.transport_mm, d.refresh_mm, d.after_refresh_mm, d.chalk_mm})
     if (!std::isfinite(v)) return std::nullopt;
   return d;
 }
@@ -698,6 +709,9 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.refresh_guard_s = s.refresh_guard_s;
   t.controller.refresh_max_shift_m = s.refresh_max_shift_mm * 1e-3;
   t.controller.refresh_crop_half_m = s.refresh_crop_half_mm * 1e-3;
+  t.controller.refresh_twist = s.refresh_twist;
+  t.controller.refresh_twist_inlier_m = s.refresh_twist_inlier_mm * 1e-3;
+  t.controller.refresh_twist_min_points = s.refresh_twist_min_points;
   t.controller.tool_axis_m = t.line.twin.manipulator.tool_axis_in_m;
   // Glow along the rounded corners reaches onto the face: the edge margin covers the radius.
   t.controller.detection.edge_margin_mm = s.corner_radius_mm + 2.5;

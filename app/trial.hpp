@@ -86,9 +86,14 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
 ///  - transport: the billet as it passes under the chalk against the billet as at the capture
 ///    moved by the chalk offset (roll, lateral, height and yaw picked up on the way);
 ///  - refresh: the pose refresh's correction of the target (0 without it);
+///  - after_refresh: with a refresh, the billet's motion after its frame (transport is then the
+///    motion until it);
 ///  - chalk: the rest (repeatability, the holder, the trace's sampling).
 struct DeviationBudget {
   double relocalization_mm = 0.0, calibration_mm = 0.0, transport_mm = 0.0, refresh_mm = 0.0, chalk_mm = 0.0;
+  /// With a pose refresh, transport_mm is the billet's motion until the refresh frame and this
+  /// the motion after it (0 without a refresh); the terms still add up to the deviation.
+  double after_refresh_mm = 0.0;
   /// The billet's ridge at the flaw's start, at the capture, against the nominal pose:
   /// across the line (+X), height (+Z) in mm and roll about +Y in degrees.
   double capture_lateral_mm = 0.0, capture_height_mm = 0.0, capture_roll_deg = 0.0;

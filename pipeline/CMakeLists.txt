@@ -8,7 +8,8 @@ add_library(billetmark_pipeline
   src/fusion.cpp
   src/geometry.cpp
   src/point_cloud.cpp
-  src/projection.cpp)
+  src/projection.cpp
+  src/section_turn.cpp)
 add_library(billetmark::pipeline ALIAS billetmark_pipeline)
 target_include_directories(billetmark_pipeline PUBLIC include)
 target_link_libraries(billetmark_pipeline

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <deque>
+#include <Eigen/Geometry>
 #include <future>
 #include <memory>
 #include <sstream>
@@ -27,6 +28,8 @@ double msSince(Clock::time_point t0) {
 struct BilletFrame {
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d axis_point = Eigen::Vector3d::Zero();  ///< the billet's centre axis at y_3d = 0
+  std::optional<double> turn_rad_per_m;  ///< the sections' turn along +R.col(1) (twist), measured
 };
 
 std::optional<BilletFrame> billetFrame(const pipeline::FaceExtractionResult& faces) {
@@ -38,6 +41,7 @@ std::optional<BilletFrame> billetFrame(const pipeline::FaceExtractionResult& fac
   up.normalize();
   BilletFrame f;
   f.origin = faces.pose.ridge_at_y0;
+  f.axis_point = faces.pose.centre_at_y0;
   f.R.col(0) = d.cross(up);
   f.R.col(1) = d;
   f.R.col(2) = up;
@@ -58,7 +62,13 @@ std::optional<BilletFrame> refreshFrame(const pipeline::PointCloud& cloud, const
   fc.crop_y_half_m = cfg.refresh_crop_half_m;
   const pipeline::FaceExtractionResult faces = pipeline::makeFaceExtractor(cfg.face_method, fc)->extract(cloud);
   if (!faces.ok() && why) *why = std::string("face extraction: ") + pipeline::toString(faces.status) + ": " + faces.message;
-  return billetFrame(faces);
+  std::optional<BilletFrame> f = billetFrame(faces);
+  if (f && cfg.refresh_twist) {
+    const pipeline::SectionTurnRate turn = pipeline::measureSectionTurnRate(
+        cloud, faces, cfg.refresh_crop_half_m, cfg.refresh_twist_inlier_m, cfg.refresh_twist_min_points);
+    if (turn.ok) f->turn_rad_per_m = turn.rad_per_m;
+  }
+  return f;
 }
 
 /// What the worker computes from one 3D frame for one flaw.
@@ -162,8 +172,10 @@ struct Work {
   std::optional<RelocOutput> pending;  ///< computed, usable from pending_ready_s
   double pending_ready_s = 0.0;
   std::optional<BilletFrame> frame0;   ///< the billet's frame at the first relocalization
+  double frame0_past_m = 0.0;          ///< the head's distance past the 3D camera then (E2)
   enum class Refresh { kNone, kCapturing, kComputed, kDone } refresh = Refresh::kNone;
   std::optional<BilletFrame> frame1;
+  double frame1_past_m = 0.0;          ///< the head's distance past the 3D camera at the refresh
   double refresh_ready_s = 0.0;
   bool retarget = false;               ///< a refreshed target not yet moved to
   bool fallback_none = false;
@@ -241,6 +253,8 @@ std::string ControllerConfig::validate() const {
   if (!(refresh_guard_s >= 0.0)) s << "controller.refresh_guard_s must be >= 0; ";
   if (!(refresh_max_shift_m > 0.0)) s << "controller.refresh_max_shift_m must be > 0; ";
   if (!(refresh_crop_half_m > 0.0)) s << "controller.refresh_crop_half_m must be > 0; ";
+  if (!(refresh_twist_inlier_m > 0.0)) s << "controller.refresh_twist_inlier_m must be > 0; ";
+  if (refresh_twist_min_points < 3) s << "controller.refresh_twist_min_points must be >= 3; ";
   if (!(press_depth_m >= 0.0)) s << "controller.press_depth_m must be >= 0; ";
   if (!(tool_axis_m.norm() > 0.5)) s << "controller.tool_axis_m must be a direction; ";
   std::string out = s.str();
@@ -481,6 +495,8 @@ struct LineController::Impl {
           camera3d_owner = wi;
           w.refresh = Work::Refresh::kCapturing;
           w.refresh_ready_s = now;  // when the acquisition started, until it is fetched
+          w.frame1_past_m = *past;
+          r.t_refresh_s = now;
         }
         continue;
       }
@@ -515,7 +531,22 @@ struct LineController::Impl {
         // The billet moved rigidly: each point keeps its place in the billet's frame, and the
         // transport to the chalk runs along the ridge as it lies now rather than then.
         const BilletFrame& F0 = *w.frame0;
-        const BilletFrame& F1 = *w.frame1;
+        BilletFrame F1 = *w.frame1;
+        // The section under the camera now lies behind the flaw's by the travel since the
+        // relocalization: on a twisted billet, turned against it about the billet's axis.
+        std::vector<double> rates;
+        for (const auto& rate : {F0.turn_rad_per_m, F1.turn_rad_per_m})
+          if (rate) rates.push_back(*rate);
+        if (cfg.refresh_twist && !rates.empty()) {
+          double rate = 0.0;
+          for (double x : rates) rate += x;
+          rate /= static_cast<double>(rates.size());
+          const double behind_m = w.frame1_past_m - w.frame0_past_m;
+          const Eigen::Matrix3d turn = Eigen::AngleAxisd(rate * behind_m, F1.R.col(1)).toRotationMatrix();
+          F1.origin = F1.axis_point + turn * (F1.origin - F1.axis_point);
+          F1.R = turn * F1.R;
+          r.refresh_turn_deg = rate * behind_m * 180.0 / M_PI;
+        }
         Eigen::Vector3d first_shift = Eigen::Vector3d::Zero();
         for (size_t i = 0; i < w.points_cam.size(); ++i) {
           Eigen::Vector3d& p = w.points_cam[i];
@@ -582,6 +613,7 @@ struct LineController::Impl {
             w.capture_started_s = now;
             if (w.next_capture == 0) {
               r.t_capture_s = now;
+              w.frame0_past_m = *past;
               // Deadline: the pen must start down when the start is pen_lead_s from the chalk.
               const double press_at = pressAt(r);
               r.t_deadline_s = now + (press_at - cfg.pen_lead_s * lineSpeed() - *past) /

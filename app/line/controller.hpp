@@ -95,6 +95,14 @@ struct ControllerConfig {
   double refresh_guard_s = 1.0;    ///< no refresh frame when a flaw reaches the camera sooner
   double refresh_max_shift_m = 0.01;  ///< a larger measured motion is a wrong fit, not used
   double refresh_crop_half_m = 0.15;  ///< the billet's frame is fitted over +-this along y_3d
+  /// A twisted billet's sections turn along it, so the section under the 3D camera at the
+  /// refresh lies turned against the flaw's, which is then further down the line. The turn rate
+  /// is measured in both frames (their near and far halves) and the refreshed frame turned on
+  /// to the flaw's section about the billet's axis. Off: the refreshed frame is taken as the
+  /// flaw's.
+  bool refresh_twist = true;
+  double refresh_twist_inlier_m = 0.001;  ///< points this near a face's plane measure the turn
+  int refresh_twist_min_points = 2000;    ///< per half-face, or the turn is not measured
   double press_depth_m = 0.004;    ///< the chalk's target lies this far into the surface, m
                                    ///< (the compliant holder takes it up)
   Eigen::Vector3d tool_axis_m = -Eigen::Vector3d::UnitZ();  ///< pressing direction in M
@@ -125,6 +133,8 @@ struct FlawRecord {
   /// pose_refresh: the billet's motion since the relocalization, moved into the targets (camera
   /// frame, m), or why there was none.
   std::optional<Eigen::Vector3d> refresh_shift_cam;
+  std::optional<double> refresh_turn_deg;  ///< the twist turned into the refreshed frame, deg
+  std::optional<double> t_refresh_s;       ///< when the refresh frame was triggered
   std::string refresh_note;
   double descriptor_distance = 0.0;
   Outcome outcome = Outcome::kPending;

@@ -99,5 +99,64 @@ TEST(RenderedRelocalization, TheProjectedStartStaysOnTheFlawWhereverTheBilletSit
   EXPECT_GT(worst_measured, 3.0 * worst_nominal);
 }
 
+// A twisted billet's sections turn along it. One rendered 3D frame (every sensor effect on)
+// measures how fast, from its near and far halves, against the turn of the billet's true faces
+// between the same two sections; and a straight billet measures no turn.
+TEST(RenderedRelocalization, TheSectionsTurnAlongATwistedBilletIsMeasuredInOneFrame) {
+  const app::TrialSpec spec =
+      app::scenarioTrialSpec(scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml"));
+  const hal::SimLineConfig& lc = spec.line;
+  const double y = lc.camera3d.T_world_camera.translation().y();
+  const double start = 5.0;  // the section at y_3d = 0, behind the head
+  const Eigen::Isometry3d T_cw = lc.camera3d.T_world_camera.inverse();
+  pipeline::FaceExtractionConfig fc = spec.controller.face_extraction;
+  fc.crop_y_half_m = spec.controller.refresh_crop_half_m;
+  const auto extractor = pipeline::makeFaceExtractor(spec.controller.face_method, fc);
+  for (double twist_deg_per_m : {0.0, 0.75, -0.75, 0.3}) {
+    render::SceneState s = render::emptyLineScene(lc.layout);
+    render::BilletInstance b;
+    b.geometry = spec.billet;
+    b.geometry.twist_rad_per_m = twist_deg_per_m * M_PI / 180.0;
+    b.T_world_billet = render::nominalBilletPose(lc.layout, y + start);
+    s.billets.push_back(b);
+    const render::DepthCapture cap = render::threadRenderer().render(s, lc.camera3d, 1);
+    ASSERT_EQ(cap.error, "");
+    const pipeline::PinholeIntrinsics k{cap.intrinsics.fx_px, cap.intrinsics.fy_px, cap.intrinsics.cx_px,
+                                        cap.intrinsics.cy_px};
+    const pipeline::PointCloud cloud = pipeline::cloudFromZ16(cap.depth_z16, cap.intrinsics.width,
+                                                              cap.intrinsics.height, cap.depth_scale_m, k);
+    const pipeline::FaceExtractionResult faces = extractor->extract(cloud);
+    ASSERT_TRUE(faces.ok()) << faces.message;
+    const pipeline::SectionTurnRate rate = pipeline::measureSectionTurnRate(
+        cloud, faces, fc.crop_y_half_m, spec.controller.refresh_twist_inlier_m, spec.controller.refresh_twist_min_points);
+    ASSERT_TRUE(rate.ok) << rate.message;
+    // The truth: the true faces' mean normal, in the camera frame, at two sections 0.1 m apart.
+    const Eigen::Vector3d d = faces.pose.ridge_direction;
+    auto upAt = [&](double along) {
+      Eigen::Vector3d u = Eigen::Vector3d::Zero();
+      for (auto face : {sim::BilletFace::kA, sim::BilletFace::kB}) {
+        auto p = [&](double across, double a) {
+          return T_cw * (b.T_world_billet * sim::deformBilletPoint(b.geometry, sim::facePointStraight(b.geometry, face, across, a)));
+        };
+        const Eigen::Vector3d o = p(0.07, along);
+        Eigen::Vector3d n = (p(0.08, along) - o).cross(p(0.07, along + 0.01) - o).normalized();
+        if (n.z() > 0) n = -n;  // toward the camera
+        u += n;
+      }
+      u -= u.dot(d) * d;
+      return u.normalized();
+    };
+    const Eigen::Vector3d u1 = upAt(start + 0.05), u2 = upAt(start - 0.05);  // behind, then ahead
+    const double s1 = (T_cw * (b.T_world_billet * Eigen::Vector3d(0, -(start + 0.05), 0))).dot(d);
+    const double s2 = (T_cw * (b.T_world_billet * Eigen::Vector3d(0, -(start - 0.05), 0))).dot(d);
+    const double truth = std::atan2(d.dot(u1.cross(u2)), u1.dot(u2)) / (s2 - s1);
+    std::printf("  twist %+.2f deg/m: measured turn %+.4f deg/m, true %+.4f deg/m (%d points)\n", twist_deg_per_m,
+                rate.rad_per_m * 180.0 / M_PI, truth * 180.0 / M_PI, rate.points);
+    EXPECT_NEAR(std::abs(truth) * 180.0 / M_PI, std::abs(twist_deg_per_m), 0.01);
+    // Over the 1.8 m to the chalk, 0.05 deg/m is 0.09 deg: under 0.1 mm at a face's far edge.
+    EXPECT_NEAR(rate.rad_per_m * 180.0 / M_PI, truth * 180.0 / M_PI, 0.05);
+  }
+}
+
 }  // namespace
 }  // namespace billetmark

@@ -130,6 +130,20 @@ struct FaceExtractionResult {
   double totalMs() const;
 };
 
+/// How fast the billet's cross-sections turn along it (a twisted billet), from one frame whose
+/// faces were found: each face's points within inlier_m of its fitted plane and within half_m of
+/// y_3d = 0 are refitted apart on either side of y_3d = 0, and the two faces' mean normal turns
+/// about the ridge from the near half to the far half by the rate times the distance between the
+/// halves' centroids along the ridge.
+struct SectionTurnRate {
+  bool ok = false;
+  double rad_per_m = 0.0;  ///< turn about +pose.ridge_direction per metre along it (right hand)
+  int points = 0;          ///< points used, over the four half-faces
+  std::string message;     ///< why not, when !ok
+};
+SectionTurnRate measureSectionTurnRate(const PointCloud& cloud, const FaceExtractionResult& faces, double half_m,
+                                       double inlier_m, int min_points_per_half);
+
 /// One interface, two implementations (chosen by configuration).
 class FaceExtractor {
  public:

@@ -92,6 +92,9 @@ struct Scenario {
   double refresh_guard_s = 1.0;       ///< no refresh frame when a flaw reaches the 3D camera sooner
   double refresh_max_shift_mm = 10.0; ///< a larger measured motion is a wrong fit, not used
   double refresh_crop_half_mm = 150.0;  ///< the billet's frame is fitted over +-this along y_3d
+  bool refresh_twist = true;          ///< the sections' turn (twist) measured and taken into the refresh
+  double refresh_twist_inlier_mm = 1.0;  ///< points this near a face's plane measure the turn
+  int refresh_twist_min_points = 2000;   ///< per half-face, or the turn is not measured
   // calibration (Section 6.1 in the twin)
   int calibration_points = 8;
   double picking_error_mm = 0.0;
