@@ -111,11 +111,22 @@ struct Row {
   int false_detections = 0;  ///< of the whole trial (on each of its rows)
   bool failed() const { return status.rfind("error", 0) == 0; }  ///< the trial did not run to its end
   double wall_s = 0.0;
+  /// The twin's audit of the signed deviation, one value per budgetTerms() (NaN: none).
+  std::vector<double> budget_mm = std::vector<double>(budgetTerms().size(), kNaN);
 };
 
-const char* kRowHeader =
-    "unit,value_index,value,mode,trial,seed,status,flaw_id,face,detected,outcome,reason,fusion_branch,"
-    "mean_abs_dev_mm,max_abs_dev_mm,covered_fraction,fully_covered,trial_false_detections,trial_wall_s";
+constexpr size_t kFixedColumns = 19;
+
+const std::string& rowHeader() {
+  static const std::string h = [] {
+    std::string s =
+        "unit,value_index,value,mode,trial,seed,status,flaw_id,face,detected,outcome,reason,fusion_branch,"
+        "mean_abs_dev_mm,max_abs_dev_mm,covered_fraction,fully_covered,trial_false_detections,trial_wall_s";
+    for (const BudgetTerm& t : budgetTerms()) s += std::string(",budget_") + t.name + "_mm";
+    return s;
+  }();
+  return h;
+}
 
 std::string num(double v, int digits = 4) {
   if (!std::isfinite(v)) return "";
@@ -127,12 +138,14 @@ std::string num(double v, int digits = 4) {
 void writeRows(const fs::path& path, const std::vector<Row>& rows) {
   std::ofstream out(path);
   if (!out) throw CliError("cannot write " + path.string());
-  out << kRowHeader << "\n";
+  out << rowHeader() << "\n";
   for (const Row& r : rows) {
     out << r.unit << "," << r.value_index << "," << csvText(r.value) << "," << r.mode << "," << r.trial << ","
         << r.seed << "," << csvText(r.status) << "," << r.flaw_id << "," << r.face << "," << r.detected << ","
         << r.outcome << "," << csvText(r.reason) << "," << r.branch << "," << num(r.mean_dev_mm) << "," << num(r.max_dev_mm) << ","
-        << num(r.covered) << "," << r.fully << "," << r.false_detections << "," << num(r.wall_s, 3) << "\n";
+        << num(r.covered) << "," << r.fully << "," << r.false_detections << "," << num(r.wall_s, 3);
+    for (double b : r.budget_mm) out << "," << num(b);
+    out << "\n";
   }
   if (!out) throw CliError("cannot write " + path.string());
 }
@@ -141,7 +154,8 @@ std::vector<Row> readRows(const fs::path& path) {
   std::ifstream in(path);
   if (!in) throw CliError("cannot read " + path.string());
   std::string line;
-  if (!std::getline(in, line) || line != kRowHeader)
+  const size_t columns = kFixedColumns + budgetTerms().size();
+  if (!std::getline(in, line) || line != rowHeader())
     throw CliError(path.string() + ": not a sweep's units.csv (header differs)");
   std::vector<Row> rows;
   int lineno = 1;
@@ -153,7 +167,8 @@ std::vector<Row> readRows(const fs::path& path) {
     std::istringstream ls(line);
     while (std::getline(ls, cell, ',')) c.push_back(cell);
     if (!line.empty() && line.back() == ',') c.emplace_back();
-    if (c.size() != 19) throw CliError(path.string() + ":" + std::to_string(lineno) + ": expected 19 columns");
+    if (c.size() != columns)
+      throw CliError(path.string() + ":" + std::to_string(lineno) + ": expected " + std::to_string(columns) + " columns");
     try {
       Row r;
       r.unit = std::stoi(c[0]);
@@ -175,6 +190,10 @@ std::vector<Row> readRows(const fs::path& path) {
       r.fully = std::stoi(c[16]);
       r.false_detections = std::stoi(c[17]);
       r.wall_s = std::stod(c[18]);
+      for (size_t k = 0; k < r.budget_mm.size(); ++k) {
+        const std::string& b = c[kFixedColumns + k];
+        r.budget_mm[k] = b.empty() ? kNaN : std::stod(b);
+      }
       rows.push_back(std::move(r));
     } catch (const std::exception&) {
       throw CliError(path.string() + ":" + std::to_string(lineno) + ": malformed row");
@@ -505,6 +524,9 @@ int sweepCommand(const SweepOptions& o) {
           row.max_dev_mm = f.deviation.samples_with_chalk ? f.deviation.max_abs_dev_m * 1e3 : kNaN;
           row.covered = f.deviation.covered_fraction;
           row.fully = f.deviation.fully_covered ? 1 : 0;
+          if (f.budget) {
+            for (size_t j = 0; j < budgetTerms().size(); ++j) row.budget_mm[j] = (*f.budget).*(budgetTerms()[j].mm);
+          }
           rows.push_back(std::move(row));
         }
         return rows;

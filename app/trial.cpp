@@ -29,11 +29,11 @@ void waitIdle(sim::Twin& t, double max_s) {
 /// Centroid (pixels) of what became brighter between two intensity images, weighted by the
 /// increase; false when nothing did.
 bool newBrightBlob(const std::vector<std::uint8_t>& before, const std::vector<std::uint8_t>& after, int width,
-                   double& u, double& v) {
+                   int min_increase, double& u, double& v) {
   double sw = 0, su = 0, sv = 0;
   for (size_t i = 0; i < after.size() && i < before.size(); ++i) {
     const int d = static_cast<int>(after[i]) - static_cast<int>(before[i]);
-    if (d < 20) continue;
+    if (d < min_increase) continue;
     sw += d;
     su += d * static_cast<double>(i % static_cast<size_t>(width));
     sv += d * static_cast<double>(i / static_cast<size_t>(width));
@@ -45,23 +45,24 @@ bool newBrightBlob(const std::vector<std::uint8_t>& before, const std::vector<st
 }
 
 /// The 3D point of pixel (u, v): a plane fitted to the valid depth around it, cut by its ray.
-bool pointFromDepth(const render::DepthCapture& c, double u, double v, Eigen::Vector3d& out) {
-  // The depth points of a 9 x 9 window (about 3.5 mm) around the dot. One speckle outlier or
-  // flying pixel among them would tilt a least-squares plane past the flatness check and lose the
-  // dot: points farther than 3 mm in depth from the window's median go first (the window spans
-  // under 2.5 mm of depth on a face at 45 degrees), then those off the first plane by more than
-  // three times its RMS (and 0.5 mm).
+bool pointFromDepth(const render::DepthCapture& c, double u, double v, const CalibrationProcedure& proc,
+                    Eigen::Vector3d& out) {
+  // The depth points of a window around the dot (9 x 9 by default, about 3.5 mm). One speckle
+  // outlier or flying pixel among them would tilt a least-squares plane past the flatness check
+  // and lose the dot: points farther than the depth gate (3 mm) from the window's median go first
+  // (the window spans under 2.5 mm of depth on a face at 45 degrees), then those off the first
+  // plane by more than three times its RMS (and the residual gate, 0.5 mm).
   const int uc = static_cast<int>(std::lround(u)), vc = static_cast<int>(std::lround(v));
+  const int h = proc.dot_window_half_px;
   std::vector<Eigen::Vector3d> pts;
-  pts.reserve(81);
-  for (int dv = -4; dv <= 4; ++dv) {
-    for (int du = -4; du <= 4; ++du) {
+  pts.reserve(static_cast<size_t>((2 * h + 1) * (2 * h + 1)));
+  for (int dv = -h; dv <= h; ++dv) {
+    for (int du = -h; du <= h; ++du) {
       Eigen::Vector3d p;
       if (c.pointAt(uc + du, vc + dv, p)) pts.push_back(p);
     }
   }
   if (pts.size() < 10) return false;
-  constexpr double kDepthGateM = 0.003, kMinResidualGateM = 0.0005;
   std::vector<double> z;
   z.reserve(pts.size());
   for (const Eigen::Vector3d& p : pts) z.push_back(p.z());
@@ -70,7 +71,7 @@ bool pointFromDepth(const render::DepthCapture& c, double u, double v, Eigen::Ve
   std::vector<Eigen::Vector3d> near;
   near.reserve(pts.size());
   for (const Eigen::Vector3d& p : pts) {
-    if (std::abs(p.z() - z_med) <= kDepthGateM) near.push_back(p);
+    if (std::abs(p.z() - z_med) <= proc.dot_depth_gate_m) near.push_back(p);
   }
   pipeline::PlaneAccumulator first;
   for (const Eigen::Vector3d& p : near) first.add(p);
@@ -78,7 +79,7 @@ bool pointFromDepth(const render::DepthCapture& c, double u, double v, Eigen::Ve
   if (first.n < 10 || !first.fit(pl)) return false;
   double ss = 0.0;
   for (const Eigen::Vector3d& p : near) ss += std::pow(pl.normal.dot(p) + pl.offset_m, 2);
-  const double gate = std::max(kMinResidualGateM, 3.0 * std::sqrt(ss / first.n));
+  const double gate = std::max(proc.dot_residual_gate_m, 3.0 * std::sqrt(ss / first.n));
   pipeline::PlaneAccumulator acc;
   for (const Eigen::Vector3d& p : pts) {
     if (std::abs(pl.normal.dot(p) + pl.offset_m) <= gate) acc.add(p);
@@ -152,6 +153,10 @@ std::string CalibrationProcedure::validate() const {
   if (!(placement_spacing_m >= 0.0)) s << "calibration.placement_spacing_m must be >= 0; ";
   if (!(approach_m >= 0.0)) s << "calibration.approach_m must be >= 0; ";
   if (!(approach_speed_m_s > 0.0)) s << "calibration.approach_speed_m_s must be > 0; ";
+  if (dot_min_increase < 1 || dot_min_increase > 255) s << "calibration.dot_min_increase must be 1..255; ";
+  if (dot_window_half_px < 2) s << "calibration.dot_window_half_px must be >= 2; ";
+  if (!(dot_depth_gate_m > 0.0)) s << "calibration.dot_depth_gate_mm must be > 0; ";
+  if (!(dot_residual_gate_m > 0.0)) s << "calibration.dot_residual_gate_mm must be > 0; ";
   std::string out = s.str();
   if (!out.empty()) out.resize(out.size() - 2);
   return out;
@@ -253,7 +258,8 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
       render::DepthCapture now = cap.capture3d(seed);
       double u = 0, v = 0;
       Eigen::Vector3d q;
-      if (newBrightBlob(prev.intensity, now.intensity, now.intrinsics.width, u, v) && pointFromDepth(now, u, v, q)) {
+      if (newBrightBlob(prev.intensity, now.intensity, now.intrinsics.width, proc.dot_min_increase, u, v) &&
+          pointFromDepth(now, u, v, proc, q)) {
         if (proc.picking_error_m > 0) q += Eigen::Vector3d(pick(rng), pick(rng), pick(rng));
         pairs.push_back({static_cast<int>(pairs.size() + 1), d.p_manip, q});
       }
@@ -299,7 +305,7 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
       const render::MtImage after = det.capture2d(face, seed);
       if (!before.error.empty() || !after.error.empty() || before.mono8.empty()) continue;
       double u = 0, v = 0;
-      if (!newBrightBlob(before.mono8, after.mono8, after.width, u, v)) continue;
+      if (!newBrightBlob(before.mono8, after.mono8, after.width, proc.dot_min_increase, u, v)) continue;
       const double x2d = (geo.flip_columns ? geo.x_origin_px - u : u - geo.x_origin_px) * geo.mm_per_px * 1e-3;
       obs.emplace_back(x2d, d.p_manip);
     }
@@ -648,6 +654,10 @@ CalibrationProcedure scenarioCalibration(const scenarios::Scenario& s) {
   p.placement_spacing_m = s.calibration_placement_spacing_m;
   p.approach_m = s.calibration_approach_m;
   p.approach_speed_m_s = s.calibration_approach_speed_m_s;
+  p.dot_min_increase = s.calibration_dot_min_increase;
+  p.dot_window_half_px = s.calibration_dot_window_half_px;
+  p.dot_depth_gate_m = s.calibration_dot_depth_gate_mm * 1e-3;
+  p.dot_residual_gate_m = s.calibration_dot_residual_gate_mm * 1e-3;
   return p;
 }
 

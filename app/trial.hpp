@@ -63,6 +63,14 @@ struct CalibrationProcedure {
   /// line's speed but at most approach_speed_m_s, and stopped there; 0: set down at rest.
   double approach_m = 0.0;
   double approach_speed_m_s = 0.2;
+  /// Finding the dots: a dot is what became at least this much brighter (8-bit counts) when it
+  /// was drawn, its 3D point the plane through the depth of a window of +-this many pixels
+  /// around it, after points farther than the depth gate from the window's median depth and then
+  /// those off the first plane by more than max(residual gate, 3 x its RMS) are dropped.
+  int dot_min_increase = 20;
+  int dot_window_half_px = 4;
+  double dot_depth_gate_m = 0.003;
+  double dot_residual_gate_m = 0.0005;
   std::string validate() const;  ///< empty when valid
 };
 

@@ -41,7 +41,7 @@ for f in sweep.csv sweep.json sweep_none.dat sweep_fused.dat; do
   check "merged $f is the one machine's" cmp "$work/one/$f" "$work/m/$f"
 done
 check "units identical but for wall time" \
-  cmp <(cut -d, -f1-18 "$work/one/units.csv") <(cut -d, -f1-18 "$work/m/units.csv")
+  cmp <(cut -d, -f1-18,20- "$work/one/units.csv") <(cut -d, -f1-18,20- "$work/m/units.csv")
 check "one row per value and mode" test "$(tail -n +2 "$work/one/sweep.csv" | wc -l)" -eq 4
 check "every flaw counted" test "$(awk -F, 'NR > 1 { n += $6 } END { print n }' "$work/one/sweep.csv")" -eq 4
 check "plots drawn" test -s "$work/one/sweep.png" -a -s "$work/one/sweep.svg"

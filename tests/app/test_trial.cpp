@@ -5,6 +5,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <limits>
 #include <thread>
 
 #include "scenarios/config_error.hpp"
@@ -353,6 +355,42 @@ TEST(TrialCalibrationAccuracy, PlacementsAlongTheLineAverageOutTheRestingPose) {
   EXPECT_LT(err_spread, 0.25 * err_one);
 }
 
+// A twisted billet (0.75 deg/m, otherwise a quiet line) with the pose refresh: the refresh frame
+// sees a section about 1.3 m behind the flaw's, turned against it by the twist. Turned back by
+// the twist each frame measures, the refresh takes out the motion until its frame (the budget's
+// transport + refresh); taken as the flaw's own section, it leaves a bias of about a millimetre.
+TEST(TrialRefresh, TheRefreshFrameIsTurnedByTheTwistOnToTheFlawsSection) {
+  auto run = [](bool twist) {
+    app::TrialSpec spec = shortLine("fused", {"billet.twist_deg_per_m=0.75", "line.pose_refresh=true",
+                                              std::string("refresh.twist=") + (twist ? "true" : "false")});
+    spec.flaws[0].start_m = 2.0;
+    return calibrateAndRun(spec);
+  };
+  const app::TrialResult on = run(true), off = run(false);
+  ASSERT_EQ(on.error, "");
+  ASSERT_EQ(off.error, "");
+  ASSERT_EQ(on.flaws.size(), 1u);
+  ASSERT_EQ(off.flaws.size(), 1u);
+  for (const app::TrialResult* r : {&on, &off}) {
+    const app::FlawResult& f = r->flaws[0];
+    ASSERT_TRUE(f.record.has_value()) << "not detected";
+    ASSERT_TRUE(f.record->refresh_shift_cam.has_value()) << f.record->refresh_note;
+    ASSERT_TRUE(f.budget.has_value());
+  }
+  ASSERT_TRUE(on.flaws[0].record->refresh_turn_deg.has_value());
+  EXPECT_FALSE(off.flaws[0].record->refresh_turn_deg.has_value());
+  // 0.75 deg/m over the travel between the two frames (the chalk offset less the refresh's lead).
+  EXPECT_NEAR(std::abs(*on.flaws[0].record->refresh_turn_deg), 0.75 * 1.3, 0.2);
+  const app::DeviationBudget& a = *on.flaws[0].budget;
+  const app::DeviationBudget& b = *off.flaws[0].budget;
+  std::printf("  until the refresh frame, less the refresh: %+.3f mm turned, %+.3f mm not; after it %+.3f mm\n",
+              a.transport_mm + a.refresh_mm, b.transport_mm + b.refresh_mm, a.after_refresh_mm);
+  EXPECT_LT(std::abs(a.transport_mm + a.refresh_mm), 0.3);
+  EXPECT_GT(std::abs(b.transport_mm + b.refresh_mm), 0.6);
+  // The motion after the refresh frame is the same billet's either way.
+  EXPECT_NEAR(a.after_refresh_mm, b.after_refresh_mm, 0.05);
+}
+
 TEST(TrialCalibration, AnImpossibleProcedureIsRefusedByName) {
   const app::TrialSpec spec = shortLine("fused");
   app::CalibrationProcedure p;
@@ -365,6 +403,15 @@ TEST(TrialCalibration, AnImpossibleProcedureIsRefusedByName) {
   too_far.placement_spacing_m = 3.0;  // 21 m: the dots would lie off a 14 m billet
   const app::CalibrationOutcome f = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 1, too_far);
   EXPECT_NE(f.error.find("calibration.placement_spacing_m"), std::string::npos) << f.error;
+  app::CalibrationProcedure finder;
+  finder.dot_min_increase = 0;
+  finder.dot_window_half_px = 1;
+  finder.dot_depth_gate_m = 0.0;
+  finder.dot_residual_gate_m = std::numeric_limits<double>::quiet_NaN();
+  const app::CalibrationOutcome g = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 1, finder);
+  for (const char* key : {"calibration.dot_min_increase", "calibration.dot_window_half_px", "calibration.dot_depth_gate_mm",
+                          "calibration.dot_residual_gate_mm"})
+    EXPECT_NE(g.error.find(key), std::string::npos) << key << ": " << g.error;
 }
 
 // The deviation budget (audit against the twin's truth): a calibration made wrong on purpose by

@@ -108,6 +108,12 @@ struct Scenario {
   /// all: a single resting pose sets the transfer by up to millimetres.
   int calibration_placements = 8;
   double calibration_placement_spacing_m = 1.75;
+  /// Finding the dots (app::CalibrationProcedure): the brightness increase that makes a dot, the
+  /// depth window's half size and its two outlier gates.
+  int calibration_dot_min_increase = 20;
+  int calibration_dot_window_half_px = 4;
+  double calibration_dot_depth_gate_mm = 3.0;
+  double calibration_dot_residual_gate_mm = 0.5;
 
   ScenarioExpect expect;
 };
