@@ -422,23 +422,23 @@ int fig9Command(const Fig9Options& o) {
       gp << "set terminal svg size 1400,600 font 'Sans,12'\n";
     }
     gp << "set output '" << (dir / (std::string("fig9.") + term)).string() << "'\n"
-       << "set datafile separator ','\nset key top left\nset grid ytics\n"
+       << "set datafile separator ','\nset key top right\nset grid ytics\n"
        << "set multiplot layout 1,2 title 'Centre-line deviation between flaw and chalk line, " << o.trials
        << " trials (faces alternating A, B), same seeds'\n"
        << "set xlabel 'trial'\nset ylabel 'deviation |d| (mm)'\nset xrange [0.3:" << o.trials + 0.7 << "]\nset xtics 1\n"
        << "set yrange [0:*]\nset style fill solid 0.6\nset boxwidth 0.35\n"
        << "set yrange [0:" << chalk_half + 1.0 << "]\n"
-       << "label(out, full) = out eq 'unmarked' ? 'unmarked' : (full > 0 ? 'covered' : 'not fully covered')\n"
+       << "label(out, full, frac) = out eq 'unmarked' ? 'unmarked' : (full > 0 ? 'covered' : sprintf('%.0f%% covered', 100 * frac))\n"
        << "set title '(a) without relocalization: static 2D-camera calibration + encoder'\n"
        << "plot '" << (dir / "fig9.csv").string() << "' every ::1 using 1:9 with points pt 2 ps 1.5 lc rgb '#aa0000' title 'max |d|', "
        << "'' every ::1 using 1:8 with boxes lc rgb '#dd6655' title 'mean |d|', "
-       << "'' every ::1 using 1:(0.15):(label(stringcolumn(13), $11)) with labels rotate left font ',10' notitle, "
-       << chalk_half << " - 0.5 with lines dt 2 lc rgb 'black' title 'covered while |d| is below this (1 mm flaw, 8 mm chalk)'\n"
+       << "'' every ::1 using 1:(0.15):(label(stringcolumn(13), $11, $10)) with labels rotate left font ',10' notitle, "
+       << chalk_half << " - 0.5 with lines dt 2 lc rgb 'black' title 'covered below this (1 mm flaw, 8 mm chalk)'\n"
        << "set title '(b) with the 3D camera relocalization (Eq. 6)'\n"
        << "plot '" << (dir / "fig9.csv").string() << "' every ::1 using 1:5 with points pt 2 ps 1.5 lc rgb '#003399' title 'max |d|', "
        << "'' every ::1 using 1:4 with boxes lc rgb '#5588dd' title 'mean |d|', "
-       << "'' every ::1 using 1:(0.15):(label(stringcolumn(12), $7)) with labels rotate left font ',10' notitle, "
-       << chalk_half << " - 0.5 with lines dt 2 lc rgb 'black' title 'covered while |d| is below this (1 mm flaw, 8 mm chalk)'\n"
+       << "'' every ::1 using 1:(0.15):(label(stringcolumn(12), $7, $6)) with labels rotate left font ',10' notitle, "
+       << chalk_half << " - 0.5 with lines dt 2 lc rgb 'black' title 'covered below this (1 mm flaw, 8 mm chalk)'\n"
        << "unset multiplot\n";
   }
   gnuplot((dir / "fig9_png.gp").string());
