@@ -432,8 +432,11 @@ std::optional<DeviationBudget> deviationBudget(const hal::SimLine& simline, cons
   const Eigen::Vector3d ridge_w = *pose_capture * Eigen::Vector3d(0, -t.start_m, 0);
   d.capture_lateral_mm = ridge_w.x() * 1e3;
   d.capture_height_mm = (ridge_w.z() - spec.line.layout.ridgeZ()) * 1e3;
-  const Eigen::Matrix3d& R = pose_capture->linear();
-  d.capture_roll_deg = std::atan2(R(0, 2), R(2, 2)) * 180.0 / 3.14159265358979323846;
+  // The roll of the flaw's own section (on a twisted billet the sections lie turned against the
+  // head's): its face's normal about +Y against the face's nominal normal.
+  const Eigen::Vector3d n_w = pose_capture->linear() * faceAt(t.start_m).n;
+  const Eigen::Vector3d n_0 = sim::faceNormalStraight(t.face);
+  d.capture_roll_deg = (std::atan2(n_w.x(), n_w.z()) - std::atan2(n_0.x(), n_0.z())) * 180.0 / 3.14159265358979323846;
   for (double v : {d.relocalization_mm, d.calibration_mm, d.transport_mm, d.refresh_mm, d.after_refresh_mm, d.chalk_mm})
     if (!std::isfinite(v)) return std::nullopt;
   return d;
@@ -714,6 +717,18 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.acquisition_timeout_s = s.acquisition_timeout_ms * 1e-3;
   t.controller.line_samples = s.line_frames;
   pipeline::parseProjectionScale(s.projection_scale, t.controller.projection.scale);
+  {
+    pipeline::DescriptorConfig& d = t.controller.descriptor;
+    d.h1 = s.descriptor_h1;
+    d.grid = s.descriptor_grid;
+    d.harmonic_m = s.descriptor_harmonic_m;
+    d.cell_mm = s.descriptor_cell_mm;
+    d.smooth_mm = s.descriptor_smooth_mm;
+    d.search_half_across_mm = d.search_half_along_mm = s.descriptor_search_half_mm;
+    d.flaw_mask_half_width_mm = s.descriptor_mask_half_width_mm;
+    t.controller.detection.descriptor = d;  // D_2d and D_3d alike
+    t.controller.fusion.h2_m = s.fusion_h2_mm * 1e-3;
+  }
   t.controller.refresh_lead_s = s.refresh_lead_s;
   t.controller.refresh_min_s = s.refresh_min_s;
   t.controller.refresh_guard_s = s.refresh_guard_s;

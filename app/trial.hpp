@@ -103,7 +103,8 @@ struct DeviationBudget {
   /// the motion after it (0 without a refresh); the terms still add up to the deviation.
   double after_refresh_mm = 0.0;
   /// The billet's ridge at the flaw's start, at the capture, against the nominal pose:
-  /// across the line (+X), height (+Z) in mm and roll about +Y in degrees.
+  /// across the line (+X), height (+Z) in mm and the roll about +Y of the flaw's section (its
+  /// face's normal; on a twisted billet not the head's) in degrees.
   double capture_lateral_mm = 0.0, capture_height_mm = 0.0, capture_roll_deg = 0.0;
 };
 

@@ -546,6 +546,8 @@ struct LineController::Impl {
           F1.origin = F1.axis_point + turn * (F1.origin - F1.axis_point);
           F1.R = turn * F1.R;
           r.refresh_turn_deg = rate * behind_m * 180.0 / M_PI;
+        } else if (cfg.refresh_twist) {
+          r.refresh_note = "refresh without the twist: its rate was measured in neither frame";
         }
         Eigen::Vector3d first_shift = Eigen::Vector3d::Zero();
         for (size_t i = 0; i < w.points_cam.size(); ++i) {

@@ -232,6 +232,50 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_EQ(set.controller.validate(), "");
 }
 
+TEST(TrialSpecFromScenario, DescriptorAndFusionKeysReachBothEndsOfTheMatch) {
+  const std::string nominal = std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml";
+  const app::TrialSpec defaults = app::scenarioTrialSpec(scenarios::loadScenario(nominal));
+  // Unset, the pipeline's own defaults hold.
+  const pipeline::DescriptorConfig d0;
+  EXPECT_DOUBLE_EQ(defaults.controller.descriptor.h1, d0.h1);
+  EXPECT_EQ(defaults.controller.descriptor.grid, d0.grid);
+  EXPECT_EQ(defaults.controller.descriptor.harmonic_m, d0.harmonic_m);
+  EXPECT_DOUBLE_EQ(defaults.controller.descriptor.cell_mm, d0.cell_mm);
+  EXPECT_DOUBLE_EQ(defaults.controller.descriptor.smooth_mm, d0.smooth_mm);
+  EXPECT_DOUBLE_EQ(defaults.controller.descriptor.search_half_across_mm, d0.search_half_across_mm);
+  EXPECT_DOUBLE_EQ(defaults.controller.descriptor.search_half_along_mm, d0.search_half_along_mm);
+  EXPECT_DOUBLE_EQ(defaults.controller.descriptor.flaw_mask_half_width_mm, d0.flaw_mask_half_width_mm);
+  EXPECT_DOUBLE_EQ(defaults.controller.fusion.h2_m, pipeline::FusionConfig{}.h2_m);
+
+  const app::TrialSpec set = app::scenarioTrialSpec(scenarios::loadScenario(
+      nominal, {"descriptor.h1=0.35", "descriptor.grid=6", "descriptor.harmonic_m=1", "descriptor.cell_mm=2",
+                "descriptor.smooth_mm=1", "descriptor.search_half_mm=5", "descriptor.mask_half_width_mm=3",
+                "fusion.h2_mm=2.5"}));
+  // D_2d (the detector) and D_3d (the controller) must be computed alike, or Eq. 3 compares
+  // unlike things.
+  for (const pipeline::DescriptorConfig* d : {&set.controller.descriptor, &set.controller.detection.descriptor}) {
+    EXPECT_DOUBLE_EQ(d->h1, 0.35);
+    EXPECT_EQ(d->grid, 6);
+    EXPECT_EQ(d->harmonic_m, 1);
+    EXPECT_DOUBLE_EQ(d->cell_mm, 2.0);
+    EXPECT_DOUBLE_EQ(d->smooth_mm, 1.0);
+    EXPECT_DOUBLE_EQ(d->search_half_across_mm, 5.0);
+    EXPECT_DOUBLE_EQ(d->search_half_along_mm, 5.0);
+    EXPECT_DOUBLE_EQ(d->flaw_mask_half_width_mm, 3.0);
+  }
+  EXPECT_DOUBLE_EQ(set.controller.fusion.h2_m, 0.0025);
+  EXPECT_EQ(set.controller.validate(), "");
+
+  for (const std::string bad : {"descriptor.h1=0", "descriptor.grid=0", "descriptor.cell_mm=0.5", "fusion.h2_mm=-1"}) {
+    try {
+      scenarios::loadScenario(nominal, {bad});
+      ADD_FAILURE() << bad << " was accepted";
+    } catch (const scenarios::ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(bad.substr(0, bad.find('='))), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(TrialSpecFromScenario, AFixedInstallationIsTheScenarioSeedsRollerTable) {
   const std::string nominal = std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml";
   const app::TrialSpec own = app::scenarioTrialSpec(scenarios::loadScenario(nominal));

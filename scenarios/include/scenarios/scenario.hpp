@@ -73,6 +73,15 @@ struct Scenario {
   double edge_search_mm = 25.0;       ///< the corners' glow looked for this far around where calibrated
   double edge_pair_tolerance_mm = 3.0;  ///< the two corners' glow one face width apart within this
   bool pose_refresh = false;          ///< a second 3D frame before the chalk (beyond the paper)
+  // the SIFT-like descriptor (Eqs. 2-3) and Eq. 6 (pipeline/descriptor.hpp, fusion.hpp)
+  double descriptor_h1 = 0.5;         ///< Eq. 3: a match needs the distance of unit descriptors <= h1
+  int descriptor_grid = 4;            ///< subdivisions per side (n = grid^2)
+  int descriptor_harmonic_m = 2;      ///< m of Eq. 2
+  double descriptor_cell_mm = 3.0;    ///< side of one subdivision on the face
+  double descriptor_smooth_mm = 0.5;  ///< Gaussian sigma before gradients (0: off)
+  double descriptor_search_half_mm = 8.0;  ///< search window half-size, across and along
+  double descriptor_mask_half_width_mm = 2.0;  ///< the flaw's own band left out of D (0: off)
+  double fusion_h2_mm = 1.0;          ///< Eq. 6: P_sif is taken when within this of P_proj
   // marking (the controller's chalk; a site tunes these to its manipulator and pen)
   double overdraw_mm = 5.0;           ///< the chalk starts this early and ends this late
   double pen_lead_ms = -1.0;          ///< pen down commanded this long before the start; < 0: the pen's own time
