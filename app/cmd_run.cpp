@@ -59,6 +59,9 @@ Json flawJson(const FlawResult& f, int trial) {
     j["refresh_shift_cam_mm"] = vecMm(r.refresh_shift_cam);
     if (r.refresh_turn_deg) j["refresh_twist_turn_deg"] = rounded(*r.refresh_turn_deg, 1e-4);
     if (!r.refresh_note.empty()) j["refresh_note"] = r.refresh_note;
+    if (r.x2d_perspective_mm) j["x2d_perspective_mm"] = rounded(*r.x2d_perspective_mm, 1e-4);
+    if (r.mt_section_roll_deg) j["mt_section_roll_deg"] = rounded(*r.mt_section_roll_deg, 1e-4);
+    if (!r.x2d_note.empty()) j["x2d_note"] = r.x2d_note;
     Json lat = Json::object();
     for (const auto& l : r.latencies) lat[l.step + "_ms"] = rounded(l.ms, 1e-3);
     j["latencies"] = lat;

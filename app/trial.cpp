@@ -729,6 +729,8 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
     t.controller.detection.descriptor = d;  // D_2d and D_3d alike
     t.controller.fusion.h2_m = s.fusion_h2_mm * 1e-3;
   }
+  t.controller.x2d_perspective = s.x2d_perspective;
+  t.controller.mt_standoff_m = t.line.layout.mt_standoff_m;
   t.controller.refresh_lead_s = s.refresh_lead_s;
   t.controller.refresh_min_s = s.refresh_min_s;
   t.controller.refresh_guard_s = s.refresh_guard_s;

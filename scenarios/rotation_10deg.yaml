@@ -9,11 +9,11 @@ trials: 4
 flaws:
   per_billet: 10
 # Measured on this build (README, "Figures measured"), 4 trials, 40 flaws: all 40 marked,
-# 31 fully covered, mean 1.60 mm, p95 3.92 mm. The issue's target is p95 <= 1.5 mm.
+# 34 fully covered, mean 1.34 mm, p95 3.20 mm. The issue's target is p95 <= 1.5 mm.
 expect:
   detected_min: 0.95
   marked_min: 0.95
-  mean_dev_mm_max: 2.0
-  p95_dev_mm_max: 5.0
+  mean_dev_mm_max: 1.8
+  p95_dev_mm_max: 4.0
   false_detections_max: 6
   fully_covered_min: 0.65

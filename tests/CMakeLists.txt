@@ -17,7 +17,7 @@ target_link_libraries(test_descriptor PRIVATE billetmark::pipeline billetmark_te
 billetmark_test(test_calibration pipeline/test_calibration.cpp)
 target_link_libraries(test_calibration PRIVATE billetmark::pipeline)
 
-billetmark_test(test_projection pipeline/test_projection.cpp)
+billetmark_test(test_projection pipeline/test_projection.cpp pipeline/test_mt_section.cpp)
 target_link_libraries(test_projection PRIVATE billetmark::pipeline)
 
 billetmark_test(test_point_cloud pipeline/test_point_cloud.cpp)

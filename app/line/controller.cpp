@@ -13,6 +13,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "pipeline/mt_section.hpp"
 #include "pipeline/point_cloud.hpp"
 
 namespace billetmark::line {
@@ -242,6 +243,7 @@ std::string ControllerConfig::validate() const {
   if (!(acquisition_timeout_s > 0.0)) s << "controller.acquisition_timeout_s must be > 0; ";
   if (!(overdraw_m >= 0.0)) s << "controller.overdraw_m must be >= 0; ";
   if (!(pen_lead_s >= 0.0)) s << "controller.pen_lead_s must be >= 0; ";
+  if (!(mt_standoff_m > 0.0)) s << "controller.mt_standoff_m must be > 0; ";
   if (!(max_late_start_m >= 0.0)) s << "controller.max_late_start_m must be >= 0; ";
   if (!(stroke_gap_m >= 0.0)) s << "controller.stroke_gap_m must be >= 0; ";
   if (!(move_speed_m_s > 0.0)) s << "controller.move_speed_m_s must be > 0; ";
@@ -316,6 +318,66 @@ struct LineController::Impl {
     collectFlaws(b);
   }
 
+  /// x2d_perspective: the section in the trigger that saw the flaw's start, from the corner glow
+  /// both cameras found in it, and the flaw's column mapped through it.
+  void correctPerspective(const BilletTrack& b, FlawRecord& r) const {
+    if (!cfg.x2d_perspective || !cfg.detection.track_face_edges) return;
+    const pipeline::Face face = r.detection.face;
+    const pipeline::FlawDetector& own = face == pipeline::Face::kA ? *b.det_a : *b.det_b;
+    const pipeline::FlawDetector& other = face == pipeline::Face::kA ? *b.det_b : *b.det_a;
+    const double start = r.detection.start_mm;
+    const pipeline::FrameReport* mine = nullptr;
+    for (const auto& f : own.frames()) {
+      if (f.status == pipeline::FrameStatus::kOk && f.used_from_mm <= start && start <= f.used_to_mm + 1e-9) mine = &f;
+    }
+    if (!mine) {
+      r.x2d_note = "no perspective: the frame of the start is not known";
+      return;
+    }
+    const pipeline::FrameReport* theirs = nullptr;  // the same trigger in the other camera
+    for (const auto& f : other.frames()) {
+      if (f.status == pipeline::FrameStatus::kOk && std::abs(f.row0_mm - mine->row0_mm) < 1.0) theirs = &f;
+    }
+    if (!theirs) {
+      r.x2d_note = "no perspective: the other camera has no frame of that trigger";
+      return;
+    }
+    auto view = [&](const pipeline::DetectionCameraConfig& c) {
+      pipeline::MtFaceView v;
+      v.mm_per_px = c.mm_per_px;
+      v.flip_columns = c.flip_columns;
+      const double centre_mm = 0.5 * (c.face_min_x2d_mm + c.face_max_x2d_mm);
+      v.axis_px = c.x_origin_px + (c.flip_columns ? -1.0 : 1.0) * centre_mm / c.mm_per_px;
+      return v;
+    };
+    pipeline::MtSectionGeometry g;
+    g.width_mm = cfg.camera_a.face_max_x2d_mm - cfg.camera_a.face_min_x2d_mm;
+    g.glow_inset_mm = cfg.detection.edge_glow_inset_mm;
+    g.standoff_mm = cfg.mt_standoff_m * 1e3;
+    g.a = view(cfg.camera_a);
+    g.b = view(cfg.camera_b);
+    const pipeline::FrameReport& fa = face == pipeline::Face::kA ? *mine : *theirs;
+    const pipeline::FrameReport& fb = face == pipeline::Face::kA ? *theirs : *mine;
+    const pipeline::MtSectionPose pose = pipeline::solveMtSection(g, fa.edge_lo_px, fa.edge_hi_px, fb.edge_lo_px, fb.edge_hi_px);
+    if (!pose.ok) {
+      r.x2d_note = "no perspective: " + pose.message;
+      return;
+    }
+    // The flaw's column in that frame, from x_2d as the detector read it there.
+    const pipeline::DetectionCameraConfig& c = face == pipeline::Face::kA ? cfg.camera_a : cfg.camera_b;
+    const double centre_mm = 0.5 * (c.face_min_x2d_mm + c.face_max_x2d_mm);
+    const double column = 0.5 * (mine->edge_lo_px + mine->edge_hi_px) +
+                          (c.flip_columns ? -1.0 : 1.0) * (r.detection.x2d_mm - centre_mm) / c.mm_per_px;
+    const double delta = pipeline::perspectiveX2dCorrection(g, face, pose, column);
+    if (!std::isfinite(delta)) {
+      r.x2d_note = "no perspective: the flaw's column maps off the face";
+      return;
+    }
+    r.detection.x2d_mm += delta;
+    r.x2d_perspective_mm = delta;
+    r.mt_section_roll_deg = pose.roll_rad * 180.0 / M_PI;
+  }
+
   void collectFlaws(BilletTrack& b) {
     for (pipeline::FlawDetector* d : {b.det_a.get(), b.det_b.get()}) {
       for (pipeline::DetectedFlaw& f : d->takeFlaws()) {
@@ -323,6 +385,7 @@ struct LineController::Impl {
         r.id = next_flaw++;
         r.billet = b.index;
         r.detection = std::move(f);
+        correctPerspective(b, r);
         r.mode = cfg.mode;
         r.t_detected_s = dev.clock->nowS();
         records.push_back(std::move(r));

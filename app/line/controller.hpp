@@ -54,6 +54,12 @@ struct ControllerConfig {
   RelocMode mode = RelocMode::kFused;
   pipeline::DetectionCameraConfig camera_a, camera_b;  ///< head_count is set per billet
   pipeline::DetectionConfig detection;
+  /// x_2d under perspective (beyond the paper's linear mapping): the section's roll and shift at
+  /// the detection station from both faces' corner glow in the trigger that saw the flaw's start,
+  /// and the flaw's column mapped through it onto the face (pipeline/mt_section.hpp). Needs the
+  /// face edges tracked (detection.track_face_edges).
+  bool x2d_perspective = true;
+  double mt_standoff_m = 0.40;     ///< each 2D camera to its nominal face's centre line, m
   pipeline::FaceExtractionMethod face_method = pipeline::FaceExtractionMethod::kFast;
   pipeline::FaceExtractionConfig face_extraction;
   pipeline::ProjectionConfig projection;
@@ -136,6 +142,11 @@ struct FlawRecord {
   std::optional<double> refresh_turn_deg;  ///< the twist turned into the refreshed frame, deg
   std::optional<double> t_refresh_s;       ///< when the refresh frame was triggered
   std::string refresh_note;
+  /// x2d_perspective: what perspective added to the detector's x_2d (already in detection.x2d_mm),
+  /// and the section's roll at the detection station it came from; or why there was none.
+  std::optional<double> x2d_perspective_mm;
+  std::optional<double> mt_section_roll_deg;
+  std::string x2d_note;
   double descriptor_distance = 0.0;
   Outcome outcome = Outcome::kPending;
   std::string reason;            ///< for fallbacks and unmarked flaws

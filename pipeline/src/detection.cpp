@@ -336,8 +336,11 @@ struct FlawDetector::Impl {
   /// Finds the glow peak near each nominal face edge in the frame's column profile, and returns
   /// the frame's shift_px: its own pair's centre when found within the pair tolerance of the
   /// running medians' (a jump beyond that is taken for a misread edge), else theirs.
+  double frame_edge_lo = std::numeric_limits<double>::quiet_NaN();
+  double frame_edge_hi = std::numeric_limits<double>::quiet_NaN();
   template <typename T>
   double trackEdges(const cv::Mat& img) {
+    frame_edge_lo = frame_edge_hi = std::numeric_limits<double>::quiet_NaN();
     if (!cfg.track_face_edges || !faceKnown()) return 0.0;
     const int W = img.cols;
     frame_profile.assign(static_cast<size_t>(W), 0.0);
@@ -393,6 +396,15 @@ struct FlawDetector::Impl {
     if (ba >= 0 && distinct(ba) && distinct(bb) &&
         std::abs(bb - ba) > 0.5 * (cam.face_max_x2d_mm - cam.face_min_x2d_mm) / cam.mm_per_px) {
       const double a = ba, b = bb;
+      // The pair to a fraction of a pixel (a parabola through each peak and its neighbours).
+      auto refined = [&](int c) {
+        if (c <= 0 || c >= W - 1) return static_cast<double>(c);
+        const double l = smooth(c - 1), m0 = smooth(c), r = smooth(c + 1);
+        const double den = l - 2.0 * m0 + r;
+        return den < 0.0 ? c + std::clamp(0.5 * (l - r) / den, -0.5, 0.5) : static_cast<double>(c);
+      };
+      frame_edge_lo = std::min(refined(ba), refined(bb));
+      frame_edge_hi = std::max(refined(ba), refined(bb));
       if (!edges_valid || std::abs(0.5 * (a + b) - centre) <= tol) centre = 0.5 * (a + b);
       edge_hist_min.push_back(a);
       edge_hist_max.push_back(b);
@@ -1041,6 +1053,10 @@ FrameReport FlawDetector::push(const cv::Mat& frame, std::int64_t encoder_count)
   }
   m.settleStarts();
   m.trimHeld();
+  if (k0 < k_end) {
+    rep.edge_lo_px = m.frame_edge_lo;
+    rep.edge_hi_px = m.frame_edge_hi;
+  }
   return finish_report(FrameStatus::kOk, {});
 }
 

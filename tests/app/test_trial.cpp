@@ -435,6 +435,57 @@ TEST(TrialRefresh, TheRefreshFrameIsTurnedByTheTwistOnToTheFlawsSection) {
   EXPECT_NEAR(a.after_refresh_mm, b.after_refresh_mm, 0.05);
 }
 
+// A twisted billet's sections lie rolled at the detection station, so each face is tilted
+// against its camera and nearer or farther than calibrated. x_2d read through the section's pose
+// (from both faces' corner glow in the trigger that saw the start) lands on the flaw; the linear
+// mapping alone (what the correction took out) is off by up to a millimetre.
+TEST(TrialPerspective, X2dOfARolledFaceIsReadThroughTheSectionsPose) {
+  app::TrialSpec spec = shortLine("fused", {"billet.twist_deg_per_m=1.0"});
+  spec.flaws.clear();
+  const struct { sim::BilletFace face; double across_mm, start_m; } placed[] = {
+      {sim::BilletFace::kA, 40.0, 0.4}, {sim::BilletFace::kB, 100.0, 0.45},
+      {sim::BilletFace::kA, 100.0, 5.3}, {sim::BilletFace::kB, 40.0, 5.35}};
+  for (const auto& p : placed) {
+    sim::FlawLine f;
+    f.face = p.face;
+    f.across_m = p.across_mm * 1e-3;
+    f.start_m = p.start_m;
+    f.length_m = 0.12;
+    f.width_m = 0.001;
+    f.contrast = 0.6;
+    spec.flaws.push_back(f);
+  }
+  const app::TrialResult r = calibrateAndRun(spec);
+  ASSERT_EQ(r.error, "");
+  ASSERT_EQ(r.flaws.size(), 4u);
+  double corrected = 0.0, linear = 0.0, max_roll = 0.0;
+  for (const app::FlawResult& f : r.flaws) {
+    ASSERT_TRUE(f.record.has_value()) << "flaw at " << f.truth.start_m << " m not detected";
+    ASSERT_TRUE(f.record->x2d_perspective_mm.has_value()) << f.record->x2d_note;
+    ASSERT_TRUE(f.record->mt_section_roll_deg.has_value());
+    const double e = f.record->detection.x2d_mm - f.truth.across_m * 1e3;
+    const double e_linear = e - *f.record->x2d_perspective_mm;
+    std::printf("  face %s across %5.1f mm: section roll %+.2f deg, x_2d off %+.3f mm (linear mapping %+.3f mm)\n",
+                sim::toString(f.truth.face), f.truth.across_m * 1e3, *f.record->mt_section_roll_deg, e, e_linear);
+    corrected += std::abs(e) / 4.0;
+    linear += std::abs(e_linear) / 4.0;
+    max_roll = std::max(max_roll, std::abs(*f.record->mt_section_roll_deg));
+  }
+  EXPECT_GT(max_roll, 2.0);
+  EXPECT_LT(corrected, 0.2);
+  EXPECT_GT(linear, 2.0 * corrected);
+
+  // Switched off, x_2d is the linear mapping's and the record says nothing of perspective.
+  app::TrialSpec off = spec;
+  off.controller.x2d_perspective = false;
+  const app::TrialResult o = calibrateAndRun(off);
+  ASSERT_EQ(o.error, "");
+  for (const app::FlawResult& f : o.flaws) {
+    ASSERT_TRUE(f.record.has_value());
+    EXPECT_FALSE(f.record->x2d_perspective_mm.has_value());
+  }
+}
+
 TEST(TrialCalibration, AnImpossibleProcedureIsRefusedByName) {
   const app::TrialSpec spec = shortLine("fused");
   app::CalibrationProcedure p;

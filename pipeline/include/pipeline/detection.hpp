@@ -17,6 +17,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -144,6 +145,10 @@ struct FrameReport {
   double row0_mm = 0.0;         ///< position of the frame's row 0 behind the head
   double used_from_mm = 0.0;    ///< rows from here on were new (not seen in an earlier frame)
   double used_to_mm = 0.0;
+  /// The face's edges as this frame shows them: the columns of its own pair of corner glow
+  /// (sub-pixel, low and high column), NaN when the pair was not found (or edges not tracked).
+  double edge_lo_px = std::numeric_limits<double>::quiet_NaN();
+  double edge_hi_px = std::numeric_limits<double>::quiet_NaN();
 };
 
 /// A peak found in one strip; also drawn in overlays.

@@ -72,6 +72,7 @@ struct Scenario {
   bool track_face_edges = true;       ///< x_2d from the face's centre as seen (corner glow)
   double edge_search_mm = 25.0;       ///< the corners' glow looked for this far around where calibrated
   double edge_pair_tolerance_mm = 3.0;  ///< the two corners' glow one face width apart within this
+  bool x2d_perspective = true;        ///< x_2d through the section's pose from both faces' glow
   bool pose_refresh = false;          ///< a second 3D frame before the chalk (beyond the paper)
   // the SIFT-like descriptor (Eqs. 2-3) and Eq. 6 (pipeline/descriptor.hpp, fusion.hpp)
   double descriptor_h1 = 0.5;         ///< Eq. 3: a match needs the distance of unit descriptors <= h1
