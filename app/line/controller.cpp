@@ -243,7 +243,9 @@ std::string ControllerConfig::validate() const {
   if (!(acquisition_timeout_s > 0.0)) s << "controller.acquisition_timeout_s must be > 0; ";
   if (!(overdraw_m >= 0.0)) s << "controller.overdraw_m must be >= 0; ";
   if (!(pen_lead_s >= 0.0)) s << "controller.pen_lead_s must be >= 0; ";
-  if (!(mt_standoff_m > 0.0)) s << "controller.mt_standoff_m must be > 0; ";
+  if (!(mt_standoff_m * 1e3 > camera_a.face_max_x2d_mm - camera_a.face_min_x2d_mm)) {
+    s << "controller.mt_standoff_m must exceed the face's width; ";
+  }
   if (!(max_late_start_m >= 0.0)) s << "controller.max_late_start_m must be >= 0; ";
   if (!(stroke_gap_m >= 0.0)) s << "controller.stroke_gap_m must be >= 0; ";
   if (!(move_speed_m_s > 0.0)) s << "controller.move_speed_m_s must be > 0; ";

@@ -333,11 +333,13 @@ struct FlawDetector::Impl {
   std::vector<double> frame_profile;
   std::vector<double> edge_prefix;
 
+  /// The last frame's own pair of glow columns (sub-pixel), NaN when not found or taken for a
+  /// misread edge (FrameReport::edge_lo_px, edge_hi_px).
+  double frame_edge_lo = std::numeric_limits<double>::quiet_NaN();
+  double frame_edge_hi = std::numeric_limits<double>::quiet_NaN();
   /// Finds the glow peak near each nominal face edge in the frame's column profile, and returns
   /// the frame's shift_px: its own pair's centre when found within the pair tolerance of the
   /// running medians' (a jump beyond that is taken for a misread edge), else theirs.
-  double frame_edge_lo = std::numeric_limits<double>::quiet_NaN();
-  double frame_edge_hi = std::numeric_limits<double>::quiet_NaN();
   template <typename T>
   double trackEdges(const cv::Mat& img) {
     frame_edge_lo = frame_edge_hi = std::numeric_limits<double>::quiet_NaN();
@@ -403,9 +405,11 @@ struct FlawDetector::Impl {
         const double den = l - 2.0 * m0 + r;
         return den < 0.0 ? c + std::clamp(0.5 * (l - r) / den, -0.5, 0.5) : static_cast<double>(c);
       };
-      frame_edge_lo = std::min(refined(ba), refined(bb));
-      frame_edge_hi = std::max(refined(ba), refined(bb));
-      if (!edges_valid || std::abs(0.5 * (a + b) - centre) <= tol) centre = 0.5 * (a + b);
+      if (!edges_valid || std::abs(0.5 * (a + b) - centre) <= tol) {
+        centre = 0.5 * (a + b);
+        frame_edge_lo = std::min(refined(ba), refined(bb));
+        frame_edge_hi = std::max(refined(ba), refined(bb));
+      }
       edge_hist_min.push_back(a);
       edge_hist_max.push_back(b);
       if (edge_hist_min.size() > 9) {

@@ -266,7 +266,7 @@ TEST(TrialSpecFromScenario, DescriptorAndFusionKeysReachBothEndsOfTheMatch) {
   EXPECT_DOUBLE_EQ(set.controller.fusion.h2_m, 0.0025);
   EXPECT_EQ(set.controller.validate(), "");
 
-  for (const std::string bad : {"descriptor.h1=0", "descriptor.grid=0", "descriptor.cell_mm=0.5", "fusion.h2_mm=-1"}) {
+  for (const std::string bad : {"descriptor.h1=0", "descriptor.grid=0", "descriptor.cell_mm=0.5", "fusion.h2_mm=0"}) {
     try {
       scenarios::loadScenario(nominal, {bad});
       ADD_FAILURE() << bad << " was accepted";

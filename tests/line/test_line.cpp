@@ -105,10 +105,12 @@ TEST(Controller, ConfigurationIsCheckedByName) {
   c.chalk_offset_m = -1;
   c.tick_s = 0;
   c.fusion.h2_m = 0;
+  c.mt_standoff_m = 0.1;  // nearer than the face is wide
   const std::string e = c.validate();
   EXPECT_NE(e.find("controller.chalk_offset_m"), std::string::npos);
   EXPECT_NE(e.find("controller.tick_s"), std::string::npos);
   EXPECT_NE(e.find("h2"), std::string::npos);
+  EXPECT_NE(e.find("controller.mt_standoff_m"), std::string::npos);
 }
 
 TEST(Controller, ModesParseAndPrint) {

@@ -146,7 +146,8 @@ struct FrameReport {
   double used_from_mm = 0.0;    ///< rows from here on were new (not seen in an earlier frame)
   double used_to_mm = 0.0;
   /// The face's edges as this frame shows them: the columns of its own pair of corner glow
-  /// (sub-pixel, low and high column), NaN when the pair was not found (or edges not tracked).
+  /// (sub-pixel, low and high column), NaN when the pair was not found, was taken for a misread
+  /// edge (a jump from the running medians beyond the pair tolerance) or edges are not tracked.
   double edge_lo_px = std::numeric_limits<double>::quiet_NaN();
   double edge_hi_px = std::numeric_limits<double>::quiet_NaN();
 };
