@@ -1,6 +1,7 @@
 #include "pipeline/mt_section.hpp"
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
