@@ -98,7 +98,7 @@ TEST(MtSection, TheCorrectionTakesTheColumnToTheFlawsPlaceOnTheFace) {
       const double column = x2d == 70.0 ? 0.5 * (c_lo + c_hi) : (x2d < 70.0 ? c_lo : c_hi);
       const double linear = 70.0 + (column - 0.5 * (lo + hi)) * g.a.mm_per_px;
       const double corrected = linear + bm::pipeline::perspectiveX2dCorrection(g, f, p, column);
-      if (x2d != 70.0) EXPECT_NEAR(corrected, x2d, 1e-6) << "face " << (f == Face::kA ? "A" : "B") << " x2d " << x2d;
+      EXPECT_NEAR(corrected, x2d, 1e-6) << "face " << (f == Face::kA ? "A" : "B") << " x2d " << x2d;
       worst_linear = std::max(worst_linear, std::abs(linear - x2d));
     }
   }
