@@ -23,6 +23,7 @@ add_executable(billetmark
   cmd_sim.cpp
   cmd_locate.cpp
   cmd_synth_cloud.cpp
+  cmd_devices.cpp
   pairs_csv.cpp)
 target_compile_definitions(billetmark PRIVATE BILLETMARK_VERSION="${PROJECT_VERSION}"
   BILLETMARK_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/scenarios")

@@ -224,6 +224,14 @@ int runCommand(const RunOptions& o) {
     hal::AssembledDevices devices;
     const std::string site_err = hal::builtinRegistry().assemble(spec.site, &probe, devices);
     if (!site_err.empty()) throw CliError(site_err);
+    // A trial is the twin's billets: a plant device would watch or move something else.
+    for (hal::Role r : hal::kAllRoles) {
+      const hal::DeviceChoice& c = spec.site.choice(r);
+      if (c.backend != "sim")
+        throw CliError((c.where.empty() ? o.site : c.where) + ": devices." + hal::toString(r) + " is " + c.backend +
+                       ": run drives the twin, whose devices are all sim (check plant devices with "
+                       "`billetmark devices --site " + o.site + "`)");
+    }
   }
   Progress progress(trials);
   const CalibrationOutcome cal = calibrateInTwin(spec.line, spec.controller.chalk_offset_m, sc.seed,

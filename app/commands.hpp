@@ -18,5 +18,6 @@ Command addMergeCommand(CLI::App& app);
 Command addSimCommand(CLI::App& app);
 Command addLocateCommand(CLI::App& app);
 Command addSynthCloudCommand(CLI::App& app);
+Command addDevicesCommand(CLI::App& app);
 
 }  // namespace billetmark::app

@@ -35,6 +35,8 @@ int main(int argc, char** argv) {
   add("sim", "Write the twin's frames, cloud and VTK scene at one moment of a scenario", addSimCommand);
   add("synth-cloud", "Write a synthetic 3D camera frame of a billet at a chosen pose",
       addSynthCloudCommand);
+  add("devices", "Check a site file's plant devices: open each, ask it once, say what came back",
+      addDevicesCommand);
   CLI::App* config = app.add_subcommand(
       "config", "Print the relocalization parameters with their defaults (YAML for --config)");
   commands[config] = [] {

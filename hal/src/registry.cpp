@@ -97,7 +97,7 @@ std::string Registry::assemble(const SiteConfig& site, SimLine* sim, AssembledDe
       continue;
     }
     std::string err;
-    DeviceHandle h = it->second(BackendContext{role, c, site, sim}, err);
+    DeviceHandle h = it->second(BackendContext{role, c, site, sim, out.clock}, err);
     Device* d = h.owned ? h.owned.get() : h.device;
     if (!d) {
       problems << where << " (" << c.backend << "): " << (err.empty() ? "could not be made" : err) << "; ";

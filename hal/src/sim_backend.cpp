@@ -45,6 +45,7 @@ Registry builtinRegistry() {
   Registry r;
   registerSimBackend(r);
   registerSteadyClock(r);
+  registerPlantBackends(r);
   return r;
 }
 

@@ -150,5 +150,29 @@ open('$work/small.png', 'wb').write(b'\\x89PNG\\r\\n\\x1a\\n' + chunk(b'IHDR', s
   check "wrong-size frame named" grep -q "small.png: wrong_size" "$work/small.err"
 fi
 
+# devices: the commissioning check of a site file's plant devices (Aravis' fake GigE camera; a
+# Modbus encoder nobody answers for), and run refusing a site that is not the twin's
+cat >"$work/plant.yaml" <<'YAML'
+site: bench
+clock: sim
+devices:
+  camera_a: {backend: aravis, id: Fake_1}
+  e1: {backend: modbus, address: 127.0.0.1, port: 1, register: 0, counts_per_mm: 4.0}
+YAML
+"$bm" devices --site "$work/plant.yaml" --fake-camera --out "$work/devices" >"$work/devices.txt" 2>&1
+check "devices exits 5 when one fails" test $? -eq 5
+check "devices camera frame" grep -q "camera_a    aravis  ok  512 x 512 Mono8" "$work/devices.txt"
+check "devices encoder refused" grep -q "e1          modbus  FAILED  open: device_error: cannot connect to 127.0.0.1:1" "$work/devices.txt"
+check "devices json" test "$(json "$work/devices/devices.json" "[x['ok'] for x in d['devices'] if x['probed']]")" = "[True, False]"
+check "devices png" test -s "$work/devices/camera_a.png"
+sed -i '/e1:/d' "$work/plant.yaml"
+"$bm" devices --site "$work/plant.yaml" --fake-camera >/dev/null 2>&1
+check "devices exits 0 when all answer" test $? -eq 0
+fails_with "run drives the twin" "$bm" run --scenario "$data/../../scenarios/nominal.yaml" --site "$work/plant.yaml" --out "$work/plant_run"
+check "run refuses plant devices" test $? -eq 0
+printf 'devices:\n  e1: {backend: modbus, adress: plc}\n' >"$work/typo.yaml"
+fails_with "unknown setting 'adress'" "$bm" devices --site "$work/typo.yaml"
+check "devices misspelt setting" test $? -eq 0
+
 echo "$passes passed, $failures failed"
 [ "$failures" -eq 0 ]

@@ -79,7 +79,7 @@ TEST_F(Registry, ABackendAddedFromOutsideReplacesOneDevice) {
                     }),
             "");
   EXPECT_EQ(reg.backends(Role::kCamera3D), (std::vector<std::string>{"offline", "sim"}));
-  EXPECT_EQ(reg.backends(Role::kE1), (std::vector<std::string>{"sim"}));
+  EXPECT_EQ(reg.backends(Role::kE1), (std::vector<std::string>{"modbus", "sim"}));
 
   hal::SiteConfig site;
   site.devices[Role::kCamera3D].backend = "offline";

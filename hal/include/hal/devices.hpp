@@ -76,6 +76,8 @@ class Device {
   virtual Status close() = 0;
   virtual Status start() = 0;
   virtual Status stop() = 0;
+  /// Why the last call that returned a failure Status failed, where the device says ("" if not).
+  virtual std::string lastError() const { return {}; }
 };
 
 /// One 2D MT frame.

@@ -45,6 +45,7 @@ struct BackendContext {
   const DeviceChoice& choice;
   const SiteConfig& site;
   SimLine* sim = nullptr;  ///< the twin, when the line has one
+  Clock* clock = nullptr;  ///< the line's clock (made first): the devices' timestamps
 };
 
 /// A made device: borrowed from a shared backend (the twin owns its devices) or owned here.
@@ -95,8 +96,13 @@ void registerSteadyClock(Registry& registry);
 /// (in the hal_sim library).
 void registerSimBackend(Registry& registry);
 
-/// A registry with every backend of this build: `sim`, the `sim` and `steady` clocks (in the
-/// hal_sim library).
+/// Registers the plant's backends (in the hal_plant library): `modbus` for the encoders (e1, e2)
+/// and the I/O (io) over Modbus TCP (libmodbus), and `aravis` for the 2D cameras (camera_a,
+/// camera_b) over GigE Vision (Aravis). Their settings: hal/plant_backends.hpp.
+void registerPlantBackends(Registry& registry);
+
+/// A registry with every backend of this build: `sim`, `modbus`, `aravis`, the `sim` and
+/// `steady` clocks (in the hal_sim library).
 Registry builtinRegistry();
 
 }  // namespace billetmark::hal

@@ -1,0 +1,190 @@
+// billetmark devices: the commissioning check of a site file. Every device the site drives from
+// the plant (not `sim`) is made by its backend, opened, started and asked once for what the
+// line will ask of it: a frame from each 2D camera (software trigger; saved as PNG with --out),
+// a count from each encoder, every photo-eye. One line per device says what came back or why
+// nothing did; the exit code is 0 when every device answered, 5 when one did not.
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+
+#include "cli_error.hpp"
+#include "commands.hpp"
+#include "hal/plant_backends.hpp"
+#include "hal/sim_line.hpp"
+#include "json_out.hpp"
+#include "scenarios/site_file.hpp"
+
+namespace billetmark::app {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct DevicesOptions {
+  std::string site;
+  std::string out_dir;
+  double timeout_s = 2.0;
+  bool fake_camera = false;
+};
+
+struct Probe {
+  bool ok = false;
+  std::string detail;
+};
+
+std::string why(hal::Device& d, hal::Status s, const std::string& message = "") {
+  std::string m = message.empty() ? d.lastError() : message;
+  return std::string(hal::toString(s)) + (m.empty() ? "" : ": " + m);
+}
+
+/// Open and start; false (and `p` says why) when either fails.
+bool bringUp(hal::Device& d, Probe& p) {
+  if (const hal::Status s = d.open(); s != hal::Status::kOk) {
+    p.detail = "open: " + why(d, s);
+    return false;
+  }
+  if (const hal::Status s = d.start(); s != hal::Status::kOk) {
+    p.detail = "start: " + why(d, s);
+    d.close();
+    return false;
+  }
+  return true;
+}
+
+Probe probeCamera(hal::Camera2D& cam, const std::string& role, const DevicesOptions& o) {
+  Probe p;
+  if (!bringUp(cam, p)) return p;
+  hal::Trigger2D soft;
+  soft.mode = hal::Trigger2D::Mode::kSoftware;
+  hal::Status s = cam.setTrigger(soft);
+  if (s == hal::Status::kOk) s = cam.softwareTrigger();
+  if (s != hal::Status::kOk) {
+    p.detail = "software trigger: " + why(cam, s);
+  } else {
+    const auto f = cam.grab(o.timeout_s);
+    if (!f.ok()) {
+      p.detail = "grab: " + why(cam, f.status, f.message);
+    } else {
+      std::ostringstream d;
+      const cv::Mat& im = f.value->image;
+      d << im.cols << " x " << im.rows << (im.depth() == CV_8U ? " Mono8" : " Mono16") << ", frame "
+        << f.value->frame_id << ", encoder count "
+        << (f.value->encoder_count ? std::to_string(*f.value->encoder_count) : std::string("none (not latched)"));
+      if (!o.out_dir.empty()) {
+        const fs::path png = fs::path(o.out_dir) / (role + ".png");
+        if (cv::imwrite(png.string(), im)) d << ", " << png.string();
+        else d << ", could not write " << png.string();
+      }
+      p.ok = true;
+      p.detail = d.str();
+    }
+  }
+  cam.stop();
+  cam.close();
+  return p;
+}
+
+Probe probeEncoder(hal::Encoder& e) {
+  Probe p;
+  if (!bringUp(e, p)) return p;
+  const auto r = e.read();
+  if (!r.ok()) {
+    p.detail = "read: " + why(e, r.status, r.message);
+  } else {
+    p.ok = true;
+    p.detail = "count " + std::to_string(r.value->count) + " (" + std::to_string(e.countsPerMm()) + " counts/mm)";
+  }
+  e.stop();
+  e.close();
+  return p;
+}
+
+Probe probeIo(hal::IoBus& io) {
+  Probe p;
+  if (!bringUp(io, p)) return p;
+  p.ok = true;
+  std::string d;
+  for (const char* station : {"detection", "camera3d", "chalk"}) {
+    const auto r = io.photoEye(station);
+    d += (d.empty() ? "" : ", ") + std::string("eye ") + station + " ";
+    if (r.ok()) {
+      d += *r.value ? "blocked" : "clear";
+    } else {
+      d += why(io, r.status, r.message);
+      p.ok = false;
+    }
+  }
+  p.detail = d;
+  io.stop();
+  io.close();
+  return p;
+}
+
+int runDevices(const DevicesOptions& o) {
+  if (!(o.timeout_s > 0.0) || o.timeout_s > 600.0) throw CliError("--timeout-s must be in (0, 600]");
+  const hal::SiteConfig site = scenarios::loadSiteFile(o.site);
+  if (o.fake_camera) hal::enableAravisFakeCamera();
+  if (!o.out_dir.empty()) {
+    std::error_code ec;
+    fs::create_directories(o.out_dir, ec);
+    if (ec) throw CliError("cannot create " + o.out_dir + ": " + ec.message());
+  }
+  // The twin serves the devices the site leaves as sim; they are not probed.
+  hal::SimLine twin(hal::SimLineConfig{}, 1);
+  hal::AssembledDevices d;
+  const std::string err = hal::builtinRegistry().assemble(site, &twin, d);
+  if (!err.empty()) throw CliError(err);
+  Json rows = Json::array();
+  int failed = 0, probed = 0;
+  std::cout << "site " << site.name << " (" << site.origin << "), clock " << site.clock << "\n";
+  for (hal::Role role : hal::kAllRoles) {
+    const std::string name = hal::toString(role);
+    const hal::DeviceChoice& c = site.choice(role);
+    Probe p;
+    bool probe = c.backend != "sim";
+    if (probe) {
+      switch (role) {
+        case hal::Role::kCameraA: p = probeCamera(*d.camera_a, name, o); break;
+        case hal::Role::kCameraB: p = probeCamera(*d.camera_b, name, o); break;
+        case hal::Role::kE1: p = probeEncoder(*d.e1); break;
+        case hal::Role::kE2: p = probeEncoder(*d.e2); break;
+        case hal::Role::kIo: p = probeIo(*d.io); break;
+        default: probe = false; break;  // no plant backend of this build drives it
+      }
+    }
+    const std::string state = !probe ? "not probed" : p.ok ? "ok" : "FAILED";
+    if (probe) {
+      ++probed;
+      failed += p.ok ? 0 : 1;
+    }
+    std::cout << "  " << name << std::string(12 - std::min<std::size_t>(name.size(), 11), ' ') << c.backend
+              << std::string(8 - std::min<std::size_t>(c.backend.size(), 7), ' ') << state
+              << (p.detail.empty() ? (probe ? "" : " (the twin's)") : "  " + p.detail) << "\n";
+    rows.push_back({{"device", name}, {"backend", c.backend}, {"probed", probe}, {"ok", probe && p.ok}, {"detail", p.detail}});
+  }
+  if (!o.out_dir.empty()) {
+    const fs::path out = fs::path(o.out_dir) / "devices.json";
+    std::ofstream f(out);
+    f << Json{{"site", site.name}, {"file", site.origin}, {"devices", rows}}.dump(2) << "\n";
+    if (!f) throw CliError("cannot write " + out.string());
+  }
+  std::cout << probed << " plant device(s) probed, " << failed << " failed\n";
+  return failed == 0 ? 0 : 5;
+}
+
+}  // namespace
+
+Command addDevicesCommand(CLI::App& app) {
+  auto o = std::make_shared<DevicesOptions>();
+  app.add_option("--site", o->site, "Site file naming each device's backend")->required()->check(CLI::ExistingFile);
+  app.add_option("--out", o->out_dir, "Write devices.json and each camera's frame (PNG) here");
+  app.add_option("--timeout-s", o->timeout_s, "How long to wait for each answer, s")->capture_default_str();
+  app.add_flag("--fake-camera", o->fake_camera,
+               "Make Aravis' fake GigE camera (id Fake_1) findable, to try the check without a camera");
+  return [o] { return runDevices(*o); };
+}
+
+}  // namespace billetmark::app

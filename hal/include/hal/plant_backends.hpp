@@ -1,0 +1,49 @@
+#pragma once
+// The plant's device backends, chosen per device in the site file (hal/registry.hpp):
+//
+//   clock: steady
+//   devices:
+//     camera_a: {backend: aravis, id: "Basler-a2A1920-40gmBAS-40012345", trigger_source: Line1}
+//     e1: {backend: modbus, address: 192.168.10.30, register: 0, counts_per_mm: 4.0}
+//     io: {backend: modbus, address: 192.168.10.31, eye_detection: 0, eye_camera3d: 1, eye_chalk: 2}
+//
+// `modbus` (libmodbus, Modbus TCP), for e1, e2 and io. Settings:
+//   address        host name or IPv4 address of the device (required)
+//   port           TCP port (502)
+//   unit           Modbus unit (slave) id, 0-247 (1)
+//   timeout_ms     response timeout of one request, ms (100)
+//   encoders (e1, e2):
+//   register       first of the two registers holding the 32-bit count (required)
+//   register_type  input or holding (input)
+//   word_order     high_first or low_first: which register holds the count's upper 16 bits
+//                  (high_first)
+//   counts_per_mm  counts per millimetre of billet travel (required, > 0)
+//   io:
+//   eye_<station>  discrete input of the photo-eye at a station (detection, camera3d, chalk)
+//   alarm_<code>   coil that shows alarm <code> (a code without one is refused)
+//
+// `aravis` (Aravis, GigE Vision and USB3 Vision), for camera_a and camera_b. Settings:
+//   id               the camera as Aravis names it (vendor-model-serial, or its IP address)
+//                    (required)
+//   pixel_format     Mono8, Mono12 or Mono16 (Mono8)
+//   trigger_source   the input that the encoder's pulse divider drives, for triggering every N
+//                    mm (Line1); software triggering uses the camera's Software source
+//   every_mm         the travel between pulses that the divider is wired for; a request for
+//                    another pitch is refused (unset: any request is taken as wired)
+//   exposure_us      exposure time, us (unset: as the camera is)
+//   gain             the camera's gain, in its own units (unset: as the camera is)
+//   buffers          stream buffers (8)
+//   encoder_chunk    chunk feature that carries the encoder count latched at exposure (e.g.
+//                    EncoderValue for ChunkEncoderValue); unset: frames carry no count
+//
+// Timestamps are the line clock's time when a frame or reply reaches the host.
+
+#include "hal/registry.hpp"
+
+namespace billetmark::hal {
+
+/// Makes Aravis' fake camera (id Fake_1, 512 x 512) findable: tests and demonstrations without
+/// a camera on the network.
+void enableAravisFakeCamera();
+
+}  // namespace billetmark::hal

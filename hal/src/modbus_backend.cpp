@@ -1,0 +1,274 @@
+// The `modbus` backend: encoders and the line's I/O over Modbus TCP (libmodbus). Settings:
+// hal/plant_backends.hpp. Each device keeps one connection; a request that fails other than by
+// timing out drops it, and the next request connects again.
+#include <modbus/modbus.h>
+
+#include <cerrno>
+#include <cmath>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "hal/plant_backends.hpp"
+#include "settings.hpp"
+
+namespace billetmark::hal {
+namespace {
+
+/// The connection settings every modbus device has.
+struct Endpoint {
+  std::string address;
+  int port = 502;
+  int unit = 1;
+  double timeout_s = 0.1;
+
+  static Endpoint read(detail::Settings& s) {
+    Endpoint e;
+    e.address = s.requiredText("address");
+    e.port = s.integer("port", 1, 65535, 502);
+    e.unit = s.integer("unit", 0, 247, 1);
+    e.timeout_s = s.number("timeout_ms", 1.0, 60000.0, 100.0) * 1e-3;
+    return e;
+  }
+  std::string where() const { return address + ":" + std::to_string(port) + " unit " + std::to_string(unit); }
+};
+
+/// One Modbus TCP connection, opened on demand.
+class Connection {
+ public:
+  explicit Connection(Endpoint e) : ep_(std::move(e)) {}
+  ~Connection() { drop(); }
+  Connection(const Connection&) = delete;
+  Connection& operator=(const Connection&) = delete;
+
+  const Endpoint& endpoint() const { return ep_; }
+
+  /// Connected, or why not.
+  Status connect(std::string& why) {
+    if (ctx_) return Status::kOk;
+    ctx_ = modbus_new_tcp_pi(ep_.address.c_str(), std::to_string(ep_.port).c_str());
+    if (!ctx_) {
+      why = "cannot make a Modbus TCP context for " + ep_.where() + ": " + modbus_strerror(errno);
+      return Status::kInvalidArgument;
+    }
+    const auto sec = static_cast<std::uint32_t>(ep_.timeout_s);
+    const auto usec = static_cast<std::uint32_t>(std::lround((ep_.timeout_s - sec) * 1e6));
+    modbus_set_response_timeout(ctx_, sec, usec);
+    modbus_set_byte_timeout(ctx_, sec, usec);
+    if (modbus_set_slave(ctx_, ep_.unit) == -1 || modbus_connect(ctx_) == -1) {
+      const int err = errno;
+      why = "cannot connect to " + ep_.where() + ": " + modbus_strerror(err);
+      drop();
+      return err == ETIMEDOUT ? Status::kTimeout : Status::kDeviceError;
+    }
+    return Status::kOk;
+  }
+  void drop() {
+    if (ctx_) {
+      modbus_close(ctx_);
+      modbus_free(ctx_);
+      ctx_ = nullptr;
+    }
+  }
+  /// After a failed request (rc == -1): the status, the message, and the connection dropped
+  /// unless the device only took too long (a late reply is flushed).
+  Status failed(const std::string& what, std::string& why) {
+    const int err = errno;
+    why = what + " at " + ep_.where() + ": " + modbus_strerror(err);
+    if (err == ETIMEDOUT) {
+      if (ctx_) modbus_flush(ctx_);
+      return Status::kTimeout;
+    }
+    drop();
+    return Status::kDeviceError;
+  }
+  modbus_t* ctx() { return ctx_; }
+
+ private:
+  Endpoint ep_;
+  modbus_t* ctx_ = nullptr;
+};
+
+/// The life cycle of every modbus device (`Interface`: Encoder or IoBus): open connects, start
+/// arms.
+template <class Interface>
+class ModbusDevice : public Interface {
+ public:
+  const std::string& name() const override { return name_; }
+  std::string lastError() const override { return last_error_; }
+  Status open() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    std::string why;
+    const Status s = conn_.connect(why);
+    open_ = s == Status::kOk;
+    last_error_ = why;
+    return s;
+  }
+  Status close() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    conn_.drop();
+    open_ = started_ = false;
+    return Status::kOk;
+  }
+  Status start() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (!open_) return Status::kNotOpen;
+    started_ = true;
+    return Status::kOk;
+  }
+  Status stop() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    started_ = false;
+    return Status::kOk;
+  }
+
+ protected:
+  ModbusDevice(std::string name, Endpoint ep, Clock* clock) : name_(std::move(name)), conn_(std::move(ep)), clock_(clock) {}
+  /// Open and started, connected again if a failure dropped the link; else why not.
+  Status ready(std::string& why) {
+    if (!open_) {
+      why = name_ + ": open() first";
+      return Status::kNotOpen;
+    }
+    if (!started_) {
+      why = name_ + ": start() first";
+      return Status::kNotStarted;
+    }
+    return conn_.connect(why);
+  }
+  double now() const { return clock_ ? clock_->nowS() : 0.0; }
+
+  std::string name_;
+  Connection conn_;
+  Clock* clock_ = nullptr;
+  std::mutex mu_;
+  bool open_ = false, started_ = false;
+  std::string last_error_;
+};
+
+class ModbusEncoder final : public ModbusDevice<Encoder> {
+ public:
+  struct Config {
+    int reg = 0;
+    bool input = true;
+    bool high_first = true;
+    double counts_per_mm = 0.0;
+  };
+  ModbusEncoder(std::string name, Endpoint ep, Config c, Clock* clock)
+      : ModbusDevice(std::move(name), std::move(ep), clock), cfg_(c) {}
+  double countsPerMm() const override { return cfg_.counts_per_mm; }
+
+  Result<EncoderSample> read() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    std::string why;
+    if (const Status s = ready(why); s != Status::kOk) return Result<EncoderSample>::failure(s, why);
+    std::uint16_t regs[2] = {0, 0};
+    const int rc = cfg_.input ? modbus_read_input_registers(conn_.ctx(), cfg_.reg, 2, regs)
+                              : modbus_read_registers(conn_.ctx(), cfg_.reg, 2, regs);
+    if (rc != 2) {
+      const Status s = rc == -1 ? conn_.failed(name_ + ": reading registers " + std::to_string(cfg_.reg) + "-" +
+                                                   std::to_string(cfg_.reg + 1), why)
+                                : Status::kDeviceError;
+      if (rc != -1) why = name_ + ": the device returned " + std::to_string(rc) + " registers, not 2";
+      return Result<EncoderSample>::failure(s, why);
+    }
+    const std::uint32_t hi = cfg_.high_first ? regs[0] : regs[1];
+    const std::uint32_t lo = cfg_.high_first ? regs[1] : regs[0];
+    EncoderSample e;
+    e.count = unwrap_.update((hi << 16) | lo);
+    e.timestamp_s = now();
+    return Result<EncoderSample>::success(e);
+  }
+
+ private:
+  Config cfg_;
+  CounterUnwrapper unwrap_;
+};
+
+class ModbusIo final : public ModbusDevice<IoBus> {
+ public:
+  ModbusIo(std::string name, Endpoint ep, std::map<std::string, int> eyes, std::map<std::string, int> alarms,
+           Clock* clock)
+      : ModbusDevice(std::move(name), std::move(ep), clock), eyes_(std::move(eyes)), alarms_(std::move(alarms)) {}
+
+  Result<bool> photoEye(const std::string& station) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    const auto it = eyes_.find(station);
+    if (it == eyes_.end())
+      return Result<bool>::failure(Status::kInvalidArgument,
+                                   name_ + ": no photo-eye for station '" + station + "' (set eye_" + station + ")");
+    std::string why;
+    if (const Status s = ready(why); s != Status::kOk) return Result<bool>::failure(s, why);
+    std::uint8_t bit = 0;
+    if (modbus_read_input_bits(conn_.ctx(), it->second, 1, &bit) != 1) {
+      const Status s = conn_.failed(name_ + ": reading discrete input " + std::to_string(it->second), why);
+      return Result<bool>::failure(s, why);
+    }
+    return Result<bool>::success(bit != 0);
+  }
+
+  Status setAlarm(const std::string& code, bool on) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    const auto it = alarms_.find(code);
+    if (it == alarms_.end()) {
+      last_error_ = name_ + ": no coil for alarm '" + code + "' (set alarm_" + code + ")";
+      return Status::kInvalidArgument;
+    }
+    std::string why;
+    Status s = ready(why);
+    if (s == Status::kOk && modbus_write_bit(conn_.ctx(), it->second, on ? 1 : 0) != 1)
+      s = conn_.failed(name_ + ": writing coil " + std::to_string(it->second) + " (alarm " + code + ")", why);
+    last_error_ = s == Status::kOk ? std::string() : why;
+    return s;
+  }
+
+ private:
+  std::map<std::string, int> eyes_, alarms_;
+};
+
+DeviceHandle makeModbus(const BackendContext& ctx, std::string& error) {
+  detail::Settings s(ctx.choice.settings);
+  const Endpoint ep = Endpoint::read(s);
+  const std::string name = std::string(toString(ctx.role)) + " (modbus " + ep.address + ")";
+  std::unique_ptr<Device> dev;
+  if (ctx.role == Role::kE1 || ctx.role == Role::kE2) {
+    ModbusEncoder::Config c;
+    c.reg = s.requiredInteger("register", 0, 65534);
+    const std::string type = s.text("register_type", "input");
+    if (type != "input" && type != "holding") s.fail("register_type: '" + type + "' is not input or holding");
+    c.input = type == "input";
+    const std::string order = s.text("word_order", "high_first");
+    if (order != "high_first" && order != "low_first")
+      s.fail("word_order: '" + order + "' is not high_first or low_first");
+    c.high_first = order == "high_first";
+    c.counts_per_mm = s.requiredNumber("counts_per_mm", 1e-6, 1e9);
+    s.refuseUnknown("modbus");
+    if (s.ok()) dev = std::make_unique<ModbusEncoder>(name, ep, c, ctx.clock);
+  } else {
+    std::map<std::string, int> eyes, alarms;
+    for (const std::string& st : s.withPrefix("eye_")) {
+      if (st != "detection" && st != "camera3d" && st != "chalk")
+        s.fail("eye_" + st + ": no station '" + st + "' (detection, camera3d, chalk)");
+      eyes[st] = s.integer("eye_" + st, 0, 65535, 0);
+    }
+    for (const std::string& code : s.withPrefix("alarm_")) alarms[code] = s.integer("alarm_" + code, 0, 65535, 0);
+    s.refuseUnknown("modbus");
+    if (s.ok()) dev = std::make_unique<ModbusIo>(name, ep, eyes, alarms, ctx.clock);
+  }
+  if (!s.ok()) {
+    error = s.error();
+    return {};
+  }
+  if (!ctx.clock) {
+    error = "no clock to time its samples";
+    return {};
+  }
+  return {nullptr, std::move(dev)};
+}
+
+}  // namespace
+
+void registerModbusBackend(Registry& registry) { registry.add("modbus", {Role::kE1, Role::kE2, Role::kIo}, makeModbus); }
+
+}  // namespace billetmark::hal

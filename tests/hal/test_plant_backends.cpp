@@ -1,0 +1,310 @@
+// The plant's backends against devices that speak their protocols on this machine: a Modbus TCP
+// server in this process (libmodbus) for `modbus`, and Aravis' fake GigE camera for `aravis`.
+// Each is made from a site file through the registry, as `run --site` makes them.
+#include <gtest/gtest.h>
+#include <modbus/modbus.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <mutex>
+#include <string>
+#include <thread>
+
+#include "hal/plant_backends.hpp"
+#include "hal/sim_line.hpp"
+#include "scenarios/site_file.hpp"
+
+using namespace billetmark;
+using hal::Role;
+using hal::Status;
+
+namespace {
+
+/// A Modbus TCP server on 127.0.0.1 (a free port) serving one mapping: 16 coils, 16 discrete
+/// inputs, 16 holding and 16 input registers. `silent` accepts connections and never answers.
+class ModbusServer {
+ public:
+  explicit ModbusServer(bool silent = false) : silent_(silent) {
+    ctx_ = modbus_new_tcp("127.0.0.1", 0);
+    map_ = modbus_mapping_new(16, 16, 16, 16);
+    listen_ = modbus_tcp_listen(ctx_, 1);
+    sockaddr_in a{};
+    socklen_t n = sizeof a;
+    getsockname(listen_, reinterpret_cast<sockaddr*>(&a), &n);
+    port_ = ntohs(a.sin_port);
+    thread_ = std::thread([this] { serve(); });
+  }
+  ~ModbusServer() {
+    stop_ = true;
+    shutdown(listen_, SHUT_RDWR);
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (client_ >= 0) shutdown(client_, SHUT_RDWR);
+    }
+    thread_.join();
+    ::close(listen_);
+    modbus_mapping_free(map_);
+    modbus_free(ctx_);
+  }
+  int port() const { return port_; }
+  void setInputRegisters(int at, std::uint16_t a, std::uint16_t b) {
+    std::lock_guard<std::mutex> lock(mu_);
+    map_->tab_input_registers[at] = a;
+    map_->tab_input_registers[at + 1] = b;
+  }
+  void setHoldingRegisters(int at, std::uint16_t a, std::uint16_t b) {
+    std::lock_guard<std::mutex> lock(mu_);
+    map_->tab_registers[at] = a;
+    map_->tab_registers[at + 1] = b;
+  }
+  void setDiscreteInput(int at, bool on) {
+    std::lock_guard<std::mutex> lock(mu_);
+    map_->tab_input_bits[at] = on ? 1 : 0;
+  }
+  bool coil(int at) {
+    std::lock_guard<std::mutex> lock(mu_);
+    return map_->tab_bits[at] != 0;
+  }
+  /// Drops the client's connection (a cable pulled and put back).
+  void dropClient() {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (client_ >= 0) shutdown(client_, SHUT_RDWR);
+  }
+
+ private:
+  void serve() {
+    std::uint8_t query[MODBUS_TCP_MAX_ADU_LENGTH];
+    while (!stop_) {
+      int listening = listen_;
+      const int s = modbus_tcp_accept(ctx_, &listening);  // the connection's socket
+      if (s == -1) break;
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        client_ = s;
+      }
+      while (!stop_) {
+        const int rc = modbus_receive(ctx_, query);
+        if (rc == -1) break;
+        if (rc == 0 || silent_) continue;
+        std::lock_guard<std::mutex> lock(mu_);
+        modbus_reply(ctx_, query, rc, map_);
+      }
+      std::lock_guard<std::mutex> lock(mu_);
+      ::close(client_);
+      client_ = -1;
+    }
+  }
+
+  bool silent_;
+  modbus_t* ctx_ = nullptr;
+  modbus_mapping_t* map_ = nullptr;
+  int listen_ = -1, client_ = -1, port_ = 0;
+  std::atomic<bool> stop_{false};
+  std::mutex mu_;
+  std::thread thread_;
+};
+
+/// The twin's line for the devices a site leaves as `sim`.
+struct PlantBackends : ::testing::Test {
+  hal::SimLine line{hal::SimLineConfig{}, 7};
+  hal::AssembledDevices d;
+
+  std::string assemble(const std::string& yaml) {
+    const hal::SiteConfig site = scenarios::parseSiteFile(yaml, "plant.yaml");
+    return hal::builtinRegistry().assemble(site, &line, d);
+  }
+};
+
+std::string encoderSite(int port, const std::string& extra = "") {
+  return "clock: sim\ndevices:\n  e1: {backend: modbus, address: 127.0.0.1, port: " + std::to_string(port) +
+         ", register: 2, counts_per_mm: 4.0, timeout_ms: 200" + extra + "}\n";
+}
+
+}  // namespace
+
+TEST_F(PlantBackends, TheRegistryOffersThemForTheirDevices) {
+  const hal::Registry reg = hal::builtinRegistry();
+  EXPECT_EQ(reg.backends(Role::kE1), (std::vector<std::string>{"modbus", "sim"}));
+  EXPECT_EQ(reg.backends(Role::kIo), (std::vector<std::string>{"modbus", "sim"}));
+  EXPECT_EQ(reg.backends(Role::kCameraA), (std::vector<std::string>{"aravis", "sim"}));
+  EXPECT_EQ(reg.backends(Role::kCamera3D), (std::vector<std::string>{"sim"}));
+}
+
+TEST_F(PlantBackends, ModbusEncoderReadsTheCountAcrossTheCountersWrap) {
+  ModbusServer server;
+  server.setInputRegisters(2, 0xFFFF, 0xFFF0);  // high word first: 2^32 - 16
+  ASSERT_EQ(assemble(encoderSite(server.port())), "");
+  ASSERT_NE(d.e1, nullptr);
+  EXPECT_EQ(d.e2, &line.e2()) << "the other devices stay the twin's";
+  EXPECT_DOUBLE_EQ(d.e1->countsPerMm(), 4.0);
+  EXPECT_EQ(d.e1->read().status, Status::kNotOpen);
+  ASSERT_EQ(d.e1->open(), Status::kOk) << d.e1->lastError();
+  EXPECT_EQ(d.e1->read().status, Status::kNotStarted);
+  ASSERT_EQ(d.e1->start(), Status::kOk);
+  auto a = d.e1->read();
+  ASSERT_TRUE(a.ok()) << a.message;
+  EXPECT_EQ(a.value->count, 4294967280LL);
+  EXPECT_DOUBLE_EQ(a.value->timestamp_s, line.clock().nowS());
+  server.setInputRegisters(2, 0x0000, 0x0010);  // 32 counts on, through the 32-bit wrap
+  auto b = d.e1->read();
+  ASSERT_TRUE(b.ok()) << b.message;
+  EXPECT_EQ(b.value->count, 4294967312LL);
+  EXPECT_EQ(d.e1->close(), Status::kOk);
+}
+
+TEST_F(PlantBackends, ModbusEncoderHoldingRegistersLowWordFirst) {
+  ModbusServer server;
+  server.setHoldingRegisters(2, 0x5678, 0x1234);
+  ASSERT_EQ(assemble(encoderSite(server.port(), ", register_type: holding, word_order: low_first")), "");
+  ASSERT_EQ(d.e1->open(), Status::kOk) << d.e1->lastError();
+  ASSERT_EQ(d.e1->start(), Status::kOk);
+  auto r = d.e1->read();
+  ASSERT_TRUE(r.ok()) << r.message;
+  EXPECT_EQ(r.value->count, 0x12345678LL);
+}
+
+TEST_F(PlantBackends, ModbusEncoderConnectsAgainAfterTheLinkDrops) {
+  ModbusServer server;
+  server.setInputRegisters(2, 0, 100);
+  ASSERT_EQ(assemble(encoderSite(server.port())), "");
+  ASSERT_EQ(d.e1->open(), Status::kOk);
+  ASSERT_EQ(d.e1->start(), Status::kOk);
+  ASSERT_TRUE(d.e1->read().ok());
+  server.dropClient();
+  // The read on the dropped link fails as a device error (or already connects again).
+  auto r = d.e1->read();
+  if (!r.ok()) {
+    EXPECT_EQ(r.status, Status::kDeviceError) << r.message;
+    EXPECT_NE(r.message.find("127.0.0.1"), std::string::npos) << r.message;
+    r = d.e1->read();
+  }
+  ASSERT_TRUE(r.ok()) << r.message;
+  EXPECT_EQ(r.value->count, 100);
+}
+
+TEST_F(PlantBackends, ModbusDeviceThatDoesNotAnswerTimesOut) {
+  ModbusServer server(/*silent=*/true);
+  ASSERT_EQ(assemble(encoderSite(server.port())), "");
+  ASSERT_EQ(d.e1->open(), Status::kOk) << d.e1->lastError();
+  ASSERT_EQ(d.e1->start(), Status::kOk);
+  const auto r = d.e1->read();
+  EXPECT_EQ(r.status, Status::kTimeout) << r.message;
+  EXPECT_NE(r.message.find("reading registers 2-3 at 127.0.0.1"), std::string::npos) << r.message;
+}
+
+TEST_F(PlantBackends, ModbusDeviceNobodyListensForIsADeviceError) {
+  int port = 0;
+  {
+    ModbusServer gone;  // a port that was free a moment ago, now closed
+    port = gone.port();
+  }
+  ASSERT_EQ(assemble(encoderSite(port)), "");
+  EXPECT_EQ(d.e1->open(), Status::kDeviceError);
+  EXPECT_NE(d.e1->lastError().find("cannot connect to 127.0.0.1:" + std::to_string(port)), std::string::npos)
+      << d.e1->lastError();
+}
+
+TEST_F(PlantBackends, ModbusIoReadsPhotoEyesAndSetsAlarms) {
+  ModbusServer server;
+  server.setDiscreteInput(3, true);
+  ASSERT_EQ(assemble("clock: sim\ndevices:\n  io: {backend: modbus, address: 127.0.0.1, port: " +
+                     std::to_string(server.port()) + ", eye_detection: 3, eye_chalk: 4, alarm_camera3d_timeout: 7}\n"),
+            "");
+  ASSERT_EQ(d.io->open(), Status::kOk) << d.io->lastError();
+  ASSERT_EQ(d.io->start(), Status::kOk);
+  auto det = d.io->photoEye("detection");
+  ASSERT_TRUE(det.ok()) << det.message;
+  EXPECT_TRUE(*det.value);
+  auto chalk = d.io->photoEye("chalk");
+  ASSERT_TRUE(chalk.ok()) << chalk.message;
+  EXPECT_FALSE(*chalk.value);
+  const auto none = d.io->photoEye("camera3d");
+  EXPECT_EQ(none.status, Status::kInvalidArgument);
+  EXPECT_NE(none.message.find("set eye_camera3d"), std::string::npos) << none.message;
+  EXPECT_EQ(d.io->setAlarm("camera3d_timeout", true), Status::kOk);
+  EXPECT_TRUE(server.coil(7));
+  EXPECT_EQ(d.io->setAlarm("camera3d_timeout", false), Status::kOk);
+  EXPECT_FALSE(server.coil(7));
+  EXPECT_EQ(d.io->setAlarm("no_such_alarm", true), Status::kInvalidArgument);
+  EXPECT_NE(d.io->lastError().find("set alarm_no_such_alarm"), std::string::npos) << d.io->lastError();
+}
+
+TEST_F(PlantBackends, BadSettingsAreRefusedByName) {
+  auto err = [&](const std::string& dev) { return assemble("clock: sim\ndevices:\n  " + dev + "\n"); };
+  EXPECT_NE(err("e1: {backend: modbus, register: 0, counts_per_mm: 4}").find("devices.e1 (modbus): address: missing"),
+            std::string::npos);
+  EXPECT_NE(err("e1: {backend: modbus, address: plc, register: 0}").find("counts_per_mm: missing"), std::string::npos);
+  EXPECT_NE(err("e1: {backend: modbus, address: plc, register: 0, counts_per_mm: -4}").find("counts_per_mm: -4 is out of range"),
+            std::string::npos);
+  EXPECT_NE(err("e1: {backend: modbus, address: plc, register: 0, counts_per_mm: 4, word_order: big}").find("word_order: 'big'"),
+            std::string::npos);
+  EXPECT_NE(err("e1: {backend: modbus, address: plc, register: 0, counts_per_mm: 4, timout_ms: 5}")
+                .find("unknown setting 'timout_ms' for the modbus backend"),
+            std::string::npos);
+  EXPECT_NE(err("e1: {backend: modbus, address: plc, port: http, register: 0, counts_per_mm: 4}").find("port: 'http' is not a number"),
+            std::string::npos);
+  EXPECT_NE(err("io: {backend: modbus, address: plc, eye_exit: 2}").find("no station 'exit'"), std::string::npos);
+  EXPECT_NE(err("camera_a: {backend: aravis}").find("devices.camera_a (aravis): id: missing"), std::string::npos);
+  EXPECT_NE(err("camera_b: {backend: aravis, id: Fake_1, pixel_format: RGB8}").find("pixel_format: 'RGB8'"),
+            std::string::npos);
+  EXPECT_NE(err("camera3d: {backend: aravis, id: Fake_1}").find("no backend 'aravis' for it"), std::string::npos);
+}
+
+TEST_F(PlantBackends, AravisCameraGrabsFramesFromAGigECamera) {
+  hal::enableAravisFakeCamera();
+  ASSERT_EQ(assemble("clock: sim\ndevices:\n  camera_a: {backend: aravis, id: Fake_1, every_mm: 100}\n"
+                     "  camera_b: {backend: aravis, id: Fake_1, pixel_format: Mono16}\n"),
+            "");
+  hal::Camera2D& cam = *d.camera_a;
+  EXPECT_EQ(cam.grab(0.1).status, Status::kNotOpen);
+  ASSERT_EQ(cam.open(), Status::kOk) << cam.lastError();
+  hal::Trigger2D every;
+  every.every_mm = 50.0;
+  EXPECT_EQ(cam.setTrigger(every), Status::kInvalidArgument) << "wired for 100 mm";
+  EXPECT_NE(cam.lastError().find("wired for every 100"), std::string::npos) << cam.lastError();
+  hal::Trigger2D soft;
+  soft.mode = hal::Trigger2D::Mode::kSoftware;
+  ASSERT_EQ(cam.setTrigger(soft), Status::kOk) << cam.lastError();
+  EXPECT_EQ(cam.grab(0.1).status, Status::kNotStarted);
+  ASSERT_EQ(cam.start(), Status::kOk) << cam.lastError();
+  std::uint64_t last_id = 0;
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_EQ(cam.softwareTrigger(), Status::kOk) << cam.lastError();
+    const auto f = cam.grab(5.0);
+    ASSERT_TRUE(f.ok()) << f.message;
+    EXPECT_EQ(f.value->image.cols, 512);
+    EXPECT_EQ(f.value->image.rows, 512);
+    EXPECT_EQ(f.value->image.type(), CV_8UC1);
+    EXPECT_FALSE(f.value->encoder_count.has_value()) << "no encoder chunk configured";
+    if (i > 0) EXPECT_GT(f.value->frame_id, last_id);
+    last_id = f.value->frame_id;
+  }
+  EXPECT_EQ(cam.stop(), Status::kOk);
+  EXPECT_EQ(cam.close(), Status::kOk);
+
+  hal::Camera2D& cam16 = *d.camera_b;
+  ASSERT_EQ(cam16.open(), Status::kOk) << cam16.lastError();
+  ASSERT_EQ(cam16.start(), Status::kOk) << cam16.lastError();
+  const auto f16 = cam16.grab(5.0);
+  ASSERT_TRUE(f16.ok()) << f16.message;
+  EXPECT_EQ(f16.value->image.type(), CV_16UC1);
+  EXPECT_EQ(cam16.close(), Status::kOk);
+}
+
+TEST_F(PlantBackends, AravisCameraThatIsNotThereSaysWhichThereAre) {
+  hal::enableAravisFakeCamera();
+  ASSERT_EQ(assemble("clock: sim\ndevices:\n  camera_a: {backend: aravis, id: Basler-0000}\n"), "");
+  EXPECT_EQ(d.camera_a->open(), Status::kDeviceError);
+  EXPECT_NE(d.camera_a->lastError().find("no camera 'Basler-0000'"), std::string::npos) << d.camera_a->lastError();
+  EXPECT_NE(d.camera_a->lastError().find("cameras found: Fake_1"), std::string::npos) << d.camera_a->lastError();
+}
+
+TEST_F(PlantBackends, AravisCameraWithAnEncoderChunkItDoesNotHaveIsRefusedAtOpen) {
+  hal::enableAravisFakeCamera();
+  ASSERT_EQ(assemble("clock: sim\ndevices:\n  camera_a: {backend: aravis, id: Fake_1, encoder_chunk: EncoderValue}\n"), "");
+  EXPECT_EQ(d.camera_a->open(), Status::kDeviceError);
+  EXPECT_NE(d.camera_a->lastError().find("EncoderValue"), std::string::npos) << d.camera_a->lastError();
+}
