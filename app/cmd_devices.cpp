@@ -1,7 +1,7 @@
 // billetmark devices: the commissioning check of a site file. Every device the site drives from
 // the plant (not `sim`) is made by its backend, opened, started and asked once for what the
 // line will ask of it: a frame from each 2D camera (software trigger; saved as PNG with --out),
-// a count from each encoder, every photo-eye. One line per device says what came back or why
+// a count from each encoder, every photo-eye, the manipulator's state (it is never moved). One line per device says what came back or why
 // nothing did; the exit code is 0 when every device answered, 5 when one did not.
 #include <algorithm>
 #include <filesystem>
@@ -102,6 +102,23 @@ Probe probeEncoder(hal::Encoder& e) {
   return p;
 }
 
+/// Its state only: a check never moves the arm.
+Probe probeManipulator(hal::Manipulator& m) {
+  Probe p;
+  if (!bringUp(m, p)) return p;
+  const auto r = m.state();
+  if (!r.ok()) {
+    p.detail = "state: " + why(m, r.status, r.message);
+  } else {
+    p.ok = *r.value != hal::ManipulatorState::kFault;
+    p.detail = std::string("state ") + hal::toString(*r.value) + (r.message.empty() ? "" : " (" + r.message + ")") +
+               " (not moved)";
+  }
+  m.stop();
+  m.close();
+  return p;
+}
+
 Probe probeIo(hal::IoBus& io) {
   Probe p;
   if (!bringUp(io, p)) return p;
@@ -132,14 +149,23 @@ int runDevices(const DevicesOptions& o) {
     fs::create_directories(o.out_dir, ec);
     if (ec) throw CliError("cannot create " + o.out_dir + ": " + ec.message());
   }
-  // The twin serves the devices the site leaves as sim; they are not probed.
+  // The twin serves the devices the site leaves as sim; they are not probed. They run on the
+  // twin's clock only, so a plant site (clock: steady) that still has one is checked on the
+  // twin's clock: the check reads no timestamps.
+  hal::SiteConfig probe_site = site;
+  std::string sim_devices;
+  for (hal::Role role : hal::kAllRoles)
+    if (site.choice(role).backend == "sim") sim_devices += (sim_devices.empty() ? "" : ", ") + std::string(hal::toString(role));
+  if (!sim_devices.empty() && site.clock != "sim") probe_site.clock = "sim";
   hal::SimLine twin(hal::SimLineConfig{}, 1);
   hal::AssembledDevices d;
-  const std::string err = hal::builtinRegistry().assemble(site, &twin, d);
+  const std::string err = hal::builtinRegistry().assemble(probe_site, &twin, d);
   if (!err.empty()) throw CliError(err);
   Json rows = Json::array();
   int failed = 0, probed = 0;
-  std::cout << "site " << site.name << " (" << site.origin << "), clock " << site.clock << "\n";
+  std::cout << "site " << site.name << " (" << site.origin << "), clock " << site.clock;
+  if (probe_site.clock != site.clock) std::cout << " (checked on the twin's clock, which its devices need: " << sim_devices << ")";
+  std::cout << "\n";
   for (hal::Role role : hal::kAllRoles) {
     const std::string name = hal::toString(role);
     const hal::DeviceChoice& c = site.choice(role);
@@ -152,6 +178,7 @@ int runDevices(const DevicesOptions& o) {
         case hal::Role::kE1: p = probeEncoder(*d.e1); break;
         case hal::Role::kE2: p = probeEncoder(*d.e2); break;
         case hal::Role::kIo: p = probeIo(*d.io); break;
+        case hal::Role::kManipulator: p = probeManipulator(*d.manipulator); break;
         default: probe = false; break;  // no plant backend of this build drives it
       }
     }

@@ -183,7 +183,10 @@ class AravisCamera final : public Camera2D {
     return r;
   }
 
-  std::string lastError() const override { return last_error_; }
+  std::string lastError() const override {
+    std::lock_guard<std::mutex> lock(mu_);
+    return last_error_;
+  }
 
  private:
   Result<Frame2D> toFrame(ArvBuffer* b) {
@@ -244,7 +247,7 @@ class AravisCamera final : public Camera2D {
   std::string name_;
   AravisConfig cfg_;
   Clock* clock_ = nullptr;
-  std::mutex mu_;
+  mutable std::mutex mu_;
   ArvCamera* camera_ = nullptr;
   ArvStream* stream_ = nullptr;
   ArvChunkParser* chunks_ = nullptr;

@@ -5,6 +5,7 @@
 
 #include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -96,7 +97,10 @@ template <class Interface>
 class ModbusDevice : public Interface {
  public:
   const std::string& name() const override { return name_; }
-  std::string lastError() const override { return last_error_; }
+  std::string lastError() const override {
+    std::lock_guard<std::mutex> lock(mu_);
+    return last_error_;
+  }
   Status open() override {
     std::lock_guard<std::mutex> lock(mu_);
     std::string why;
@@ -142,7 +146,7 @@ class ModbusDevice : public Interface {
   std::string name_;
   Connection conn_;
   Clock* clock_ = nullptr;
-  std::mutex mu_;
+  mutable std::mutex mu_;
   bool open_ = false, started_ = false;
   std::string last_error_;
 };
@@ -227,6 +231,117 @@ class ModbusIo final : public ModbusDevice<IoBus> {
   std::map<std::string, int> eyes_, alarms_;
 };
 
+/// The manipulator's controller (a robot cell's PLC) through a register map of its own
+/// (hal/plant_backends.hpp): a command block written at once, a status block read back.
+class ModbusManipulator final : public ModbusDevice<Manipulator> {
+ public:
+  struct Config {
+    int command_reg = 0;  ///< holding: x, y, z, speed (float32 pairs, mm, mm/s), command, sequence
+    int status_reg = 0;   ///< input: state, sequence taken, fault code
+    bool high_first = true;
+  };
+  enum Command : std::uint16_t { kMove = 1, kPenDown = 2, kPenUp = 3, kStop = 4 };
+
+  ModbusManipulator(std::string name, Endpoint ep, Config c, Clock* clock)
+      : ModbusDevice(std::move(name), std::move(ep), clock), cfg_(c) {}
+
+  Status moveTo(const Eigen::Vector3d& target_m, double speed_m_s) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (!target_m.allFinite() || !std::isfinite(speed_m_s) || speed_m_s <= 0.0) {
+      last_error_ = name_ + ": a move needs a finite target and a speed > 0";
+      return Status::kInvalidArgument;
+    }
+    std::uint16_t regs[10];
+    const double v[4] = {target_m.x() * 1e3, target_m.y() * 1e3, target_m.z() * 1e3, speed_m_s * 1e3};
+    for (int i = 0; i < 4; ++i) putFloat(static_cast<float>(v[i]), regs + 2 * i);
+    return send(kMove, regs, 8);
+  }
+  Status penDown() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    return send(kPenDown, nullptr, 0);
+  }
+  Status penUp() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    return send(kPenUp, nullptr, 0);
+  }
+  Status stopMotion() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    return send(kStop, nullptr, 0, /*even_if_pending=*/true);
+  }
+
+  Result<ManipulatorState> state() override {
+    std::lock_guard<std::mutex> lock(mu_);
+    std::string why;
+    std::uint16_t st[3];
+    if (const Status s = readStatus(st, why); s != Status::kOk) return Result<ManipulatorState>::failure(s, why);
+    if (st[1] != seq_) return Result<ManipulatorState>::success(ManipulatorState::kMoving);  // not taken yet
+    switch (st[0]) {
+      case 0: return Result<ManipulatorState>::success(ManipulatorState::kIdle);
+      case 1: return Result<ManipulatorState>::success(ManipulatorState::kMoving);
+      case 2:
+        return Result<ManipulatorState>{Status::kOk, name_ + ": fault code " + std::to_string(st[2]),
+                                        ManipulatorState::kFault};
+      default:
+        return Result<ManipulatorState>::failure(Status::kDeviceError,
+                                                 name_ + ": state register holds " + std::to_string(st[0]) +
+                                                     " (0 idle, 1 moving, 2 fault)");
+    }
+  }
+
+ private:
+  void putFloat(float f, std::uint16_t* w) const {
+    std::uint32_t u = 0;
+    std::memcpy(&u, &f, sizeof u);
+    const auto hi = static_cast<std::uint16_t>(u >> 16), lo = static_cast<std::uint16_t>(u & 0xFFFFu);
+    w[0] = cfg_.high_first ? hi : lo;
+    w[1] = cfg_.high_first ? lo : hi;
+  }
+  Status readStatus(std::uint16_t* st, std::string& why) {
+    if (const Status s = ready(why); s != Status::kOk) return s;
+    if (modbus_read_input_registers(conn_.ctx(), cfg_.status_reg, 3, st) != 3)
+      return conn_.failed(name_ + ": reading status registers " + std::to_string(cfg_.status_reg) + "-" +
+                              std::to_string(cfg_.status_reg + 2),
+                          why);
+    return Status::kOk;
+  }
+  /// Writes `n` registers of arguments (at the block's start) and then the command with the
+  /// next sequence number, in one request. Busy while the controller has not taken the last
+  /// command (a stop goes anyway).
+  Status send(Command c, const std::uint16_t* args, int n, bool even_if_pending = false) {
+    std::string why;
+    Status s = Status::kOk;
+    if (seq_ != 0 && !even_if_pending) {
+      std::uint16_t st[3];
+      s = readStatus(st, why);
+      if (s == Status::kOk && st[1] != seq_) {
+        why = name_ + ": the controller has not taken command " + std::to_string(seq_) + " yet";
+        s = Status::kBusy;
+      }
+    } else {
+      s = ready(why);
+    }
+    if (s == Status::kOk) {
+      const std::uint16_t next = static_cast<std::uint16_t>(seq_ == 0xFFFF ? 1 : seq_ + 1);
+      std::uint16_t regs[10] = {};
+      for (int i = 0; i < n; ++i) regs[i] = args[i];
+      regs[8] = c;
+      regs[9] = next;
+      // The arguments keep their registers; a command without any writes only its own two.
+      const int first = n > 0 ? 0 : 8;
+      if (modbus_write_registers(conn_.ctx(), cfg_.command_reg + first, 10 - first, regs + first) != 10 - first) {
+        s = conn_.failed(name_ + ": writing command registers", why);
+      } else {
+        seq_ = next;
+      }
+    }
+    last_error_ = s == Status::kOk ? std::string() : why;
+    return s;
+  }
+
+  Config cfg_;
+  std::uint16_t seq_ = 0;  ///< the last command's sequence number (0: none sent)
+};
+
 DeviceHandle makeModbus(const BackendContext& ctx, std::string& error) {
   detail::Settings s(ctx.choice.settings);
   const Endpoint ep = Endpoint::read(s);
@@ -245,6 +360,16 @@ DeviceHandle makeModbus(const BackendContext& ctx, std::string& error) {
     c.counts_per_mm = s.requiredNumber("counts_per_mm", 1e-6, 1e9);
     s.refuseUnknown("modbus");
     if (s.ok()) dev = std::make_unique<ModbusEncoder>(name, ep, c, ctx.clock);
+  } else if (ctx.role == Role::kManipulator) {
+    ModbusManipulator::Config c;
+    c.command_reg = s.integer("command_register", 0, 65535 - 9, 0);
+    c.status_reg = s.integer("status_register", 0, 65535 - 2, 0);
+    const std::string order = s.text("word_order", "high_first");
+    if (order != "high_first" && order != "low_first")
+      s.fail("word_order: '" + order + "' is not high_first or low_first");
+    c.high_first = order == "high_first";
+    s.refuseUnknown("modbus");
+    if (s.ok()) dev = std::make_unique<ModbusManipulator>(name, ep, c, ctx.clock);
   } else {
     std::map<std::string, int> eyes, alarms;
     for (const std::string& st : s.withPrefix("eye_")) {
@@ -269,6 +394,6 @@ DeviceHandle makeModbus(const BackendContext& ctx, std::string& error) {
 
 }  // namespace
 
-void registerModbusBackend(Registry& registry) { registry.add("modbus", {Role::kE1, Role::kE2, Role::kIo}, makeModbus); }
+void registerModbusBackend(Registry& registry) { registry.add("modbus", {Role::kE1, Role::kE2, Role::kManipulator, Role::kIo}, makeModbus); }
 
 }  // namespace billetmark::hal

@@ -8,6 +8,9 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstring>
 #include <cerrno>
 #include <mutex>
 #include <string>
@@ -67,6 +70,12 @@ class ModbusServer {
   bool coil(int at) {
     std::lock_guard<std::mutex> lock(mu_);
     return map_->tab_bits[at] != 0;
+  }
+  /// Runs `f(mapping)` with the server's mapping held (no request is served meanwhile).
+  template <class F>
+  void withMap(F&& f) {
+    std::lock_guard<std::mutex> lock(mu_);
+    f(*map_);
   }
   /// Drops the client's connection (a cable pulled and put back).
   void dropClient() {
@@ -129,6 +138,7 @@ TEST_F(PlantBackends, TheRegistryOffersThemForTheirDevices) {
   const hal::Registry reg = hal::builtinRegistry();
   EXPECT_EQ(reg.backends(Role::kE1), (std::vector<std::string>{"modbus", "sim"}));
   EXPECT_EQ(reg.backends(Role::kIo), (std::vector<std::string>{"modbus", "sim"}));
+  EXPECT_EQ(reg.backends(Role::kManipulator), (std::vector<std::string>{"modbus", "sim"}));
   EXPECT_EQ(reg.backends(Role::kCameraA), (std::vector<std::string>{"aravis", "sim"}));
   EXPECT_EQ(reg.backends(Role::kCamera3D), (std::vector<std::string>{"sim"}));
 }
@@ -232,6 +242,137 @@ TEST_F(PlantBackends, ModbusIoReadsPhotoEyesAndSetsAlarms) {
   EXPECT_NE(d.io->lastError().find("set alarm_no_such_alarm"), std::string::npos) << d.io->lastError();
 }
 
+namespace {
+
+float floatAt(const std::uint16_t* r) {  // high word first
+  const std::uint32_t u = (static_cast<std::uint32_t>(r[0]) << 16) | r[1];
+  float f;
+  std::memcpy(&f, &u, sizeof f);
+  return f;
+}
+
+/// A robot cell's controller on the register map of hal/plant_backends.hpp: it takes each new
+/// command (sequence number changed) after `take_ms`, moves for `move_ms`, and faults with code 7
+/// on a move beyond x = 2 m.
+class CellEmulator {
+ public:
+  CellEmulator(ModbusServer& server, int take_ms, int move_ms)
+      : server_(server), take_ms_(take_ms), move_ms_(move_ms), thread_([this] { loop(); }) {}
+  ~CellEmulator() {
+    stop_ = true;
+    thread_.join();
+  }
+  int moves() const { return moves_; }
+  float lastX() const { return last_x_; }
+
+ private:
+  void loop() {
+    std::uint16_t seen = 0;
+    while (!stop_) {
+      std::uint16_t cmd = 0, seq = 0;
+      float x = 0;
+      server_.withMap([&](modbus_mapping_t& m) {
+        cmd = m.tab_registers[8];
+        seq = m.tab_registers[9];
+        x = floatAt(m.tab_registers);
+      });
+      if (seq != seen) {
+        seen = seq;
+        std::this_thread::sleep_for(std::chrono::milliseconds(take_ms_));
+        const bool fault = cmd == 1 && x > 2000.0f;
+        server_.withMap([&](modbus_mapping_t& m) {
+          m.tab_input_registers[0] = fault ? 2 : (cmd == 1 ? 1 : 0);
+          m.tab_input_registers[1] = seq;
+          m.tab_input_registers[2] = fault ? 7 : 0;
+        });
+        if (cmd == 1 && !fault) {
+          ++moves_;
+          last_x_ = x;
+          std::this_thread::sleep_for(std::chrono::milliseconds(move_ms_));
+          server_.withMap([&](modbus_mapping_t& m) { m.tab_input_registers[0] = 0; });
+        }
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+  }
+  ModbusServer& server_;
+  int take_ms_, move_ms_;
+  std::atomic<bool> stop_{false};
+  std::atomic<int> moves_{0};
+  std::atomic<float> last_x_{0.0f};
+  std::thread thread_;
+};
+
+/// Polls the manipulator's state until it is not `s` (at most about 20 s).
+hal::Result<hal::ManipulatorState> waitWhile(hal::Manipulator& m, hal::ManipulatorState s) {
+  auto r = m.state();
+  for (int i = 0; i < 20000 && r.ok() && *r.value == s; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    r = m.state();
+  }
+  return r;
+}
+
+}  // namespace
+
+TEST_F(PlantBackends, ModbusManipulatorCommandsTheCellThroughItsRegisterMap) {
+  ModbusServer server;
+  // Slow to take a command, so that the test sees it pending even on a loaded machine.
+  CellEmulator cell(server, /*take_ms=*/200, /*move_ms=*/100);
+  ASSERT_EQ(assemble("clock: sim\ndevices:\n  manipulator: {backend: modbus, address: 127.0.0.1, port: " +
+                     std::to_string(server.port()) + "}\n"),
+            "");
+  hal::Manipulator& arm = *d.manipulator;
+  ASSERT_EQ(arm.open(), Status::kOk) << arm.lastError();
+  ASSERT_EQ(arm.start(), Status::kOk);
+  auto st = arm.state();
+  ASSERT_TRUE(st.ok()) << st.message;
+  EXPECT_EQ(*st.value, hal::ManipulatorState::kIdle);
+
+  ASSERT_EQ(arm.moveTo(Eigen::Vector3d(1.25, -0.5, 0.3), 0.8), Status::kOk) << arm.lastError();
+  server.withMap([&](modbus_mapping_t& m) {
+    EXPECT_FLOAT_EQ(floatAt(m.tab_registers + 0), 1250.0f);
+    EXPECT_FLOAT_EQ(floatAt(m.tab_registers + 2), -500.0f);
+    EXPECT_FLOAT_EQ(floatAt(m.tab_registers + 4), 300.0f);
+    EXPECT_FLOAT_EQ(floatAt(m.tab_registers + 6), 800.0f);
+    EXPECT_EQ(m.tab_registers[8], 1);
+    EXPECT_EQ(m.tab_registers[9], 1);
+  });
+  EXPECT_EQ(arm.state().value, hal::ManipulatorState::kMoving) << "a command not yet taken reads as moving";
+  EXPECT_EQ(arm.penDown(), Status::kBusy) << "the cell has not taken the move yet";
+  st = waitWhile(arm, hal::ManipulatorState::kMoving);
+  ASSERT_TRUE(st.ok()) << st.message;
+  EXPECT_EQ(*st.value, hal::ManipulatorState::kIdle);
+  EXPECT_EQ(cell.moves(), 1);
+  EXPECT_FLOAT_EQ(cell.lastX(), 1250.0f);
+
+  ASSERT_EQ(arm.penDown(), Status::kOk) << arm.lastError();
+  server.withMap([&](modbus_mapping_t& m) {
+    EXPECT_EQ(m.tab_registers[8], 2);
+    EXPECT_EQ(m.tab_registers[9], 2);
+    EXPECT_FLOAT_EQ(floatAt(m.tab_registers + 0), 1250.0f) << "a pen command leaves the target alone";
+  });
+  EXPECT_EQ(arm.stopMotion(), Status::kOk) << "a stop goes even before the last command is taken";
+  st = waitWhile(arm, hal::ManipulatorState::kMoving);
+  ASSERT_TRUE(st.ok()) << st.message;
+  EXPECT_EQ(*st.value, hal::ManipulatorState::kIdle);
+  server.withMap([&](modbus_mapping_t& m) {
+    EXPECT_EQ(m.tab_registers[8], 4);
+    EXPECT_EQ(m.tab_input_registers[1], 3) << "the cell took the stop";
+  });
+
+  // A move the cell refuses: a fault, with its code.
+  ASSERT_EQ(arm.moveTo(Eigen::Vector3d(2.5, 0, 0), 0.8), Status::kOk);
+  st = waitWhile(arm, hal::ManipulatorState::kMoving);
+  ASSERT_EQ(st.status, Status::kOk);
+  EXPECT_EQ(*st.value, hal::ManipulatorState::kFault);
+  EXPECT_NE(st.message.find("fault code 7"), std::string::npos) << st.message;
+
+  EXPECT_EQ(arm.moveTo(Eigen::Vector3d(std::nan(""), 0, 0), 0.8), Status::kInvalidArgument);
+  EXPECT_EQ(arm.moveTo(Eigen::Vector3d(1, 0, 0), 0.0), Status::kInvalidArgument);
+  EXPECT_NE(arm.lastError().find("finite target and a speed > 0"), std::string::npos) << arm.lastError();
+}
+
 TEST_F(PlantBackends, BadSettingsAreRefusedByName) {
   auto err = [&](const std::string& dev) { return assemble("clock: sim\ndevices:\n  " + dev + "\n"); };
   EXPECT_NE(err("e1: {backend: modbus, register: 0, counts_per_mm: 4}").find("devices.e1 (modbus): address: missing"),
@@ -247,6 +388,9 @@ TEST_F(PlantBackends, BadSettingsAreRefusedByName) {
   EXPECT_NE(err("e1: {backend: modbus, address: plc, port: http, register: 0, counts_per_mm: 4}").find("port: 'http' is not a number"),
             std::string::npos);
   EXPECT_NE(err("io: {backend: modbus, address: plc, eye_exit: 2}").find("no station 'exit'"), std::string::npos);
+  EXPECT_NE(err("manipulator: {backend: modbus, address: plc, command_register: 65530}")
+                .find("command_register: 65530 is out of range"),
+            std::string::npos);
   EXPECT_NE(err("camera_a: {backend: aravis}").find("devices.camera_a (aravis): id: missing"), std::string::npos);
   EXPECT_NE(err("camera_b: {backend: aravis, id: Fake_1, pixel_format: RGB8}").find("pixel_format: 'RGB8'"),
             std::string::npos);

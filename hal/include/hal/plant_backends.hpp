@@ -7,7 +7,7 @@
 //     e1: {backend: modbus, address: 192.168.10.30, register: 0, counts_per_mm: 4.0}
 //     io: {backend: modbus, address: 192.168.10.31, eye_detection: 0, eye_camera3d: 1, eye_chalk: 2}
 //
-// `modbus` (libmodbus, Modbus TCP), for e1, e2 and io. Settings:
+// `modbus` (libmodbus, Modbus TCP), for e1, e2, io and the manipulator. Settings:
 //   address        host name or IPv4 address of the device (required)
 //   port           TCP port (502)
 //   unit           Modbus unit (slave) id, 0-247 (1)
@@ -21,6 +21,17 @@
 //   io:
 //   eye_<station>  discrete input of the photo-eye at a station (detection, camera3d, chalk)
 //   alarm_<code>   coil that shows alarm <code> (a code without one is refused)
+//   manipulator (the robot cell's controller, through this register map):
+//   command_register  first of 10 holding registers written by Billetmark (0): target x, y, z
+//                     in the manipulator's frame M (mm) and speed (mm/s), each a float32 in two
+//                     registers; then the command (1 move, 2 pen down, 3 pen up, 4 stop) and its
+//                     sequence number (1-65535, then 1 again; one more with every command). A
+//                     move writes all 10 in one request, the others their last two.
+//   status_register   first of 3 input registers read back (0): state (0 idle, 1 moving,
+//                     2 fault), the sequence number of the last command taken, fault code
+//   word_order        of the float32s, as for the encoders (high_first)
+//   A command is refused as busy until the controller has taken the one before (a stop always
+//   goes); until then the state reads moving.
 //
 // `aravis` (Aravis, GigE Vision and USB3 Vision), for camera_a and camera_b. Settings:
 //   id               the camera as Aravis names it (vendor-model-serial, or its IP address)
