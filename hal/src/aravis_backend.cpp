@@ -93,12 +93,19 @@ class AravisCamera final : public Camera2D {
     }
     if (ok) {
       stream_ = arv_camera_create_stream(camera_, nullptr, nullptr, &err.e);
-      ok = stream_ != nullptr && check("stream");
-      if (!ok && last_error_.empty()) last_error_ = name_ + ": cannot open its stream";
+      ok = check("stream");
+      if (ok && !stream_) {
+        ok = false;
+        last_error_ = name_ + ": cannot open its stream";
+      }
     }
     if (ok) {
       payload_ = arv_camera_get_payload(camera_, &err.e);
-      ok = check("payload size") && payload_ > 0;
+      ok = check("payload size");
+      if (ok && payload_ == 0) {
+        ok = false;
+        last_error_ = name_ + ": the camera reports a payload of 0 bytes";
+      }
       for (int i = 0; ok && i < cfg_.buffers; ++i) arv_stream_push_buffer(stream_, arv_buffer_new(payload_, nullptr));
     }
     if (!ok) {
