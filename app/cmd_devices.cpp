@@ -1,11 +1,12 @@
 // billetmark devices: the commissioning check of a site file. Every device the site drives from
 // the plant (not `sim`) is made by its backend, opened, started and asked once for what the
 // line will ask of it: a frame from each 2D camera (software trigger; saved as PNG with --out),
-// a count from each encoder, every photo-eye, the manipulator's state (it is never moved). One line per device says what came back or why
-// nothing did; the exit code is 0 when every device answered, 5 when one did not.
-#include <algorithm>
+// a count from each encoder, every photo-eye, the manipulator's state (it is never moved). One
+// line per device says what came back or why nothing did; the exit code is 0 when every device
+// answered, 5 when one did not.
 #include <filesystem>
 #include <fstream>
+#include <iomanip>
 #include <iostream>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
@@ -40,104 +41,88 @@ std::string why(hal::Device& d, hal::Status s, const std::string& message = "") 
   return std::string(hal::toString(s)) + (m.empty() ? "" : ": " + m);
 }
 
-/// Open and start; false (and `p` says why) when either fails.
-bool bringUp(hal::Device& d, Probe& p) {
-  if (const hal::Status s = d.open(); s != hal::Status::kOk) {
-    p.detail = "open: " + why(d, s);
-    return false;
+/// Opens and starts `dev`, lets `ask` fill in the probe, then stops and closes it; an open or a
+/// start that fails is the probe's answer.
+template <class Dev, class Ask>
+Probe probe(Dev& dev, Ask&& ask) {
+  Probe p;
+  if (const hal::Status s = dev.open(); s != hal::Status::kOk) {
+    p.detail = "open: " + why(dev, s);
+    return p;
   }
-  if (const hal::Status s = d.start(); s != hal::Status::kOk) {
-    p.detail = "start: " + why(d, s);
-    d.close();
-    return false;
+  if (const hal::Status s = dev.start(); s == hal::Status::kOk) {
+    ask(p);
+    dev.stop();
+  } else {
+    p.detail = "start: " + why(dev, s);
   }
-  return true;
+  dev.close();
+  return p;
 }
 
 Probe probeCamera(hal::Camera2D& cam, const std::string& role, const DevicesOptions& o) {
-  Probe p;
-  if (!bringUp(cam, p)) return p;
-  hal::Trigger2D soft;
-  soft.mode = hal::Trigger2D::Mode::kSoftware;
-  hal::Status s = cam.setTrigger(soft);
-  if (s == hal::Status::kOk) s = cam.softwareTrigger();
-  if (s != hal::Status::kOk) {
-    p.detail = "software trigger: " + why(cam, s);
-  } else {
+  return probe(cam, [&](Probe& p) {
+    hal::Trigger2D soft;
+    soft.mode = hal::Trigger2D::Mode::kSoftware;
+    hal::Status s = cam.setTrigger(soft);
+    if (s == hal::Status::kOk) s = cam.softwareTrigger();
+    if (s != hal::Status::kOk) {
+      p.detail = "software trigger: " + why(cam, s);
+      return;
+    }
     const auto f = cam.grab(o.timeout_s);
     if (!f.ok()) {
       p.detail = "grab: " + why(cam, f.status, f.message);
-    } else {
-      std::ostringstream d;
-      const cv::Mat& im = f.value->image;
-      d << im.cols << " x " << im.rows << (im.depth() == CV_8U ? " Mono8" : " Mono16") << ", frame "
-        << f.value->frame_id << ", encoder count "
-        << (f.value->encoder_count ? std::to_string(*f.value->encoder_count) : std::string("none (not latched)"));
-      if (!o.out_dir.empty()) {
-        const fs::path png = fs::path(o.out_dir) / (role + ".png");
-        if (cv::imwrite(png.string(), im)) d << ", " << png.string();
-        else d << ", could not write " << png.string();
-      }
-      p.ok = true;
-      p.detail = d.str();
+      return;
     }
-  }
-  cam.stop();
-  cam.close();
-  return p;
+    std::ostringstream d;
+    const cv::Mat& im = f.value->image;
+    d << im.cols << " x " << im.rows << (im.depth() == CV_8U ? " Mono8" : " Mono16") << ", frame "
+      << f.value->frame_id << ", encoder count "
+      << (f.value->encoder_count ? std::to_string(*f.value->encoder_count) : std::string("none (not latched)"));
+    if (!o.out_dir.empty()) {
+      const fs::path png = fs::path(o.out_dir) / (role + ".png");
+      if (cv::imwrite(png.string(), im)) d << ", " << png.string();
+      else d << ", could not write " << png.string();
+    }
+    p.ok = true;
+    p.detail = d.str();
+  });
 }
 
 Probe probeEncoder(hal::Encoder& e) {
-  Probe p;
-  if (!bringUp(e, p)) return p;
-  const auto r = e.read();
-  if (!r.ok()) {
-    p.detail = "read: " + why(e, r.status, r.message);
-  } else {
-    p.ok = true;
-    p.detail = "count " + std::to_string(r.value->count) + " (" + std::to_string(e.countsPerMm()) + " counts/mm)";
-  }
-  e.stop();
-  e.close();
-  return p;
+  return probe(e, [&](Probe& p) {
+    const auto r = e.read();
+    p.ok = r.ok();
+    p.detail = r.ok() ? "count " + std::to_string(r.value->count) + " (" + std::to_string(e.countsPerMm()) + " counts/mm)"
+                      : "read: " + why(e, r.status, r.message);
+  });
 }
 
 /// Its state only: a check never moves the arm.
 Probe probeManipulator(hal::Manipulator& m) {
-  Probe p;
-  if (!bringUp(m, p)) return p;
-  const auto r = m.state();
-  if (!r.ok()) {
-    p.detail = "state: " + why(m, r.status, r.message);
-  } else {
+  return probe(m, [&](Probe& p) {
+    const auto r = m.state();
+    if (!r.ok()) {
+      p.detail = "state: " + why(m, r.status, r.message);
+      return;
+    }
     p.ok = *r.value != hal::ManipulatorState::kFault;
     p.detail = std::string("state ") + hal::toString(*r.value) + (r.message.empty() ? "" : " (" + r.message + ")") +
                " (not moved)";
-  }
-  m.stop();
-  m.close();
-  return p;
+  });
 }
 
 Probe probeIo(hal::IoBus& io) {
-  Probe p;
-  if (!bringUp(io, p)) return p;
-  p.ok = true;
-  std::string d;
-  for (const char* station : {"detection", "camera3d", "chalk"}) {
-    const auto r = io.photoEye(station);
-    d += (d.empty() ? "" : ", ") + std::string("eye ") + station + " ";
-    if (r.ok()) {
-      d += *r.value ? "blocked" : "clear";
-    } else {
-      d += why(io, r.status, r.message);
-      p.ok = false;
+  return probe(io, [&](Probe& p) {
+    p.ok = true;
+    for (const char* station : {"detection", "camera3d", "chalk"}) {
+      const auto r = io.photoEye(station);
+      p.detail += (p.detail.empty() ? "" : ", ") + std::string("eye ") + station + " ";
+      p.detail += r.ok() ? (*r.value ? "blocked" : "clear") : why(io, r.status, r.message);
+      p.ok = p.ok && r.ok();
     }
-  }
-  p.detail = d;
-  io.stop();
-  io.close();
-  return p;
+  });
 }
 
 int runDevices(const DevicesOptions& o) {
@@ -187,8 +172,7 @@ int runDevices(const DevicesOptions& o) {
       ++probed;
       failed += p.ok ? 0 : 1;
     }
-    std::cout << "  " << name << std::string(12 - std::min<std::size_t>(name.size(), 11), ' ') << c.backend
-              << std::string(8 - std::min<std::size_t>(c.backend.size(), 7), ' ') << state
+    std::cout << "  " << std::left << std::setw(12) << name << std::setw(8) << c.backend << state
               << (p.detail.empty() ? (probe ? "" : " (the twin's)") : "  " + p.detail) << "\n";
     rows.push_back({{"device", name}, {"backend", c.backend}, {"probed", probe}, {"ok", probe && p.ok}, {"detail", p.detail}});
   }

@@ -66,13 +66,9 @@ class AravisCamera final : public Camera2D {
       last_error_ = name_ + ": no camera '" + cfg_.id + "' (" + err.take() + "; cameras found: " + camerasFound() + ")";
       return Status::kDeviceError;
     }
-    auto check = [&](const char* what) {
-      if (!err.set()) return true;
-      last_error_ = name_ + ": " + what + ": " + err.take();
-      return false;
-    };
+    auto check = [&](const std::string& what) { return failIf(err, what) == Status::kOk; };
     arv_camera_set_pixel_format(camera_, cfg_.format, &err.e);
-    bool ok = check(("pixel format " + cfg_.format_name).c_str());
+    bool ok = check("pixel format " + cfg_.format_name);
     if (ok && cfg_.exposure_us >= 0.0) {
       arv_camera_set_exposure_time(camera_, cfg_.exposure_us, &err.e);
       ok = check("exposure time");
@@ -84,7 +80,7 @@ class AravisCamera final : public Camera2D {
     if (ok && !cfg_.encoder_chunk.empty()) {
       const std::string list = cfg_.encoder_chunk;
       arv_camera_set_chunks(camera_, list.c_str(), &err.e);
-      ok = check(("chunk " + list).c_str());
+      ok = check("chunk " + list);
       if (ok) {
         chunks_ = arv_camera_create_chunk_parser(camera_);
         ok = chunks_ != nullptr;
@@ -100,13 +96,13 @@ class AravisCamera final : public Camera2D {
       }
     }
     if (ok) {
-      payload_ = arv_camera_get_payload(camera_, &err.e);
+      const std::size_t payload = arv_camera_get_payload(camera_, &err.e);
       ok = check("payload size");
-      if (ok && payload_ == 0) {
+      if (ok && payload == 0) {
         ok = false;
         last_error_ = name_ + ": the camera reports a payload of 0 bytes";
       }
-      for (int i = 0; ok && i < cfg_.buffers; ++i) arv_stream_push_buffer(stream_, arv_buffer_new(payload_, nullptr));
+      for (int i = 0; ok && i < cfg_.buffers; ++i) arv_stream_push_buffer(stream_, arv_buffer_new(payload, nullptr));
     }
     if (!ok) {
       release();
@@ -126,12 +122,8 @@ class AravisCamera final : public Camera2D {
     if (!camera_) return Status::kNotOpen;
     GErrorText err;
     arv_camera_start_acquisition(camera_, &err.e);
-    if (err.set()) {
-      last_error_ = name_ + ": start: " + err.take();
-      return Status::kDeviceError;
-    }
-    started_ = true;
-    return Status::kOk;
+    started_ = !err.set();
+    return failIf(err, "start");
   }
 
   Status stop() override {
@@ -140,11 +132,7 @@ class AravisCamera final : public Camera2D {
     GErrorText err;
     arv_camera_stop_acquisition(camera_, &err.e);
     started_ = false;
-    if (err.set()) {
-      last_error_ = name_ + ": stop: " + err.take();
-      return Status::kDeviceError;
-    }
-    return Status::kOk;
+    return failIf(err, "stop");
   }
 
   Status setTrigger(const Trigger2D& t) override {
@@ -158,11 +146,7 @@ class AravisCamera final : public Camera2D {
     const std::string source = t.mode == Trigger2D::Mode::kSoftware ? "Software" : cfg_.trigger_source;
     GErrorText err;
     arv_camera_set_trigger(camera_, source.c_str(), &err.e);
-    if (err.set()) {
-      last_error_ = name_ + ": trigger source " + source + ": " + err.take();
-      return Status::kDeviceError;
-    }
-    return Status::kOk;
+    return failIf(err, "trigger source " + source);
   }
 
   Status softwareTrigger() override {
@@ -171,11 +155,7 @@ class AravisCamera final : public Camera2D {
     if (!started_) return Status::kNotStarted;
     GErrorText err;
     arv_camera_software_trigger(camera_, &err.e);
-    if (err.set()) {
-      last_error_ = name_ + ": software trigger: " + err.take();
-      return Status::kDeviceError;
-    }
-    return Status::kOk;
+    return failIf(err, "software trigger");
   }
 
   Result<Frame2D> grab(double timeout_s) override {
@@ -196,6 +176,13 @@ class AravisCamera final : public Camera2D {
   }
 
  private:
+  /// kOk when Aravis reported nothing; else kDeviceError, its message kept for lastError().
+  Status failIf(GErrorText& err, const std::string& what) {
+    if (!err.set()) return Status::kOk;
+    last_error_ = name_ + ": " + what + ": " + err.take();
+    return Status::kDeviceError;
+  }
+
   Result<Frame2D> toFrame(ArvBuffer* b) {
     const ArvBufferStatus st = arv_buffer_get_status(b);
     if (st != ARV_BUFFER_STATUS_SUCCESS)
@@ -258,7 +245,6 @@ class AravisCamera final : public Camera2D {
   ArvCamera* camera_ = nullptr;
   ArvStream* stream_ = nullptr;
   ArvChunkParser* chunks_ = nullptr;
-  std::size_t payload_ = 0;
   bool started_ = false;
   CounterUnwrapper unwrap_;
   std::string last_error_;
@@ -268,14 +254,13 @@ DeviceHandle makeAravis(const BackendContext& ctx, std::string& error) {
   detail::Settings s(ctx.choice.settings);
   AravisConfig c;
   c.id = s.requiredText("id");
-  c.format_name = s.text("pixel_format", "Mono8");
-  if (c.format_name == "Mono8") c.format = ARV_PIXEL_FORMAT_MONO_8;
-  else if (c.format_name == "Mono12") c.format = ARV_PIXEL_FORMAT_MONO_12;
-  else if (c.format_name == "Mono16") c.format = ARV_PIXEL_FORMAT_MONO_16;
-  else s.fail("pixel_format: '" + c.format_name + "' is not Mono8, Mono12 or Mono16");
+  c.format_name = s.choice("pixel_format", {"Mono8", "Mono12", "Mono16"});
+  c.format = c.format_name == "Mono16"   ? ARV_PIXEL_FORMAT_MONO_16
+             : c.format_name == "Mono12" ? ARV_PIXEL_FORMAT_MONO_12
+                                         : ARV_PIXEL_FORMAT_MONO_8;
   c.trigger_source = s.text("trigger_source", "Line1");
   c.every_mm = s.number("every_mm", 1e-3, 1e6, 0.0);
-  c.exposure_us = s.number("exposure_us", 0.0, 1e8, -1.0);
+  c.exposure_us = s.number("exposure_us", 1.0, 1e8, -1.0);
   c.gain = s.number("gain", 0.0, 1e6, -1.0);
   c.buffers = s.integer("buffers", 2, 256, 8);
   c.encoder_chunk = s.text("encoder_chunk", "");

@@ -1,4 +1,5 @@
-// The `modbus` backend: encoders and the line's I/O over Modbus TCP (libmodbus). Settings:
+// The `modbus` backend: encoders, the line's I/O and the robot cell's controller over Modbus TCP
+// (libmodbus). Settings:
 // hal/plant_backends.hpp. Each device keeps one connection; a request that fails other than by
 // timing out drops it, and the next request connects again.
 #include <modbus/modbus.h>
@@ -42,8 +43,6 @@ class Connection {
   ~Connection() { drop(); }
   Connection(const Connection&) = delete;
   Connection& operator=(const Connection&) = delete;
-
-  const Endpoint& endpoint() const { return ep_; }
 
   /// Connected, or why not.
   Status connect(std::string& why) {
@@ -91,8 +90,8 @@ class Connection {
   modbus_t* ctx_ = nullptr;
 };
 
-/// The life cycle of every modbus device (`Interface`: Encoder or IoBus): open connects, start
-/// arms.
+/// The life cycle of every modbus device (`Interface`: Encoder, Manipulator or IoBus): open
+/// connects, start arms.
 template <class Interface>
 class ModbusDevice : public Interface {
  public:
@@ -170,13 +169,14 @@ class ModbusEncoder final : public ModbusDevice<Encoder> {
     std::uint16_t regs[2] = {0, 0};
     const int rc = cfg_.input ? modbus_read_input_registers(conn_.ctx(), cfg_.reg, 2, regs)
                               : modbus_read_registers(conn_.ctx(), cfg_.reg, 2, regs);
-    if (rc != 2) {
-      const Status s = rc == -1 ? conn_.failed(name_ + ": reading registers " + std::to_string(cfg_.reg) + "-" +
-                                                   std::to_string(cfg_.reg + 1), why)
-                                : Status::kDeviceError;
-      if (rc != -1) why = name_ + ": the device returned " + std::to_string(rc) + " registers, not 2";
+    if (rc == -1) {
+      const std::string what = name_ + ": reading registers " + std::to_string(cfg_.reg) + "-" + std::to_string(cfg_.reg + 1);
+      const Status s = conn_.failed(what, why);
       return Result<EncoderSample>::failure(s, why);
     }
+    if (rc != 2)
+      return Result<EncoderSample>::failure(Status::kDeviceError,
+                                            name_ + ": the device returned " + std::to_string(rc) + " registers, not 2");
     const std::uint32_t hi = cfg_.high_first ? regs[0] : regs[1];
     const std::uint32_t lo = cfg_.high_first ? regs[1] : regs[0];
     EncoderSample e;
@@ -350,13 +350,8 @@ DeviceHandle makeModbus(const BackendContext& ctx, std::string& error) {
   if (ctx.role == Role::kE1 || ctx.role == Role::kE2) {
     ModbusEncoder::Config c;
     c.reg = s.requiredInteger("register", 0, 65534);
-    const std::string type = s.text("register_type", "input");
-    if (type != "input" && type != "holding") s.fail("register_type: '" + type + "' is not input or holding");
-    c.input = type == "input";
-    const std::string order = s.text("word_order", "high_first");
-    if (order != "high_first" && order != "low_first")
-      s.fail("word_order: '" + order + "' is not high_first or low_first");
-    c.high_first = order == "high_first";
+    c.input = s.choice("register_type", {"input", "holding"}) == "input";
+    c.high_first = s.choice("word_order", {"high_first", "low_first"}) == "high_first";
     c.counts_per_mm = s.requiredNumber("counts_per_mm", 1e-6, 1e9);
     s.refuseUnknown("modbus");
     if (s.ok()) dev = std::make_unique<ModbusEncoder>(name, ep, c, ctx.clock);
@@ -364,10 +359,7 @@ DeviceHandle makeModbus(const BackendContext& ctx, std::string& error) {
     ModbusManipulator::Config c;
     c.command_reg = s.integer("command_register", 0, 65535 - 9, 0);
     c.status_reg = s.integer("status_register", 0, 65535 - 2, 0);
-    const std::string order = s.text("word_order", "high_first");
-    if (order != "high_first" && order != "low_first")
-      s.fail("word_order: '" + order + "' is not high_first or low_first");
-    c.high_first = order == "high_first";
+    c.high_first = s.choice("word_order", {"high_first", "low_first"}) == "high_first";
     s.refuseUnknown("modbus");
     if (s.ok()) dev = std::make_unique<ModbusManipulator>(name, ep, c, ctx.clock);
   } else {
@@ -394,6 +386,8 @@ DeviceHandle makeModbus(const BackendContext& ctx, std::string& error) {
 
 }  // namespace
 
-void registerModbusBackend(Registry& registry) { registry.add("modbus", {Role::kE1, Role::kE2, Role::kManipulator, Role::kIo}, makeModbus); }
+void registerModbusBackend(Registry& registry) {
+  registry.add("modbus", {Role::kE1, Role::kE2, Role::kManipulator, Role::kIo}, makeModbus);
+}
 
 }  // namespace billetmark::hal

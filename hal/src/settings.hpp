@@ -32,6 +32,17 @@ class Settings {
     return v.value_or("");
   }
   std::string text(const std::string& key, const std::string& fallback) { return text(key).value_or(fallback); }
+  /// One of `options` (the first is the default); another value is refused with the options.
+  std::string choice(const std::string& key, const std::vector<std::string>& options) {
+    const std::string v = text(key, options.front());
+    for (const auto& o : options)
+      if (v == o) return v;
+    std::string list;
+    for (std::size_t i = 0; i < options.size(); ++i)
+      list += (i == 0 ? "" : i + 1 == options.size() ? " or " : ", ") + options[i];
+    fail(key + ": '" + v + "' is not " + list);
+    return options.front();
+  }
 
   std::optional<double> number(const std::string& key, double lo, double hi) {
     const auto v = text(key);

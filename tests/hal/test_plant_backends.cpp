@@ -154,9 +154,11 @@ TEST_F(PlantBackends, ModbusEncoderReadsTheCountAcrossTheCountersWrap) {
   ASSERT_EQ(d.e1->open(), Status::kOk) << d.e1->lastError();
   EXPECT_EQ(d.e1->read().status, Status::kNotStarted);
   ASSERT_EQ(d.e1->start(), Status::kOk);
+  line.clock().waitUntil(0.05);  // the line's clock, not the device's, times the sample
   auto a = d.e1->read();
   ASSERT_TRUE(a.ok()) << a.message;
   EXPECT_EQ(a.value->count, 4294967280LL);
+  EXPECT_GE(a.value->timestamp_s, 0.05);
   EXPECT_DOUBLE_EQ(a.value->timestamp_s, line.clock().nowS());
   server.setInputRegisters(2, 0x0000, 0x0010);  // 32 counts on, through the 32-bit wrap
   auto b = d.e1->read();

@@ -96,9 +96,10 @@ void registerSteadyClock(Registry& registry);
 /// (in the hal_sim library).
 void registerSimBackend(Registry& registry);
 
-/// Registers the plant's backends (in the hal_plant library): `modbus` for the encoders (e1, e2)
-/// and the I/O (io) over Modbus TCP (libmodbus), and `aravis` for the 2D cameras (camera_a,
-/// camera_b) over GigE Vision (Aravis). Their settings: hal/plant_backends.hpp.
+/// Registers the plant's backends (in the hal_plant library): `modbus` for the encoders (e1, e2),
+/// the I/O (io) and the manipulator's cell controller over Modbus TCP (libmodbus), and `aravis`
+/// for the 2D cameras (camera_a, camera_b) over GigE Vision (Aravis). Their settings:
+/// hal/plant_backends.hpp.
 void registerPlantBackends(Registry& registry);
 
 /// A registry with every backend of this build: `sim`, `modbus`, `aravis`, the `sim` and
