@@ -1,9 +1,11 @@
 // billetmark devices: the commissioning check of a site file. Every device the site drives from
 // the plant (not `sim`) is made by its backend, opened, started and asked once for what the
 // line will ask of it: a frame from each 2D camera (software trigger; saved as PNG with --out),
+// one acquisition of the 3D camera,
 // a count from each encoder, every photo-eye, the manipulator's state (it is never moved). One
 // line per device says what came back or why nothing did; the exit code is 0 when every device
 // answered, 5 when one did not.
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -90,6 +92,47 @@ Probe probeCamera(hal::Camera2D& cam, const std::string& role, const DevicesOpti
   });
 }
 
+/// One acquisition: the range's size, how much of it has a return and over what depths; with
+/// --out the range as 16-bit PNG (its depth units) and the intensity, when the camera sends one.
+Probe probeCamera3d(hal::Camera3D& cam, const DevicesOptions& o) {
+  return probe(cam, [&](Probe& p) {
+    if (const hal::Status s = cam.trigger(); s != hal::Status::kOk) {
+      p.detail = "trigger: " + why(cam, s);
+      return;
+    }
+    const auto f = cam.fetch(o.timeout_s);
+    if (!f.ok()) {
+      p.detail = "fetch: " + why(cam, f.status, f.message);
+      return;
+    }
+    const hal::Frame3D& fr = *f.value;
+    std::size_t valid = 0;
+    std::uint16_t lo = 0xffff, hi = 0;
+    for (std::uint16_t d : fr.depth) {
+      if (d == 0) continue;
+      ++valid;
+      lo = std::min(lo, d);
+      hi = std::max(hi, d);
+    }
+    std::ostringstream d;
+    d << fr.width << " x " << fr.height << " range, " << std::fixed << std::setprecision(1)
+      << 100.0 * static_cast<double>(valid) / static_cast<double>(std::max<std::size_t>(fr.depth.size(), 1))
+      << "% with a return";
+    if (valid > 0)
+      d << " at " << std::setprecision(3) << lo * fr.depth_scale_m << "-" << hi * fr.depth_scale_m << " m";
+    d << ", intensity " << (fr.intensity.empty() ? "none" : "Mono8");
+    if (!o.out_dir.empty()) {
+      const fs::path png = fs::path(o.out_dir) / "camera3d_depth.png";
+      const cv::Mat depth(fr.height, fr.width, CV_16UC1, const_cast<std::uint16_t*>(fr.depth.data()));
+      if (cv::imwrite(png.string(), depth)) d << ", " << png.string();
+      else d << ", could not write " << png.string();
+      if (!fr.intensity.empty()) cv::imwrite((fs::path(o.out_dir) / "camera3d_intensity.png").string(), fr.intensity);
+    }
+    p.ok = true;
+    p.detail = d.str();
+  });
+}
+
 Probe probeEncoder(hal::Encoder& e) {
   return probe(e, [&](Probe& p) {
     const auto r = e.read();
@@ -160,6 +203,7 @@ int runDevices(const DevicesOptions& o) {
       switch (role) {
         case hal::Role::kCameraA: p = probeCamera(*d.camera_a, name, o); break;
         case hal::Role::kCameraB: p = probeCamera(*d.camera_b, name, o); break;
+        case hal::Role::kCamera3D: p = probeCamera3d(*d.camera3d, o); break;
         case hal::Role::kE1: p = probeEncoder(*d.e1); break;
         case hal::Role::kE2: p = probeEncoder(*d.e2); break;
         case hal::Role::kIo: p = probeIo(*d.io); break;

@@ -57,6 +57,18 @@ Json flawJson(const FlawResult& f, int trial) {
     j["has_d2d"] = r.detection.descriptor.has_value();
     j["late"] = r.late;
     j["refresh_shift_cam_mm"] = vecMm(r.refresh_shift_cam);
+    if (r.refreshes > 0) {
+      j["refreshes"] = r.refreshes;
+      // Where the arm was sent for this flaw, and from which refresh frame (none: the
+      // relocalization's).
+      Json sent = Json::array();
+      for (const auto& c : r.commanded) {
+        Json e = {{"t_s", rounded(c.t_s, 1e-3)}, {"target_manip_mm", vecMm(std::optional<Eigen::Vector3d>(c.target_m))}};
+        e["refresh_frame_t_s"] = c.frame_s ? Json(rounded(*c.frame_s, 1e-3)) : Json();
+        sent.push_back(e);
+      }
+      j["targets_sent"] = sent;
+    }
     if (r.refresh_turn_deg) j["refresh_twist_turn_deg"] = rounded(*r.refresh_turn_deg, 1e-4);
     if (!r.refresh_note.empty()) j["refresh_note"] = r.refresh_note;
     if (r.x2d_perspective_mm) j["x2d_perspective_mm"] = rounded(*r.x2d_perspective_mm, 1e-4);

@@ -387,7 +387,16 @@ std::optional<DeviationBudget> deviationBudget(const hal::SimLine& simline, cons
   const Eigen::Vector3d start_b = sim::deformBilletPoint(g, sim::facePointStraight(g, t.face, t.across_m, t.start_m));
   const double y0 = (*pose_capture * start_b).y();
   const int n_samples = 8;
-  double transported = 0.0, refreshed = 0.0;
+  // The target in effect as a point passes under the chalk: the last one sent before (a
+  // tracking refresh moves it during the stroke), and the refresh frame it came from.
+  auto commandedAt = [&](double ts) -> const line::FlawRecord::CommandedTarget* {
+    const line::FlawRecord::CommandedTarget* in = nullptr;
+    for (const auto& c : r.commanded)
+      if (c.t_s <= ts || !in) in = &c;
+    return in;
+  };
+  double transported = 0.0, refreshed = 0.0, at_frames = 0.0;
+  bool any_frame = false;
   int used = 0;
   double ts = r.t_capture_s;
   const double dt = spec.line.truth_history_every_s;
@@ -403,13 +412,29 @@ std::optional<DeviationBudget> deviationBudget(const hal::SimLine& simline, cons
       if ((*pose * q_b).y() >= y_goal) break;
     }
     if (!pose || ts >= t_max) break;
-    transported += landing(*pose, calibrated_w, t.start_m + along);
-    refreshed += landing(*pose, commanded_w, t.start_m + along);
+    const line::FlawRecord::CommandedTarget* c = commandedAt(ts);
+    const Eigen::Vector3d cmd_w = c ? Eigen::Vector3d(T_wm * c->target_m) : commanded_w;
+    const double s_transported = landing(*pose, calibrated_w, t.start_m + along);
+    transported += s_transported;
+    refreshed += landing(*pose, cmd_w, t.start_m + along);
+    // With a refresh: this point carried on to the chalk from the billet's pose at the frame
+    // the target came from, which the refresh could see.
+    std::optional<Eigen::Isometry3d> pose_frame;
+    if (c && c->frame_s) pose_frame = simline.billetPoseAt(b, *c->frame_s);
+    if (pose_frame) {
+      Eigen::Isometry3d on = Eigen::Isometry3d::Identity();
+      on.translation() = Eigen::Vector3d(0, y_goal - (*pose_frame * q_b).y(), 0);
+      at_frames += landing(on * *pose_frame, calibrated_w, t.start_m + along);
+      any_frame = true;
+    } else {
+      at_frames += s_transported;
+    }
     ++used;
   }
   if (used < n_samples) return std::nullopt;
   transported /= used;
   refreshed /= used;
+  at_frames /= used;
   const double s_reloc = landing(at_chalk_ideal, p_cam_w + shift.translation(), t.start_m);
   const double s_cal = landing(at_chalk_ideal, calibrated_w, t.start_m);
   DeviationBudget d;
@@ -418,15 +443,10 @@ std::optional<DeviationBudget> deviationBudget(const hal::SimLine& simline, cons
   d.transport_mm = (transported - s_cal) * 1e3;
   d.refresh_mm = (refreshed - transported) * 1e3;
   // With a refresh: the transport until its frame, which the refresh can see, and the motion
-  // after it, which it cannot (the start carried on from the billet's pose at the refresh).
-  if (r.t_refresh_s && r.refresh_shift_cam) {
-    if (const auto pose_refresh = simline.billetPoseAt(b, *r.t_refresh_s)) {
-      Eigen::Isometry3d on = Eigen::Isometry3d::Identity();
-      on.translation() = Eigen::Vector3d(0, y0 + cc.chalk_offset_m - (*pose_refresh * start_b).y(), 0);
-      const double s_at_refresh = landing(on * *pose_refresh, calibrated_w, t.start_m);
-      d.transport_mm = (s_at_refresh - s_cal) * 1e3;
-      d.after_refresh_mm = (transported - s_at_refresh) * 1e3;
-    }
+  // after it, which it cannot.
+  if (any_frame) {
+    d.transport_mm = (at_frames - s_cal) * 1e3;
+    d.after_refresh_mm = (transported - at_frames) * 1e3;
   }
   d.chalk_mm = (dev.mean_dev_m - (refreshed - t.across_m)) * 1e3;
   const Eigen::Vector3d ridge_w = *pose_capture * Eigen::Vector3d(0, -t.start_m, 0);
@@ -737,6 +757,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.refresh_max_shift_m = s.refresh_max_shift_mm * 1e-3;
   t.controller.refresh_crop_half_m = s.refresh_crop_half_mm * 1e-3;
   t.controller.refresh_twist = s.refresh_twist;
+  t.controller.refresh_track = s.refresh_track;
   t.controller.refresh_twist_inlier_m = s.refresh_twist_inlier_mm * 1e-3;
   t.controller.refresh_twist_min_points = s.refresh_twist_min_points;
   t.controller.tool_axis_m = t.line.twin.manipulator.tool_axis_in_m;

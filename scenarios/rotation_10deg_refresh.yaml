@@ -1,12 +1,22 @@
-# rotation_10deg with the pose refresh (beyond the paper, opt-in): the billet's rocking between
-# the 3D frame and the chalk measured by a second 3D frame and followed.
+# rotation_10deg with the pose refresh (beyond the paper, opt-in), tracking: 3D frames one after
+# another from 2.5 s before the press until the stroke ends, each one moving the chalk's target
+# (with the pen down too), and every 3D frame of the billet moving all of its flaws on the way to
+# the chalk. The billet's rocking between the 3D frame and the chalk is followed to within what
+# a frame about a second old can see.
 base: rotation_10deg.yaml
 name: rotation_10deg_refresh
 line:
   pose_refresh: true
-# Measured on this build, 4 trials, 40 flaws: all 40 marked, 37 fully covered, mean 0.90 mm,
-# p95 2.59 mm (trial 0 alone, on an earlier build: 1.63 mm). The issue's target is p95 <= 1.5 mm.
+refresh:
+  track: true
+  # The last frame whose result (0.7 s acquisition, the fit) still comes before the lift.
+  min_s: 1.0
+  # A frame may start while the next flaw is 0.8 s from the camera (its acquisition is 0.7 s).
+  guard_s: 0.8
+# Measured on this build, 4 trials, 40 flaws: all 40 marked, 39 fully covered, mean 0.73 mm,
+# p95 2.22 mm; over 24 trials (240 flaws) p95 1.66 mm, against 2.51 mm with one refresh frame per
+# flaw (README, "Where the deviation comes from"). The issue's target is p95 <= 1.5 mm.
 expect:
-  mean_dev_mm_max: 1.2
-  p95_dev_mm_max: 3.5
-  fully_covered_min: 0.8
+  mean_dev_mm_max: 1.0
+  p95_dev_mm_max: 3.0
+  fully_covered_min: 0.9

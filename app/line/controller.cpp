@@ -174,10 +174,21 @@ struct Work {
   double pending_ready_s = 0.0;
   std::optional<BilletFrame> frame0;   ///< the billet's frame at the first relocalization
   double frame0_past_m = 0.0;          ///< the head's distance past the 3D camera then (E2)
-  enum class Refresh { kNone, kCapturing, kComputed, kDone } refresh = Refresh::kNone;
-  std::optional<BilletFrame> frame1;
-  double frame1_past_m = 0.0;          ///< the head's distance past the 3D camera at the refresh
-  double refresh_ready_s = 0.0;
+  /// pose_refresh: the 3D camera's state for this flaw's refresh frames (kNone: one may be
+  /// triggered; kDone: no more), and the frames measured but not yet usable (the latency model).
+  enum class Refresh { kNone, kCapturing, kDone } refresh = Refresh::kNone;
+  struct PendingRefresh {
+    BilletFrame frame;
+    double past_m = 0.0;     ///< the head's distance past the 3D camera at its trigger (E2)
+    double trigger_s = 0.0;
+    double ready_s = 0.0;    ///< usable from
+  };
+  std::deque<PendingRefresh> refresh_pending;
+  int refresh_frames = 0;              ///< refresh frames triggered
+  double refresh_trigger_s = 0.0;      ///< the one capturing: when, and the head's distance past
+  double refresh_trigger_past_m = 0.0;  ///< the 3D camera then
+  std::vector<Eigen::Vector3d> points_cam0;  ///< the relocalized points before any refresh
+  std::optional<double> points_frame_s;      ///< the refresh frame points_cam came from
   bool retarget = false;               ///< a refreshed target not yet moved to
   bool fallback_none = false;
   bool pen_down = false;
@@ -518,7 +529,8 @@ struct LineController::Impl {
   }
 
   /// pose_refresh: a second 3D frame shortly before each relocalized flaw's press, and the
-  /// chalk's target moved with the billet.
+  /// chalk's target moved with the billet; refresh_track: such frames one after another until
+  /// the stroke ends.
   void stepRefresh(double now, std::int64_t e2) {
     if (!cfg.pose_refresh || cfg.mode == RelocMode::kNone) return;
     const double v = std::max(1e-3, lineSpeed());
@@ -529,131 +541,192 @@ struct LineController::Impl {
       if (!b || w.fallback_none || !w.frame0 || w.points_cam.empty()) continue;
       const auto past = pastCamera3d(*b, e2);
       if (!past) continue;
-      const double press_at = pressAt(r);
-      const double to_press_s = (press_at - cfg.pen_lead_s * v - *past) / v;
-      if (w.refresh == Work::Refresh::kNone && w.stage == Stage::kScheduled && to_press_s <= cfg.refresh_lead_s) {
-        if (b->e1_tail && *past > static_cast<double>(*b->e1_tail - b->e1_head) / cpmE1() - 0.1) {
-          r.refresh_note = "no refresh: the section under the 3D camera is off the billet";
-          w.refresh = Work::Refresh::kDone;
+      for (auto it = w.refresh_pending.begin(); it != w.refresh_pending.end();) {
+        if (now < it->ready_s - 1e-9) {
+          ++it;
           continue;
         }
-        if (camera3d_busy) continue;
-        // A flaw about to reach the camera needs it more.
-        bool wanted = false;
-        for (const Work& o : work) {
-          if (o.stage != Stage::kWaitCapture) continue;
-          const BilletTrack* ob = billetByIndex(records[o.record].billet);
-          const auto op = ob ? pastCamera3d(*ob, e2) : std::nullopt;
-          const double at = o.capture_along_m[o.next_capture];
-          const double to_arrive = op ? (at - *op) / v : -(at + 1.0) / v;  // not seen yet: far
-          if (to_arrive < cfg.refresh_guard_s && (op || at < 1.0)) wanted = true;
-        }
-        if (wanted && to_press_s > cfg.refresh_min_s) continue;
-        if (wanted || to_press_s < cfg.refresh_min_s) {
-          r.refresh_note = wanted ? "no refresh: the 3D camera was needed for arriving flaws"
-                                  : "no refresh: the 3D camera was busy until too late";
-          w.refresh = Work::Refresh::kDone;
-          continue;
-        }
-        if (dev.camera3d->trigger() == hal::Status::kOk) {
-          camera3d_busy = true;
-          camera3d_owner = wi;
-          w.refresh = Work::Refresh::kCapturing;
-          w.refresh_ready_s = now;  // when the acquisition started, until it is fetched
-          w.frame1_past_m = *past;
-          r.t_refresh_s = now;
-        }
-        continue;
+        const Work::PendingRefresh pr = std::move(*it);
+        it = w.refresh_pending.erase(it);
+        applyRefresh(wi, pr, *past);
       }
       if (w.refresh == Work::Refresh::kCapturing) {
-        auto f = dev.camera3d->fetch(0.0);
-        if (f.ok()) {
-          camera3d_busy = false;
-          double cpu_ms = 0.0;
-          std::string why;
-          w.frame1 = measureFrame(*f.value, cfg, cpu_ms, why);
-          r.latencies.push_back({"refresh", cpu_ms});
-          if (!w.frame1) {
-            r.refresh_note = "no refresh: " + why;
-            w.refresh = Work::Refresh::kDone;
-          } else {
-            w.refresh_ready_s = now + latencyFor(cpu_ms);
-            w.refresh = Work::Refresh::kComputed;
-          }
-        } else if (now - w.refresh_ready_s > cfg.acquisition_timeout_s) {
-          camera3d_busy = false;
-          r.refresh_note = "no refresh: the 3D frame was not acquired";
-          w.refresh = Work::Refresh::kDone;
-        }
+        fetchRefresh(w, r, now);
         continue;
       }
-      if (w.refresh == Work::Refresh::kComputed && now >= w.refresh_ready_s - 1e-9) {
+      if (w.refresh == Work::Refresh::kDone) continue;
+      const bool tracking = cfg.refresh_track && (w.refresh_frames > 0 || r.refreshes > 0 || !w.refresh_pending.empty());
+      if (w.stage == Stage::kDone || (w.stage != Stage::kScheduled && !(tracking && w.stage == Stage::kPressing))) {
+        if (w.stage == Stage::kDone) w.refresh = Work::Refresh::kDone;
+        continue;
+      }
+      const double press_at = pressAt(r);
+      const double to_press_s = (press_at - cfg.pen_lead_s * v - *past) / v;
+      if (to_press_s > cfg.refresh_lead_s) continue;
+      // A result must come while it can still move the chalk: before the press, or (tracking)
+      // before the lift.
+      const double end = (r.detection.start_mm + r.detection.length_mm) * 1e-3;
+      const double to_lift_s = (end + cfg.chalk_offset_m + cfg.overdraw_m - *past) / v;
+      const double left_s = tracking ? to_lift_s : to_press_s;
+      if (b->e1_tail && *past > static_cast<double>(*b->e1_tail - b->e1_head) / cpmE1() - 0.1) {
+        if (r.refreshes == 0) r.refresh_note = "no refresh: the section under the 3D camera is off the billet";
         w.refresh = Work::Refresh::kDone;
-        if (w.stage != Stage::kScheduled) {
-          r.refresh_note = "no refresh: it came after the press";
-          continue;
+        continue;
+      }
+      if (camera3d_busy && left_s >= cfg.refresh_min_s) continue;
+      // A flaw about to reach the camera needs it more.
+      bool wanted = false;
+      for (const Work& o : work) {
+        if (o.stage != Stage::kWaitCapture) continue;
+        const BilletTrack* ob = billetByIndex(records[o.record].billet);
+        const auto op = ob ? pastCamera3d(*ob, e2) : std::nullopt;
+        const double at = o.capture_along_m[o.next_capture];
+        const double to_arrive = op ? (at - *op) / v : -(at + 1.0) / v;  // not seen yet: far
+        if (to_arrive < cfg.refresh_guard_s && (op || at < 1.0)) wanted = true;
+      }
+      if (wanted && left_s > cfg.refresh_min_s) continue;
+      if (wanted || left_s < cfg.refresh_min_s) {
+        if (r.refreshes == 0 && w.refresh_pending.empty()) {
+          r.refresh_note = wanted ? "no refresh: the 3D camera was needed for arriving flaws"
+                                  : "no refresh: the 3D camera was busy until too late";
         }
-        // The billet moved rigidly: each point keeps its place in the billet's frame, and the
-        // transport to the chalk runs along the ridge as it lies now rather than then.
-        const BilletFrame& F0 = *w.frame0;
-        BilletFrame F1 = *w.frame1;
-        // The section under the camera now lies behind the flaw's by the travel since the
-        // relocalization: on a twisted billet, turned against it about the billet's axis.
-        std::vector<double> rates;
-        for (const auto& rate : {F0.turn_rad_per_m, F1.turn_rad_per_m})
-          if (rate) rates.push_back(*rate);
-        if (cfg.refresh_twist && !rates.empty()) {
-          double rate = 0.0;
-          for (double x : rates) rate += x;
-          rate /= static_cast<double>(rates.size());
-          const double behind_m = w.frame1_past_m - w.frame0_past_m;
-          const Eigen::Matrix3d turn = Eigen::AngleAxisd(rate * behind_m, F1.R.col(1)).toRotationMatrix();
-          F1.origin = F1.axis_point + turn * (F1.origin - F1.axis_point);
-          F1.R = turn * F1.R;
-          r.refresh_turn_deg = rate * behind_m * 180.0 / M_PI;
-        } else if (cfg.refresh_twist) {
-          r.refresh_note = "refresh without the twist: its rate was measured in neither frame";
-        }
-        Eigen::Vector3d first_shift = Eigen::Vector3d::Zero();
-        for (size_t i = 0; i < w.points_cam.size(); ++i) {
-          Eigen::Vector3d& p = w.points_cam[i];
-          const Eigen::Vector3d q = F0.R.transpose() * (p - F0.origin);
-          const Eigen::Vector3d moved = F1.origin + F1.R * q + cfg.chalk_offset_m * (F1.R.col(1) - F0.R.col(1));
-          if (i == 0) first_shift = moved - p;
-          p = moved;
-        }
-        if (first_shift.norm() > cfg.refresh_max_shift_m) {
-          // Not a billet's motion: a wrong fit. Keep the relocalized point.
-          for (auto& p : w.points_cam) p -= first_shift;
-          std::ostringstream why;
-          why << "no refresh: the measured motion (" << first_shift.norm() * 1e3 << " mm) is beyond "
-              << cfg.refresh_max_shift_m * 1e3 << " mm";
-          r.refresh_note = why.str();
-          continue;
-        }
-        r.refresh_shift_cam = first_shift;
-        if (!r.targets_m.empty()) {
-          r.targets_m.clear();
-          for (const auto& p : w.points_cam) r.targets_m.push_back(cfg.cam3d_to_manip.apply(p));
-          pressIn(r.targets_m);
-          w.retarget = manipulator_owner == static_cast<int>(wi);
-        }
+        w.refresh = Work::Refresh::kDone;
+        continue;
+      }
+      if (dev.camera3d->trigger() == hal::Status::kOk) {
+        camera3d_busy = true;
+        camera3d_owner = wi;
+        w.refresh = Work::Refresh::kCapturing;
+        w.refresh_trigger_s = now;
+        w.refresh_trigger_past_m = *past;
+        ++w.refresh_frames;
       }
     }
-    // A refreshed target of the flaw that holds the manipulator: moved to once the arm is still.
+    // A refreshed target of the flaw that holds the manipulator: moved to once the arm is still
+    // (tracking: with the pen down too).
     for (size_t wi = 0; wi < work.size(); ++wi) {
       Work& w = work[wi];
       if (!w.retarget) continue;
       FlawRecord& r = records[w.record];
-      if (w.stage != Stage::kScheduled || manipulator_owner != static_cast<int>(wi)) {
+      const bool may_move = w.stage == Stage::kScheduled || (cfg.refresh_track && w.stage == Stage::kPressing);
+      if (!may_move || manipulator_owner != static_cast<int>(wi)) {
         w.retarget = false;
-        r.refresh_note = "refresh measured, but the arm was already marking";
-        r.refresh_shift_cam.reset();
+        if (w.stage != Stage::kScheduled && !cfg.refresh_track) {
+          r.refresh_note = "refresh measured, but the arm was already marking";
+          r.refresh_shift_cam.reset();
+        }
+        continue;
+      }
+      // Mode line follows its targets itself while the pen is down.
+      if (w.stage == Stage::kPressing && r.targets_m.size() > 1) {
+        w.retarget = false;
         continue;
       }
       const auto st = dev.manipulator->state();
       if (!st.ok() || *st.value != hal::ManipulatorState::kIdle) continue;
-      if (dev.manipulator->moveTo(r.targets_m.front(), cfg.move_speed_m_s) == hal::Status::kOk) w.retarget = false;
+      if (dev.manipulator->moveTo(r.targets_m.front(), cfg.move_speed_m_s) == hal::Status::kOk) {
+        w.retarget = false;
+        r.commanded.push_back({now, r.targets_m.front(), w.points_frame_s});
+      }
+    }
+  }
+
+  /// The refresh frame being acquired for w: measured once it is there.
+  void fetchRefresh(Work& w, FlawRecord& r, double now) {
+    const Work::Refresh next = cfg.refresh_track ? Work::Refresh::kNone : Work::Refresh::kDone;
+    auto f = dev.camera3d->fetch(0.0);
+    if (f.ok()) {
+      camera3d_busy = false;
+      double cpu_ms = 0.0;
+      std::string why;
+      const std::optional<BilletFrame> frame = measureFrame(*f.value, cfg, cpu_ms, why);
+      r.latencies.push_back({"refresh", cpu_ms});
+      if (frame) {
+        const Work::PendingRefresh pr{*frame, w.refresh_trigger_past_m, w.refresh_trigger_s, now + latencyFor(cpu_ms)};
+        w.refresh_pending.push_back(pr);
+        if (cfg.refresh_track) shareFrame(w, pr);
+      } else if (r.refreshes == 0) {
+        r.refresh_note = "no refresh: " + why;
+      }
+      w.refresh = next;
+    } else if (now - w.refresh_trigger_s > cfg.acquisition_timeout_s) {
+      camera3d_busy = false;
+      if (r.refreshes == 0) r.refresh_note = "no refresh: the 3D frame was not acquired";
+      w.refresh = next;
+    }
+  }
+
+  /// Tracking: a 3D frame measured the billet, so it moves every other flaw of that billet that
+  /// waits for the chalk or is being marked.
+  void shareFrame(const Work& from, const Work::PendingRefresh& pr) {
+    const int billet = records[from.record].billet;
+    for (Work& o : work) {
+      if (&o == &from || records[o.record].billet != billet || o.fallback_none || !o.frame0 || o.points_cam.empty())
+        continue;
+      if (o.stage == Stage::kScheduled || o.stage == Stage::kPressing) o.refresh_pending.push_back(pr);
+    }
+  }
+
+  /// A measured refresh frame moved into w's points and targets: the billet moved rigidly since
+  /// the relocalization, so each point keeps its place in the billet's frame, and the transport
+  /// to the chalk runs along the ridge as it lies now rather than then.
+  void applyRefresh(size_t wi, const Work::PendingRefresh& pr, double past_now) {
+    Work& w = work[wi];
+    FlawRecord& r = records[w.record];
+    if (w.stage != Stage::kScheduled && !(cfg.refresh_track && w.stage == Stage::kPressing)) {
+      if (r.refreshes == 0) r.refresh_note = "no refresh: it came after the press";
+      return;
+    }
+    if (w.points_frame_s && pr.trigger_s <= *w.points_frame_s) return;  // older than what moved them
+    if (w.points_cam0.empty()) w.points_cam0 = w.points_cam;
+    const BilletFrame& F0 = *w.frame0;
+    BilletFrame F1 = pr.frame;
+    // The section under the camera at the refresh lies behind the flaw's by the travel since
+    // the relocalization: on a twisted billet, turned against it about the billet's axis.
+    // Tracking during the stroke: the section then under the chalk, the part of the flaw that
+    // has passed it further behind the start.
+    std::vector<double> rates;
+    for (const auto& rate : {F0.turn_rad_per_m, F1.turn_rad_per_m})
+      if (rate) rates.push_back(*rate);
+    if (cfg.refresh_twist && !rates.empty()) {
+      double rate = 0.0;
+      for (double x : rates) rate += x;
+      rate /= static_cast<double>(rates.size());
+      const double start = r.detection.start_mm * 1e-3;
+      const double passed =
+          w.stage == Stage::kPressing ? std::clamp(past_now - (start + cfg.chalk_offset_m), 0.0, r.detection.length_mm * 1e-3) : 0.0;
+      const double behind_m = pr.past_m - w.frame0_past_m - passed;
+      const Eigen::Matrix3d turn = Eigen::AngleAxisd(rate * behind_m, F1.R.col(1)).toRotationMatrix();
+      F1.origin = F1.axis_point + turn * (F1.origin - F1.axis_point);
+      F1.R = turn * F1.R;
+      r.refresh_turn_deg = rate * behind_m * 180.0 / M_PI;
+    } else if (cfg.refresh_twist) {
+      r.refresh_note = "refresh without the twist: its rate was measured in neither frame";
+    }
+    std::vector<Eigen::Vector3d> moved;
+    for (const Eigen::Vector3d& p : w.points_cam0) {
+      const Eigen::Vector3d q = F0.R.transpose() * (p - F0.origin);
+      moved.push_back(F1.origin + F1.R * q + cfg.chalk_offset_m * (F1.R.col(1) - F0.R.col(1)));
+    }
+    const Eigen::Vector3d shift = moved.front() - w.points_cam0.front();
+    if (shift.norm() > cfg.refresh_max_shift_m) {
+      // Not a billet's motion: a wrong fit. Keep the points as they are.
+      std::ostringstream why;
+      why << "no refresh: the measured motion (" << shift.norm() * 1e3 << " mm) is beyond "
+          << cfg.refresh_max_shift_m * 1e3 << " mm";
+      if (r.refreshes == 0) r.refresh_note = why.str();
+      return;
+    }
+    w.points_cam = std::move(moved);
+    w.points_frame_s = pr.trigger_s;
+    r.refresh_shift_cam = shift;
+    r.t_refresh_s = pr.trigger_s;
+    ++r.refreshes;
+    if (!r.targets_m.empty()) {
+      r.targets_m.clear();
+      for (const auto& p : w.points_cam) r.targets_m.push_back(cfg.cam3d_to_manip.apply(p));
+      pressIn(r.targets_m);
+      w.retarget = manipulator_owner == static_cast<int>(wi);
     }
   }
 
@@ -758,6 +831,9 @@ struct LineController::Impl {
               r.method = method;
               r.p_cam = p;
               w.frame0 = out.frame;
+              // Tracking: this frame measured the billet too.
+              if (cfg.refresh_track && cfg.pose_refresh && out.frame)
+                shareFrame(w, {*out.frame, w.frame0_past_m, w.capture_started_s, now});
             }
             w.points_cam.push_back(p);
             w.points_along_m.push_back(w.capture_along_m[w.next_capture]);
@@ -863,6 +939,7 @@ struct LineController::Impl {
           }
           pressIn(r.targets_m);
           const hal::Status s = dev.manipulator->moveTo(r.targets_m.front(), cfg.move_speed_m_s);
+          if (s == hal::Status::kOk) r.commanded.push_back({now, r.targets_m.front(), w.points_frame_s});
           if (s == hal::Status::kBusy) {
             // Still finishing the last move: try again next tick, while there is time.
             manipulator_owner = -1;

@@ -107,6 +107,10 @@ struct ControllerConfig {
   /// to the flaw's section about the billet's axis. Off: the refreshed frame is taken as the
   /// flaw's.
   bool refresh_twist = true;
+  /// Tracking (with pose_refresh): refresh frames one after another, from refresh_lead_s before
+  /// the press until the stroke ends, each one moving the chalk's target (with the pen down
+  /// too, so the chalk follows a billet that rocks under it). Off: one refresh frame per flaw.
+  bool refresh_track = false;
   double refresh_twist_inlier_m = 0.001;  ///< points this near a face's plane measure the turn
   int refresh_twist_min_points = 2000;    ///< per half-face, or the turn is not measured
   double press_depth_m = 0.004;    ///< the chalk's target lies this far into the surface, m
@@ -140,7 +144,16 @@ struct FlawRecord {
   /// frame, m), or why there was none.
   std::optional<Eigen::Vector3d> refresh_shift_cam;
   std::optional<double> refresh_turn_deg;  ///< the twist turned into the refreshed frame, deg
-  std::optional<double> t_refresh_s;       ///< when the refresh frame was triggered
+  std::optional<double> t_refresh_s;       ///< when the (latest) refresh frame was triggered
+  int refreshes = 0;                       ///< refresh frames moved into the targets
+  /// Every target the manipulator was sent to for this flaw's start, in order: when, where (M),
+  /// and the trigger time of the refresh frame it came from (none: the relocalization's).
+  struct CommandedTarget {
+    double t_s = 0.0;
+    Eigen::Vector3d target_m = Eigen::Vector3d::Zero();
+    std::optional<double> frame_s;
+  };
+  std::vector<CommandedTarget> commanded;
   std::string refresh_note;
   /// x2d_perspective: what perspective added to the detector's x_2d (already in detection.x2d_mm),
   /// and the section's roll at the detection station it came from; or why there was none.

@@ -230,6 +230,7 @@ const std::map<std::string, Field>& schema() {
       {"refresh.max_shift_mm", number(&Scenario::refresh_max_shift_mm, 0.1, 200)},
       {"refresh.crop_half_mm", number(&Scenario::refresh_crop_half_mm, 20, 2000)},
       {"refresh.twist", boolean(&Scenario::refresh_twist)},
+      {"refresh.track", boolean(&Scenario::refresh_track)},
       {"refresh.twist_inlier_mm", number(&Scenario::refresh_twist_inlier_mm, 0.05, 20)},
       {"refresh.twist_min_points", integer(&Scenario::refresh_twist_min_points, 3, 10000000)},
       {"calibration.points", integer(&Scenario::calibration_points, 4, 40)},

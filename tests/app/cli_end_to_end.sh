@@ -157,14 +157,17 @@ site: bench
 clock: sim
 devices:
   camera_a: {backend: aravis, id: Fake_1}
+  camera3d: {backend: aravis, id: Fake_1, depth_format: Mono16, depth_scale_mm: 0.05, fx_px: 1200, cx_px: 256, cy_px: 256}
   e1: {backend: modbus, address: 127.0.0.1, port: 1, register: 0, counts_per_mm: 4.0}
 YAML
 "$bm" devices --site "$work/plant.yaml" --fake-camera --out "$work/devices" >"$work/devices.txt" 2>&1
 check "devices exits 5 when one fails" test $? -eq 5
 check "devices camera frame" grep -q "camera_a    aravis  ok  512 x 512 Mono8" "$work/devices.txt"
 check "devices encoder refused" grep -q "e1          modbus  FAILED  open: device_error: cannot connect to 127.0.0.1:1" "$work/devices.txt"
-check "devices json" test "$(json "$work/devices/devices.json" "[x['ok'] for x in d['devices'] if x['probed']]")" = "[True, False]"
+check "devices 3D frame" grep -q "camera3d    aravis  ok  512 x 512 range, .*% with a return" "$work/devices.txt"
+check "devices json" test "$(json "$work/devices/devices.json" "[x['ok'] for x in d['devices'] if x['probed']]")" = "[True, True, False]"
 check "devices png" test -s "$work/devices/camera_a.png"
+check "devices depth png" test -s "$work/devices/camera3d_depth.png"
 sed -i '/e1:/d' "$work/plant.yaml"
 "$bm" devices --site "$work/plant.yaml" --fake-camera >/dev/null 2>&1
 check "devices exits 0 when all answer" test $? -eq 0

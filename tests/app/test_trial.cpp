@@ -403,11 +403,14 @@ TEST(TrialCalibrationAccuracy, PlacementsAlongTheLineAverageOutTheRestingPose) {
 // sees a section about 1.3 m behind the flaw's, turned against it by the twist. Turned back by
 // the twist each frame measures, the refresh takes out the motion until its frame (the budget's
 // transport + refresh); taken as the flaw's own section, it leaves a bias of about a millimetre.
+// The flaw is short: along a long one the sections turn under a chalk held at one target (0.3
+// deg over 0.4 m), which is the budget's transport too.
 TEST(TrialRefresh, TheRefreshFrameIsTurnedByTheTwistOnToTheFlawsSection) {
   auto run = [](bool twist) {
     app::TrialSpec spec = shortLine("fused", {"billet.twist_deg_per_m=0.75", "line.pose_refresh=true",
                                               std::string("refresh.twist=") + (twist ? "true" : "false")});
     spec.flaws[0].start_m = 2.0;
+    spec.flaws[0].length_m = 0.15;
     return calibrateAndRun(spec);
   };
   const app::TrialResult on = run(true), off = run(false);
@@ -433,6 +436,60 @@ TEST(TrialRefresh, TheRefreshFrameIsTurnedByTheTwistOnToTheFlawsSection) {
   EXPECT_GT(std::abs(b.transport_mm + b.refresh_mm), 0.6);
   // The motion after the refresh frame is the same billet's either way.
   EXPECT_NEAR(a.after_refresh_mm, b.after_refresh_mm, 0.05);
+}
+
+// Tracking (refresh.track): refresh frames one after another until the stroke ends. The arm
+// is sent to each refreshed target, with the pen down too, and a frame of the billet moves
+// every flaw of it that waits for the chalk. On a quiet line with a twisted billet the marks
+// stay where one refresh puts them.
+TEST(TrialRefresh, TrackingSendsTheArmRefreshedTargetsUntilTheStrokeEnds) {
+  auto run = [](bool track) {
+    app::TrialSpec spec = shortLine("fused", {"billet.twist_deg_per_m=0.75", "line.pose_refresh=true",
+                                              std::string("refresh.track=") + (track ? "true" : "false")});
+    spec.flaws[0].start_m = 1.5;
+    sim::FlawLine second = spec.flaws[0];
+    second.face = sim::BilletFace::kB;
+    second.across_m = 0.080;
+    second.start_m = 2.6;
+    second.length_m = 0.3;
+    spec.flaws.push_back(second);
+    return calibrateAndRun(spec);
+  };
+  const app::TrialResult on = run(true), off = run(false);
+  ASSERT_EQ(on.error, "");
+  ASSERT_EQ(off.error, "");
+  ASSERT_EQ(on.flaws.size(), 2u);
+  ASSERT_EQ(off.flaws.size(), 2u);
+  for (int k = 0; k < 2; ++k) {
+    const app::FlawResult& t = on.flaws[k];
+    const app::FlawResult& o = off.flaws[k];
+    ASSERT_TRUE(t.record.has_value() && o.record.has_value()) << "flaw " << k << " not detected";
+    EXPECT_EQ(t.outcome, "marked");
+    EXPECT_TRUE(t.deviation.fully_covered) << "flaw " << k;
+    EXPECT_EQ(o.record->refreshes, 1) << o.record->refresh_note;
+    ASSERT_GE(t.record->refreshes, 3) << t.record->refresh_note;
+    // Sent: the hover target, then refreshed ones, each from a later frame; some while the pen
+    // is down.
+    const auto& sent = t.record->commanded;
+    ASSERT_GE(sent.size(), 3u);
+    int during_stroke = 0;
+    for (size_t i = 1; i < sent.size(); ++i) {
+      ASSERT_TRUE(sent[i].frame_s.has_value());
+      if (sent[i - 1].frame_s) {
+        EXPECT_GT(*sent[i].frame_s, *sent[i - 1].frame_s);
+      }
+      EXPECT_GT(sent[i].t_s, sent[i - 1].t_s);
+      if (sent[i].t_s > t.record->t_press_s && sent[i].t_s < t.record->t_lift_s) ++during_stroke;
+    }
+    EXPECT_GE(during_stroke, 1) << "flaw " << k << ": no target sent with the pen down";
+    EXPECT_LE(*sent.back().frame_s, t.record->t_lift_s);
+    // The chalk does what it is sent to do (no smear from the moves with the pen down), and the
+    // mark is as good as one refresh's.
+    ASSERT_TRUE(t.budget.has_value() && o.budget.has_value());
+    EXPECT_LT(std::abs(t.budget->chalk_mm), 0.3) << "flaw " << k;
+    EXPECT_LT(t.deviation.mean_abs_dev_m, o.deviation.mean_abs_dev_m + 0.2e-3) << "flaw " << k;
+    EXPECT_LT(t.deviation.mean_abs_dev_m, 0.6e-3) << "flaw " << k;
+  }
 }
 
 // A twisted billet's sections lie rolled at the detection station, so each face is tilted

@@ -140,7 +140,7 @@ TEST_F(PlantBackends, TheRegistryOffersThemForTheirDevices) {
   EXPECT_EQ(reg.backends(Role::kIo), (std::vector<std::string>{"modbus", "sim"}));
   EXPECT_EQ(reg.backends(Role::kManipulator), (std::vector<std::string>{"modbus", "sim"}));
   EXPECT_EQ(reg.backends(Role::kCameraA), (std::vector<std::string>{"aravis", "sim"}));
-  EXPECT_EQ(reg.backends(Role::kCamera3D), (std::vector<std::string>{"sim"}));
+  EXPECT_EQ(reg.backends(Role::kCamera3D), (std::vector<std::string>{"aravis", "sim"}));
 }
 
 TEST_F(PlantBackends, ModbusEncoderReadsTheCountAcrossTheCountersWrap) {
@@ -396,7 +396,15 @@ TEST_F(PlantBackends, BadSettingsAreRefusedByName) {
   EXPECT_NE(err("camera_a: {backend: aravis}").find("devices.camera_a (aravis): id: missing"), std::string::npos);
   EXPECT_NE(err("camera_b: {backend: aravis, id: Fake_1, pixel_format: RGB8}").find("pixel_format: 'RGB8'"),
             std::string::npos);
-  EXPECT_NE(err("camera3d: {backend: aravis, id: Fake_1}").find("no backend 'aravis' for it"), std::string::npos);
+  EXPECT_NE(err("camera3d: {backend: aravis, id: Fake_1, depth_format: Z16}").find("depth_format: 'Z16' is not Coord3D_C16 or Mono16"),
+            std::string::npos);
+  EXPECT_NE(err("camera3d: {backend: aravis, id: Fake_1, depth_scale_mm: 0}").find("depth_scale_mm: 0 is out of range"),
+            std::string::npos);
+  EXPECT_NE(err("camera3d: {backend: aravis, id: Fake_1, intensity: stereo}").find("intensity: 'stereo'"),
+            std::string::npos);
+  EXPECT_NE(err("camera3d: {backend: aravis, id: Fake_1, every_mm: 100}").find("unknown setting 'every_mm'"),
+            std::string::npos);
+  EXPECT_NE(err("e1: {backend: aravis, id: Fake_1}").find("no backend 'aravis' for it"), std::string::npos);
 }
 
 TEST_F(PlantBackends, AravisCameraGrabsFramesFromAGigECamera) {
@@ -453,4 +461,71 @@ TEST_F(PlantBackends, AravisCameraWithAnEncoderChunkItDoesNotHaveIsRefusedAtOpen
   ASSERT_EQ(assemble("clock: sim\ndevices:\n  camera_a: {backend: aravis, id: Fake_1, encoder_chunk: EncoderValue}\n"), "");
   EXPECT_EQ(d.camera_a->open(), Status::kDeviceError);
   EXPECT_NE(d.camera_a->lastError().find("EncoderValue"), std::string::npos) << d.camera_a->lastError();
+}
+
+// The 3D camera: a range frame per software trigger, with the depth scale and intrinsics the
+// site gives (Aravis' fake camera has no Scan3d features, so its Mono16 stands in for a range).
+TEST_F(PlantBackends, AravisDepthCameraAcquiresOneRangeFramePerTrigger) {
+  hal::enableAravisFakeCamera();
+  ASSERT_EQ(assemble("clock: sim\ndevices:\n  camera3d: {backend: aravis, id: Fake_1, depth_format: Mono16, "
+                     "depth_scale_mm: 0.05, fx_px: 1200, cx_px: 256, cy_px: 250}\n"),
+            "");
+  hal::Camera3D& cam = *d.camera3d;
+  EXPECT_EQ(cam.trigger(), Status::kNotOpen);
+  ASSERT_EQ(cam.open(), Status::kOk) << cam.lastError();
+  EXPECT_EQ(cam.trigger(), Status::kNotStarted);
+  ASSERT_EQ(cam.start(), Status::kOk) << cam.lastError();
+  EXPECT_EQ(cam.fetch(0.1).status, Status::kInvalidArgument) << "nothing triggered";
+  for (int i = 0; i < 2; ++i) {
+    ASSERT_EQ(cam.trigger(), Status::kOk) << cam.lastError();
+    EXPECT_EQ(cam.trigger(), Status::kBusy) << "one acquisition at a time";
+    const auto f = cam.fetch(5.0);
+    ASSERT_TRUE(f.ok()) << f.message;
+    EXPECT_EQ(f.value->width, 512);
+    EXPECT_EQ(f.value->height, 512);
+    ASSERT_EQ(f.value->depth.size(), 512u * 512u);
+    EXPECT_DOUBLE_EQ(f.value->depth_scale_m, 0.05e-3);
+    EXPECT_DOUBLE_EQ(f.value->intrinsics.fx_px, 1200.0);
+    EXPECT_DOUBLE_EQ(f.value->intrinsics.fy_px, 1200.0) << "fy_px defaults to fx_px";
+    EXPECT_DOUBLE_EQ(f.value->intrinsics.cx_px, 256.0);
+    EXPECT_DOUBLE_EQ(f.value->intrinsics.cy_px, 250.0);
+    EXPECT_TRUE(f.value->intensity.empty()) << "intensity: none";
+    std::size_t nonzero = 0;
+    for (std::uint16_t v : f.value->depth) nonzero += v != 0;
+    EXPECT_GT(nonzero, 0u) << "the frame's data were copied";
+  }
+  EXPECT_EQ(cam.fetch(0.1).status, Status::kInvalidArgument) << "fetched already";
+  EXPECT_EQ(cam.stop(), Status::kOk);
+  EXPECT_EQ(cam.close(), Status::kOk);
+}
+
+TEST_F(PlantBackends, AravisDepthCameraWithoutWhatItNeedsIsRefusedAtOpen) {
+  hal::enableAravisFakeCamera();
+  // No depth scale given, and the camera has no Scan3dCoordinateScale to read it from.
+  ASSERT_EQ(assemble("clock: sim\ndevices:\n  camera3d: {backend: aravis, id: Fake_1, depth_format: Mono16}\n"), "");
+  EXPECT_EQ(d.camera3d->open(), Status::kDeviceError);
+  EXPECT_NE(d.camera3d->lastError().find("set depth_scale_mm: the camera has no Scan3dCoordinateScale"), std::string::npos)
+      << d.camera3d->lastError();
+  // The scale given, the focal length neither given nor readable.
+  hal::AssembledDevices d2;
+  ASSERT_EQ(hal::builtinRegistry().assemble(
+                scenarios::parseSiteFile("clock: sim\ndevices:\n  camera3d: {backend: aravis, id: Fake_1, "
+                                         "depth_format: Mono16, depth_scale_mm: 0.05}\n",
+                                         "plant.yaml"),
+                &line, d2),
+            "");
+  EXPECT_EQ(d2.camera3d->open(), Status::kDeviceError);
+  EXPECT_NE(d2.camera3d->lastError().find("set fx_px: the camera has no Scan3dFocalLength"), std::string::npos)
+      << d2.camera3d->lastError();
+  // A camera that cannot send its range as Coord3D_C16 (the default; the fake camera cannot)
+  // says so with Aravis' message.
+  hal::AssembledDevices d3;
+  ASSERT_EQ(hal::builtinRegistry().assemble(
+                scenarios::parseSiteFile("clock: sim\ndevices:\n  camera3d: {backend: aravis, id: Fake_1, "
+                                         "depth_scale_mm: 0.05, fx_px: 1200, cx_px: 256, cy_px: 256}\n",
+                                         "plant.yaml"),
+                &line, d3),
+            "");
+  EXPECT_EQ(d3.camera3d->open(), Status::kDeviceError);
+  EXPECT_NE(d3.camera3d->lastError().find("pixel format Coord3D_C16"), std::string::npos) << d3.camera3d->lastError();
 }

@@ -57,12 +57,12 @@ TEST_F(Registry, DefaultSiteIsTheTwinsOwnDevices) {
 TEST_F(Registry, UnknownBackendNamesTheDeviceAndTheBackendsThereAre) {
   hal::SiteConfig site;
   site.origin = "plant.yaml";
-  site.devices[Role::kCamera3D].backend = "aravis";
+  site.devices[Role::kCamera3D].backend = "replay";
   site.devices[Role::kCamera3D].where = "plant.yaml:4";
   hal::AssembledDevices d;
   const std::string err = hal::builtinRegistry().assemble(site, &line, d);
-  EXPECT_NE(err.find("plant.yaml:4: devices.camera3d: no backend 'aravis'"), std::string::npos) << err;
-  EXPECT_NE(err.find("there are: sim"), std::string::npos) << err;
+  EXPECT_NE(err.find("plant.yaml:4: devices.camera3d: no backend 'replay'"), std::string::npos) << err;
+  EXPECT_NE(err.find("there are: aravis, sim"), std::string::npos) << err;
   EXPECT_EQ(d.camera_a, nullptr) << "nothing half-assembled on failure";
 }
 
@@ -78,7 +78,7 @@ TEST_F(Registry, ABackendAddedFromOutsideReplacesOneDevice) {
                       return {nullptr, std::make_unique<OfflineCamera3D>(it->second)};
                     }),
             "");
-  EXPECT_EQ(reg.backends(Role::kCamera3D), (std::vector<std::string>{"offline", "sim"}));
+  EXPECT_EQ(reg.backends(Role::kCamera3D), (std::vector<std::string>{"aravis", "offline", "sim"}));
   EXPECT_EQ(reg.backends(Role::kE1), (std::vector<std::string>{"modbus", "sim"}));
 
   hal::SiteConfig site;

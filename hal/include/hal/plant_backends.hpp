@@ -33,7 +33,7 @@
 //   A command is refused as busy until the controller has taken the one before (a stop always
 //   goes); until then the state reads moving.
 //
-// `aravis` (Aravis, GigE Vision and USB3 Vision), for camera_a and camera_b. Settings:
+// `aravis` (Aravis, GigE Vision and USB3 Vision), for camera_a, camera_b and camera3d. Settings:
 //   id               the camera as Aravis names it (vendor-model-serial, or its IP address)
 //                    (required)
 //   pixel_format     Mono8, Mono12 or Mono16 (Mono8)
@@ -46,6 +46,20 @@
 //   buffers          stream buffers (8)
 //   encoder_chunk    chunk feature that carries the encoder count latched at exposure (e.g.
 //                    EncoderValue for ChunkEncoderValue); unset: frames carry no count
+//   for camera3d (a structured-light camera that speaks GenICam, triggered by software):
+//   id               as above (required)
+//   depth_format     Coord3D_C16 or Mono16: the pixel format of its range (Coord3D_C16)
+//   depth_scale_mm   millimetres per depth unit (unset: the camera's Scan3dCoordinateScale)
+//   fx_px, fy_px     focal lengths in pixels (unset: the camera's Scan3dFocalLength; fy_px
+//                    defaults to fx_px)
+//   cx_px, cy_px     principal point in pixels (unset: Scan3dPrincipalPointU and V)
+//   invalid_value    the depth value the camera gives a pixel without a return (0)
+//   intensity        none or multipart: the camera sends multipart frames and a Mono8 part of
+//                    the range's size is the aligned intensity (none: frames have no
+//                    intensity, and the descriptor finds no match: Eq. 6 takes the projection)
+//   exposure_us      as above
+//   buffers          stream buffers (4)
+//   A frame's timestamp is the line clock's time at its trigger.
 //
 // Timestamps are the line clock's time when a frame or reply reaches the host.
 

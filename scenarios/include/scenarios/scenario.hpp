@@ -103,6 +103,7 @@ struct Scenario {
   double refresh_max_shift_mm = 10.0; ///< a larger measured motion is a wrong fit, not used
   double refresh_crop_half_mm = 150.0;  ///< the billet's frame is fitted over +-this along y_3d
   bool refresh_twist = true;          ///< the sections' turn (twist) measured and taken into the refresh
+  bool refresh_track = false;         ///< refresh frames until the stroke ends, each one moving the chalk
   double refresh_twist_inlier_mm = 1.0;  ///< points this near a face's plane measure the turn
   int refresh_twist_min_points = 2000;   ///< per half-face, or the turn is not measured
   // calibration (Section 6.1 in the twin)
