@@ -271,6 +271,7 @@ std::string DetectionConfig::validate() const {
   if (!(edge_search_mm > 0.0)) s << "detection.edge_search_mm must be > 0; ";
   if (!(edge_pair_tolerance_mm >= 0.0)) s << "detection.edge_pair_tolerance_mm must be >= 0; ";
   if (!(edge_glow_inset_mm >= 0.0)) s << "detection.edge_glow_inset_mm must be >= 0; ";
+  if (!(edge_step_tolerance_mm >= 0.0)) s << "detection.edge_step_tolerance_mm must be >= 0; ";
   const std::string d = descriptor.validate();
   if (!d.empty()) s << d << "; ";
   return joinProblems(s);
@@ -337,6 +338,10 @@ struct FlawDetector::Impl {
   /// misread edge (FrameReport::edge_lo_px, edge_hi_px).
   double frame_edge_lo = std::numeric_limits<double>::quiet_NaN();
   double frame_edge_hi = std::numeric_limits<double>::quiet_NaN();
+  /// The centre of the last pair taken as the frame's own (NaN before the first), and of the
+  /// last frame's pair whether taken or not (NaN when it had none).
+  double last_own_centre = std::numeric_limits<double>::quiet_NaN();
+  double last_found_centre = std::numeric_limits<double>::quiet_NaN();
   /// Finds the glow peak near each nominal face edge in the frame's column profile, and returns
   /// the frame's shift_px: its own pair's centre when found within the pair tolerance of the
   /// running medians' (a jump beyond that is taken for a misread edge), else theirs.
@@ -395,8 +400,10 @@ struct FlawDetector::Impl {
     };
     const double nominal_centre = 0.5 * (ca + cb);
     double centre = edges_valid ? 0.5 * (edge_col_min + edge_col_max) : nominal_centre;
-    if (ba >= 0 && distinct(ba) && distinct(bb) &&
-        std::abs(bb - ba) > 0.5 * (cam.face_max_x2d_mm - cam.face_min_x2d_mm) / cam.mm_per_px) {
+    const bool found = ba >= 0 && distinct(ba) && distinct(bb) &&
+                       std::abs(bb - ba) > 0.5 * (cam.face_max_x2d_mm - cam.face_min_x2d_mm) / cam.mm_per_px;
+    if (!found) last_found_centre = std::numeric_limits<double>::quiet_NaN();
+    if (found) {
       const double a = ba, b = bb;
       // The pair to a fraction of a pixel (a parabola through each peak and its neighbours).
       auto refined = [&](int c) {
@@ -405,8 +412,27 @@ struct FlawDetector::Impl {
         const double den = l - 2.0 * m0 + r;
         return den < 0.0 ? c + std::clamp(0.5 * (l - r) / den, -0.5, 0.5) : static_cast<double>(c);
       };
-      if (!edges_valid || std::abs(0.5 * (a + b) - centre) <= tol) {
-        centre = 0.5 * (a + b);
+      // The frame's own pair, when it lies within the tolerance of the running medians or of
+      // the last frame's own pair (the medians lag a face that drifts across the image, as a
+      // twisted billet's does); or a step of the billet (its head coming onto a roller, a
+      // push), after which the medians start again from it: a pair of the medians' width
+      // (edge_step_tolerance_mm), or one the frame before found there too. Any other pair is
+      // taken for a misread edge.
+      const double own = 0.5 * (a + b);
+      const bool near_medians = !edges_valid || std::abs(own - centre) <= tol;
+      const bool near_last_own = std::isfinite(last_own_centre) && std::abs(own - last_own_centre) <= tol;
+      const bool same_width = edges_valid && std::abs((b - a) - (edge_col_max - edge_col_min)) <=
+                                                 cfg.edge_step_tolerance_mm / cam.mm_per_px;
+      const bool seen_before = std::isfinite(last_found_centre) && std::abs(own - last_found_centre) <= tol;
+      const bool step = !near_medians && !near_last_own && (same_width || seen_before);
+      last_found_centre = own;
+      if (step) {
+        edge_hist_min.clear();
+        edge_hist_max.clear();
+      }
+      if (near_medians || near_last_own || step) {
+        centre = own;
+        last_own_centre = own;
         frame_edge_lo = std::min(refined(ba), refined(bb));
         frame_edge_hi = std::max(refined(ba), refined(bb));
       }

@@ -204,6 +204,7 @@ const std::map<std::string, Field>& schema() {
       {"detection.track_face_edges", boolean(&Scenario::track_face_edges)},
       {"detection.edge_search_mm", number(&Scenario::edge_search_mm, 1, 100)},
       {"detection.edge_pair_tolerance_mm", number(&Scenario::edge_pair_tolerance_mm, 0, 20)},
+      {"detection.edge_step_tolerance_mm", number(&Scenario::edge_step_tolerance_mm, 0, 20)},
       {"detection.perspective", boolean(&Scenario::x2d_perspective)},
       {"line.pose_refresh", boolean(&Scenario::pose_refresh)},
       {"descriptor.h1", number(&Scenario::descriptor_h1, 0.01, 2)},

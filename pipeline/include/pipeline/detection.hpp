@@ -77,6 +77,9 @@ struct DetectionConfig {
                                        ///< face about 12 mm off)
   double edge_pair_tolerance_mm = 3.0; ///< the two edges' glow lie one face width apart, within
                                        ///< this (foreshortening of a rolled face, perspective)
+  double edge_step_tolerance_mm = 0.5; ///< a pair further than edge_pair_tolerance_mm from where
+                                       ///< the edges were is a step of the billet (taken at
+                                       ///< once) when its width is theirs within this
   double edge_glow_inset_mm = 0.0;     ///< where the glow is looked for: this far inside the
                                        ///< sharp edge (a rounded corner: about (1 - 1/sqrt 2) r)
   bool compute_descriptors = true;     ///< D_2d at each flaw start (Eq. 2)

@@ -71,6 +71,7 @@ struct Scenario {
   double detection_max_width_mm = 6.0;  ///< 2D indications wider than this are not flaws
   bool track_face_edges = true;       ///< x_2d from the face's centre as seen (corner glow)
   double edge_search_mm = 25.0;       ///< the corners' glow looked for this far around where calibrated
+  double edge_step_tolerance_mm = 0.5;  ///< a glow pair of the edges' width far from them is a step
   double edge_pair_tolerance_mm = 3.0;  ///< the two corners' glow one face width apart within this
   bool x2d_perspective = true;        ///< x_2d through the section's pose from both faces' glow
   bool pose_refresh = false;          ///< a second 3D frame before the chalk (beyond the paper)
