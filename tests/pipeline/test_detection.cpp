@@ -402,9 +402,13 @@ TEST(Detection, AMaximumOnTheHalosFlankIsNotAPeakBesideTheLine) {
 // The cleaning section's brushes push the billet across while it is still under the 2D cameras:
 // from one frame to the next a line moves across the image with its face. Tracked on the face
 // (the frame's corner glow gives its shift), it stays one line at its place on the face. Before,
-// a 1.5 mm push split a 490 mm flaw in two, and its second half was a false detection.
+// a 1.5 mm push split a 490 mm flaw in two, and its second half was a false detection. A step
+// beyond the pair tolerance (3 mm; a twisted billet's head coming onto the next roller moved its
+// face 2.5-7 mm in one frame) is followed at once too: a glow pair of the tracked edges' width
+// is the face's. Before, the frame of the step kept the old edges for as many frames as their
+// medians took to follow, and the line split.
 TEST(Detection, ALineStaysOneWhenTheBilletIsPushedAcrossBetweenFrames) {
-  for (const double shift : {1.5, -2.0}) {
+  for (const double shift : {1.5, -2.0, 7.0, -6.0}) {
     HandStream s;
     s.glow = true;
     s.line_x = 22.0;
@@ -420,35 +424,9 @@ TEST(Detection, ALineStaysOneWhenTheBilletIsPushedAcrossBetweenFrames) {
     EXPECT_NEAR(found[0].x2d_mm, s.line_x, 0.15) << "push " << shift << " mm";
     EXPECT_NEAR(found[0].start_mm, s.line_start, 1.0) << "push " << shift << " mm";
     EXPECT_NEAR(found[0].length_mm, s.line_length, 2.0) << "push " << shift << " mm";
-  }
-}
-
-// A step of the billet beyond the pair tolerance (its head coming onto the next roller moved a
-// twisted billet's face 2.5-7 mm across the image in one frame): a glow pair of the tracked
-// edges' width is the face's at once, so the line across the step stays one, at its x_2d, and
-// the glow at the moved edge is not a flaw (before, the frame of the step kept the old edges,
-// 7 mm off, for as many frames as the medians took to follow).
-TEST(Detection, AStepOfTheBilletBeyondThePairToleranceIsFollowedAtOnce) {
-  for (const double step : {7.0, -6.0}) {
-    HandStream s;
-    s.glow = true;
-    s.line_x = 22.0;
-    s.line_start = 60.0;
-    s.line_length = 200.0;
-    s.shift_from_frame = 4;  // frames 3 and 4 meet at 160 mm, on the line
-    s.shift_mm = step;
-    DetectionConfig cfg;
-    cfg.track_face_edges = true;
-    ASSERT_GT(std::abs(step), cfg.edge_pair_tolerance_mm);
-    FlawDetector d(Face::kA, s.camera(), cfg);
-    const std::vector<DetectedFlaw> found = s.run(d);
-    ASSERT_EQ(found.size(), 1u) << "step " << step << " mm";
-    EXPECT_NEAR(found[0].x2d_mm, s.line_x, 0.15) << "step " << step << " mm";
-    EXPECT_NEAR(found[0].start_mm, s.line_start, 1.0) << "step " << step << " mm";
-    EXPECT_NEAR(found[0].length_mm, s.line_length, 2.0) << "step " << step << " mm";
     const auto& frames = d.frames();
-    ASSERT_GT(frames.size(), 5u);
-    EXPECT_NEAR(frames[4].edge_lo_px - frames[3].edge_lo_px, step / HandStream::kMmPerPx, 2.0) << "step " << step;
+    ASSERT_GT(frames.size(), 4u);
+    EXPECT_NEAR(frames[4].edge_lo_px - frames[3].edge_lo_px, shift / HandStream::kMmPerPx, 2.0) << "push " << shift;
   }
 }
 
