@@ -677,7 +677,10 @@ struct LineController::Impl {
       if (r.refreshes == 0) r.refresh_note = "no refresh: it came after the press";
       return;
     }
-    if (w.points_frame_s && pr.trigger_s <= *w.points_frame_s) return;  // older than what moved them
+    // A frame older than the one that moved the points last, or than the flaw's own 3D frame
+    // (another flaw's relocalization, shared), has nothing newer to say.
+    if (w.points_frame_s && pr.trigger_s <= *w.points_frame_s) return;
+    if (pr.trigger_s <= w.capture_started_s) return;
     if (w.points_cam0.empty()) w.points_cam0 = w.points_cam;
     const BilletFrame& F0 = *w.frame0;
     BilletFrame F1 = pr.frame;
