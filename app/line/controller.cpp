@@ -10,6 +10,7 @@
 #include <sstream>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -19,10 +20,14 @@
 namespace billetmark::line {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double msSince(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+/// The calling thread's CPU time, s: what a step costs, whatever else the machine runs at the
+/// time (the latency model's "measured"; wall time would change the timeline with the load).
+double threadCpuS() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
+double msSince(double t0) { return (threadCpuS() - t0) * 1e3; }
 
 /// The billet's frame at the camera's plane y_3d = 0: origin on the ridge, y along the ridge
 /// toward the head, z between the two faces' normals.
@@ -88,10 +93,10 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
                        const std::optional<pipeline::Descriptor>& d2d, bool want_descriptor,
                        const ControllerConfig& cfg) {
   RelocOutput out;
-  const auto t0 = Clock::now();
+  const auto t0 = threadCpuS();
   const pipeline::PointCloud cloud = cloudOf(frame);
   out.latencies.push_back({"cloud", msSince(t0)});
-  auto t1 = Clock::now();
+  auto t1 = threadCpuS();
   const auto extractor = pipeline::makeFaceExtractor(cfg.face_method, cfg.face_extraction);
   const pipeline::FaceExtractionResult faces = extractor->extract(cloud);
   out.latencies.push_back({"face_extraction", msSince(t1)});
@@ -102,7 +107,7 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
     return out;
   }
   if (cfg.pose_refresh) out.frame = refreshFrame(cloud, cfg);
-  t1 = Clock::now();
+  t1 = threadCpuS();
   const pipeline::FaceFit& fit = faces.face(face);
   const pipeline::ProjectionResult proj = pipeline::projectFlawStart(fit, face, x2d_m, cfg.projection);
   out.latencies.push_back({"projection", msSince(t1)});
@@ -113,7 +118,7 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
   }
   out.p_proj = proj.point_cam_m;
   if (want_descriptor && d2d) {
-    t1 = Clock::now();
+    t1 = threadCpuS();
     // Face axes on the fitted plane: across from the reference edge toward the other (x_2d grows
     // toward -x_3d), along toward the billet's tail (-y_3d).
     pipeline::FacePlaneView view;
@@ -133,7 +138,7 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
     out.descriptor_distance = loc.match.distance;
     if (loc.ok) out.p_sif = loc.point_cam_m;
   }
-  t1 = Clock::now();
+  t1 = threadCpuS();
   out.fused = pipeline::fuse(out.p_proj, out.p_sif, cfg.fusion);
   out.latencies.push_back({"fusion", msSince(t1)});
   out.ok = true;
@@ -144,7 +149,7 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
 /// The billet's frame alone (pose_refresh), with its CPU time.
 std::optional<BilletFrame> measureFrame(const hal::Frame3D& frame, const ControllerConfig& cfg, double& cpu_ms,
                                         std::string& why) {
-  const auto t0 = Clock::now();
+  const auto t0 = threadCpuS();
   const auto f = refreshFrame(cloudOf(frame), cfg, &why);
   cpu_ms = msSince(t0);
   return f;
