@@ -73,6 +73,13 @@ class AravisLink {
     call(err);
     return failIf(err, what) == Status::kOk;
   }
+  /// The pixel format, and the exposure time when one is given (>= 0).
+  bool setFormatAndExposure(ArvPixelFormat format, const std::string& format_name, double exposure_us) {
+    bool ok = step("pixel format " + format_name, [&](GErrorText& e) { arv_camera_set_pixel_format(camera_, format, &e.e); });
+    if (ok && exposure_us >= 0.0)
+      ok = step("exposure time", [&](GErrorText& e) { arv_camera_set_exposure_time(camera_, exposure_us, &e.e); });
+    return ok;
+  }
   /// The stream and its buffers of the camera's payload size.
   bool openStream() {
     GErrorText err;
@@ -155,9 +162,7 @@ class AravisCamera final : public Camera2D, AravisLink {
     std::lock_guard<std::mutex> lock(mu_);
     if (camera_) return Status::kOk;
     if (!connect()) return Status::kDeviceError;
-    bool ok = step("pixel format " + cfg_.format_name, [&](GErrorText& e) { arv_camera_set_pixel_format(camera_, cfg_.format, &e.e); });
-    if (ok && cfg_.exposure_us >= 0.0)
-      ok = step("exposure time", [&](GErrorText& e) { arv_camera_set_exposure_time(camera_, cfg_.exposure_us, &e.e); });
+    bool ok = setFormatAndExposure(cfg_.format, cfg_.format_name, cfg_.exposure_us);
     if (ok && cfg_.gain >= 0.0) ok = step("gain", [&](GErrorText& e) { arv_camera_set_gain(camera_, cfg_.gain, &e.e); });
     if (ok && !cfg_.encoder_chunk.empty()) {
       const std::string list = cfg_.encoder_chunk;
@@ -307,9 +312,7 @@ class AravisDepthCamera final : public Camera3D, AravisLink {
     std::lock_guard<std::mutex> lock(mu_);
     if (camera_) return Status::kOk;
     if (!connect()) return Status::kDeviceError;
-    bool ok = step("pixel format " + cfg_.format_name, [&](GErrorText& e) { arv_camera_set_pixel_format(camera_, cfg_.format, &e.e); });
-    if (ok && cfg_.exposure_us >= 0.0)
-      ok = step("exposure time", [&](GErrorText& e) { arv_camera_set_exposure_time(camera_, cfg_.exposure_us, &e.e); });
+    bool ok = setFormatAndExposure(cfg_.format, cfg_.format_name, cfg_.exposure_us);
     if (ok && cfg_.intensity)
       ok = step("multipart frames (for the intensity)", [&](GErrorText& e) { arv_camera_gv_set_multipart(camera_, TRUE, &e.e); });
     // What the settings leave open is read from the camera's Scan3d features (GenICam SFNC).

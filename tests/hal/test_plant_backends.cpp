@@ -501,31 +501,20 @@ TEST_F(PlantBackends, AravisDepthCameraAcquiresOneRangeFramePerTrigger) {
 
 TEST_F(PlantBackends, AravisDepthCameraWithoutWhatItNeedsIsRefusedAtOpen) {
   hal::enableAravisFakeCamera();
-  // No depth scale given, and the camera has no Scan3dCoordinateScale to read it from.
-  ASSERT_EQ(assemble("clock: sim\ndevices:\n  camera3d: {backend: aravis, id: Fake_1, depth_format: Mono16}\n"), "");
-  EXPECT_EQ(d.camera3d->open(), Status::kDeviceError);
-  EXPECT_NE(d.camera3d->lastError().find("set depth_scale_mm: the camera has no Scan3dCoordinateScale"), std::string::npos)
-      << d.camera3d->lastError();
-  // The scale given, the focal length neither given nor readable.
-  hal::AssembledDevices d2;
-  ASSERT_EQ(hal::builtinRegistry().assemble(
-                scenarios::parseSiteFile("clock: sim\ndevices:\n  camera3d: {backend: aravis, id: Fake_1, "
-                                         "depth_format: Mono16, depth_scale_mm: 0.05}\n",
-                                         "plant.yaml"),
-                &line, d2),
-            "");
-  EXPECT_EQ(d2.camera3d->open(), Status::kDeviceError);
-  EXPECT_NE(d2.camera3d->lastError().find("set fx_px: the camera has no Scan3dFocalLength"), std::string::npos)
-      << d2.camera3d->lastError();
-  // A camera that cannot send its range as Coord3D_C16 (the default; the fake camera cannot)
-  // says so with Aravis' message.
-  hal::AssembledDevices d3;
-  ASSERT_EQ(hal::builtinRegistry().assemble(
-                scenarios::parseSiteFile("clock: sim\ndevices:\n  camera3d: {backend: aravis, id: Fake_1, "
-                                         "depth_scale_mm: 0.05, fx_px: 1200, cx_px: 256, cy_px: 256}\n",
-                                         "plant.yaml"),
-                &line, d3),
-            "");
-  EXPECT_EQ(d3.camera3d->open(), Status::kDeviceError);
-  EXPECT_NE(d3.camera3d->lastError().find("pixel format Coord3D_C16"), std::string::npos) << d3.camera3d->lastError();
+  const struct { const char* settings; const char* why; } cases[] = {
+      // No depth scale given, and the camera has no Scan3dCoordinateScale to read it from.
+      {"depth_format: Mono16", "set depth_scale_mm: the camera has no Scan3dCoordinateScale"},
+      // The scale given, the focal length neither given nor readable.
+      {"depth_format: Mono16, depth_scale_mm: 0.05", "set fx_px: the camera has no Scan3dFocalLength"},
+      // A range as Coord3D_C16 (the default), which the fake camera cannot send: Aravis' message.
+      {"depth_scale_mm: 0.05, fx_px: 1200, cx_px: 256, cy_px: 256", "pixel format Coord3D_C16"},
+  };
+  for (const auto& c : cases) {
+    hal::AssembledDevices dev;
+    const hal::SiteConfig site = scenarios::parseSiteFile(
+        std::string("clock: sim\ndevices:\n  camera3d: {backend: aravis, id: Fake_1, ") + c.settings + "}\n", "plant.yaml");
+    ASSERT_EQ(hal::builtinRegistry().assemble(site, &line, dev), "") << c.settings;
+    EXPECT_EQ(dev.camera3d->open(), Status::kDeviceError) << c.settings;
+    EXPECT_NE(dev.camera3d->lastError().find(c.why), std::string::npos) << dev.camera3d->lastError();
+  }
 }
