@@ -126,7 +126,11 @@ Probe probeCamera3d(hal::Camera3D& cam, const DevicesOptions& o) {
       const cv::Mat depth(fr.height, fr.width, CV_16UC1, const_cast<std::uint16_t*>(fr.depth.data()));
       if (cv::imwrite(png.string(), depth)) d << ", " << png.string();
       else d << ", could not write " << png.string();
-      if (!fr.intensity.empty()) cv::imwrite((fs::path(o.out_dir) / "camera3d_intensity.png").string(), fr.intensity);
+      if (!fr.intensity.empty()) {
+        const fs::path ipng = fs::path(o.out_dir) / "camera3d_intensity.png";
+        if (cv::imwrite(ipng.string(), fr.intensity)) d << ", " << ipng.string();
+        else d << ", could not write " << ipng.string();
+      }
     }
     p.ok = true;
     p.detail = d.str();
