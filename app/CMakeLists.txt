@@ -18,6 +18,7 @@ add_executable(billetmark
   cmd_calibrate.cpp
   cmd_detect.cpp
   cmd_run.cpp
+  cmd_replay.cpp
   cmd_sweep.cpp
   run_support.cpp
   cmd_sim.cpp

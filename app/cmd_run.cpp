@@ -212,6 +212,7 @@ struct RunOptions {
   int sample_every = 10;
   int jobs = 0;
   std::string site;
+  std::string record;
 };
 
 int runCommand(const RunOptions& o) {
@@ -255,6 +256,13 @@ int runCommand(const RunOptions& o) {
   first.controller.sample_dir = o.sample_every > 0 ? (dir / "samples").string() : std::string();
   first.controller.sample_every = o.sample_every;
   first.scene_vtm = (dir / "scene.vtm").string();
+  if (!o.record.empty()) {
+    // The session holds the recorded device calls and what `replay` needs to rebuild the
+    // controller: the scenario as given, the calibration found, and what the controller reported.
+    if (fs::exists(fs::path(o.record) / "session.json"))
+      throw CliError("--record: " + o.record + " already holds a session (choose a new folder)");
+    first.record_dir = o.record;
+  }
   int done = 0;
   std::vector<TrialResult> results = runParallel<TrialResult>(
       trials, o.jobs,
@@ -264,6 +272,17 @@ int runCommand(const RunOptions& o) {
       [&](int, const TrialResult&) { progress.update(++done, sc.mode); });
   for (size_t i = 0; i < results.size(); ++i)
     if (!results[i].error.empty()) throw CliError("trial " + std::to_string(o.first_trial + static_cast<int>(i)) + ": " + results[i].error);
+  if (!o.record.empty()) {
+    SessionInfo info;
+    info.scenario_file = fs::absolute(o.scenario).string();
+    info.sets = o.sets;
+    info.mode = sc.mode;
+    info.trial = o.first_trial;
+    info.seed = sc.seed * 1000 + static_cast<std::uint64_t>(o.first_trial);
+    writeSessionJson(o.record, info, cal, results.front().records);
+    std::cout << "session of trial " << o.first_trial << " recorded: " << o.record
+              << " (play it back with `billetmark replay --session " << o.record << "`)\n";
+  }
   // The 3D frames among the samples get their intrinsics beside them, so that `billetmark
   // locate --cloud samples/c3_..._z16.png` reads them as clouds.
   if (o.sample_every > 0) {
@@ -507,6 +526,8 @@ Command addRunCommand(CLI::App& app) {
   app.add_option("--site", o->site, "Site file: the backend of each device (default: every device sim)")
       ->check(CLI::ExistingFile);
   app.add_option("--out", o->out_dir, "Output directory")->required();
+  app.add_option("--record", o->record,
+                 "Record the first trial's device calls and frames into this new folder, for `billetmark replay`");
   return [o] { return runCommand(*o); };
 }
 

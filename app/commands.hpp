@@ -19,5 +19,6 @@ Command addSimCommand(CLI::App& app);
 Command addLocateCommand(CLI::App& app);
 Command addSynthCloudCommand(CLI::App& app);
 Command addDevicesCommand(CLI::App& app);
+Command addReplayCommand(CLI::App& app);
 
 }  // namespace billetmark::app

@@ -44,6 +44,19 @@ Summary summarize(const std::vector<TrialResult>& trials);
 Json summaryJson(const Summary& s, int trials);
 Json calibrationJson(const CalibrationOutcome& c);
 
+/// What `billetmark replay` needs to rebuild the controller of a recorded trial.
+struct SessionInfo {
+  std::string scenario_file;        ///< absolute
+  std::vector<std::string> sets;    ///< --set overrides, as given
+  std::string mode;
+  int trial = 0;
+  std::uint64_t seed = 0;
+};
+/// Writes dir/session.json: the info, the calibration (full precision) and the controller's
+/// flaws. A write failure is a CliError.
+void writeSessionJson(const std::string& dir, const SessionInfo& info, const CalibrationOutcome& cal,
+                      const std::vector<line::FlawRecord>& records);
+
 /// Runs gnuplot on a script; a missing gnuplot or a failing script is a CliError.
 void gnuplot(const std::string& script);
 

@@ -10,6 +10,7 @@
 #include <sstream>
 #include <vector>
 
+#include "hal/session.hpp"
 #include "pipeline/geometry.hpp"
 #include "render/billet_surface.hpp"
 #include "render/vtk_export.hpp"
@@ -464,6 +465,26 @@ std::optional<DeviationBudget> deviationBudget(const hal::SimLine& simline, cons
 
 }  // namespace
 
+line::ControllerConfig trialControllerConfig(const TrialSpec& spec, const CalibrationOutcome& cal) {
+  line::ControllerConfig cc = spec.controller;
+  cc.cam3d_to_manip = cal.cam3d_to_manip;
+  cc.static_a = cal.static_a;
+  cc.static_b = cal.static_b;
+  for (auto [face, cam] : {std::pair{sim::BilletFace::kA, &cc.camera_a}, std::pair{sim::BilletFace::kB, &cc.camera_b}}) {
+    const render::MtCameraConfig& mc = face == sim::BilletFace::kA ? spec.line.camera_a : spec.line.camera_b;
+    const hal::MtCameraGeometry geo = hal::mtCameraGeometry(mc, face, spec.line.layout);
+    cam->width_px = mc.intrinsics.width;
+    cam->height_px = mc.intrinsics.height;
+    cam->mm_per_px = cam->mm_per_px_along = geo.mm_per_px;
+    cam->x_origin_px = geo.x_origin_px;
+    cam->flip_columns = geo.flip_columns;
+    cam->face_min_x2d_mm = 0.0;
+    cam->face_max_x2d_mm = spec.billet.width_m * 1e3;
+    cam->saturation_level = mc.format == render::PixelFormat::kMono8 ? 0 : (1 << mc.bit_depth) - 1;
+  }
+  return cc;
+}
+
 TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::uint64_t seed) {
   TrialResult res;
   const auto wall0 = std::chrono::steady_clock::now();
@@ -536,22 +557,7 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
     twin.addBillet(g, per_billet[static_cast<size_t>(b)], head);
     head -= g.length_m + spec.gap_m;
   }
-  line::ControllerConfig cc = spec.controller;
-  cc.cam3d_to_manip = cal.cam3d_to_manip;
-  cc.static_a = cal.static_a;
-  cc.static_b = cal.static_b;
-  for (auto [face, cam] : {std::pair{sim::BilletFace::kA, &cc.camera_a}, std::pair{sim::BilletFace::kB, &cc.camera_b}}) {
-    const render::MtCameraConfig& mc = face == sim::BilletFace::kA ? spec.line.camera_a : spec.line.camera_b;
-    const hal::MtCameraGeometry geo = hal::mtCameraGeometry(mc, face, spec.line.layout);
-    cam->width_px = mc.intrinsics.width;
-    cam->height_px = mc.intrinsics.height;
-    cam->mm_per_px = cam->mm_per_px_along = geo.mm_per_px;
-    cam->x_origin_px = geo.x_origin_px;
-    cam->flip_columns = geo.flip_columns;
-    cam->face_min_x2d_mm = 0.0;
-    cam->face_max_x2d_mm = g.width_m * 1e3;
-    cam->saturation_level = mc.format == render::PixelFormat::kMono8 ? 0 : (1 << mc.bit_depth) - 1;
-  }
+  const line::ControllerConfig cc = trialControllerConfig(spec, cal);
   // The devices by the site's choice of backend (the twin's own unless it says otherwise).
   hal::AssembledDevices devices;
   const std::string dev_err = hal::builtinRegistry().assemble(spec.site, &simline, devices);
@@ -559,8 +565,18 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
     res.error = dev_err;
     return res;
   }
-  line::LineDevices dev{devices.clock, devices.camera_a, devices.camera_b, devices.camera3d,
-                        devices.e1,    devices.e2,       devices.manipulator, devices.io};
+  std::unique_ptr<hal::SessionRecorder> recorder;
+  if (!spec.record_dir.empty()) {
+    std::string rec_err;
+    recorder = hal::SessionRecorder::create(spec.record_dir, devices, rec_err);
+    if (!recorder) {
+      res.error = "cannot record the session: " + rec_err;
+      return res;
+    }
+  }
+  const hal::AssembledDevices& line_devices = recorder ? recorder->devices() : devices;
+  line::LineDevices dev{line_devices.clock, line_devices.camera_a, line_devices.camera_b, line_devices.camera3d,
+                        line_devices.e1, line_devices.e2, line_devices.manipulator, line_devices.io};
   line::LineController ctl(cc, dev);
   const double speed = std::max(1e-3, spec.line.twin.line.roller_surface_speed_m_s);
   const double travel = (spec.line.twin.line.chalk_y_m - spec.head_start_y_m) +
@@ -580,6 +596,14 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
   if (!run_err.empty()) {
     res.error = run_err;
     return res;
+  }
+  if (recorder) {
+    const std::string rec_err = recorder->finish();
+    if (!rec_err.empty()) {
+      res.error = "the session was not recorded whole: " + rec_err;
+      return res;
+    }
+    res.records = ctl.flaws();
   }
   res.sim_time_s = simline.clock().nowS();
   for (int b = 0; b < spec.billets; ++b) {
@@ -666,6 +690,43 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
   res.render_s = simline.renderSeconds();
   res.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   res.peak_rss_mb = peakRssMb();
+  return res;
+}
+
+ReplayResult replayTrial(const TrialSpec& spec, const CalibrationOutcome& cal, const std::string& dir) {
+  ReplayResult res;
+  const auto wall0 = std::chrono::steady_clock::now();
+  const std::string err = spec.validate();
+  if (!err.empty()) {
+    res.error = err;
+    return res;
+  }
+  std::string open_err;
+  const std::unique_ptr<hal::SessionReplay> session = hal::SessionReplay::open(dir, open_err);
+  if (!session) {
+    res.error = open_err;
+    return res;
+  }
+  const hal::AssembledDevices& d = session->devices();
+  line::LineDevices dev{d.clock, d.camera_a, d.camera_b, d.camera3d, d.e1, d.e2, d.manipulator, d.io};
+  line::LineController ctl(trialControllerConfig(spec, cal), dev);
+  // The recording ended at the first tick its harness found the line empty: so does the replay.
+  const double end = session->endS();
+  const std::string run_err = ctl.run(end + 1.0, [&] { return d.clock->nowS() >= end - 1e-9; });
+  if (!run_err.empty()) {
+    res.error = run_err;
+    return res;
+  }
+  res.records = ctl.flaws();
+  for (const auto& a : ctl.alarms()) res.alarms.push_back(a);
+  for (const auto& p : ctl.frameProblems()) res.alarms.push_back(p);
+  res.calls_replayed = session->callsReplayed();
+  res.calls_diverged = session->callsDiverged();
+  res.divergences = session->divergences();
+  res.unreplayed = session->unreplayed();
+  res.start_s = session->startS();
+  res.end_s = end;
+  res.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   return res;
 }
 

@@ -31,6 +31,8 @@ struct TrialSpec {
   double head_start_y_m = -0.3;             ///< where the first head starts, m
   std::string scene_vtm;                    ///< when set: the VTK scene at the trial's end
                                             ///< (billets, flaws, chalk traces, rollers, cameras)
+  std::string record_dir;                   ///< when set: every device call recorded there
+                                            ///< (hal/session.hpp), for `billetmark replay`
   std::string validate() const;
 };
 
@@ -139,9 +141,29 @@ struct TrialResult {
   double wall_s = 0.0;
   double render_s = 0.0;
   double peak_rss_mb = 0.0;
+  std::vector<line::FlawRecord> records;  ///< every flaw the controller reported, in its order
 };
 
 TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& calibration, std::uint64_t seed);
+
+/// The controller's settings for a trial: the spec's, with the calibration and the 2D cameras'
+/// geometry on the billet's faces.
+line::ControllerConfig trialControllerConfig(const TrialSpec& spec, const CalibrationOutcome& calibration);
+
+/// A recorded session (TrialSpec::record_dir) played back to the controller.
+struct ReplayResult {
+  std::string error;                      ///< the session could not be read or the devices not started
+  std::vector<line::FlawRecord> records;  ///< every flaw the controller reported, in its order
+  std::vector<std::string> alarms;
+  long calls_replayed = 0, calls_diverged = 0;
+  std::vector<std::string> divergences;   ///< the first ones, in full
+  std::vector<std::string> unreplayed;    ///< recorded calls never asked for, per device
+  double start_s = 0.0, end_s = 0.0;      ///< the recording's clock
+  double wall_s = 0.0;
+};
+
+/// Runs the controller of `spec` (with `calibration`) on the replay devices of session `dir`.
+ReplayResult replayTrial(const TrialSpec& spec, const CalibrationOutcome& calibration, const std::string& dir);
 
 }  // namespace billetmark::app
 

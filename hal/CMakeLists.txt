@@ -1,8 +1,8 @@
-# Device interfaces (no backend), and the `sim` backend on the twin and its sensors.
-add_library(billetmark_hal src/devices.cpp src/registry.cpp)
+# Device interfaces (no backend), recorded sessions and their `replay` devices, and the `sim` backend on the twin and its sensors.
+add_library(billetmark_hal src/devices.cpp src/registry.cpp src/session.cpp)
 add_library(billetmark::hal ALIAS billetmark_hal)
 target_include_directories(billetmark_hal PUBLIC include)
-target_link_libraries(billetmark_hal PUBLIC Eigen3::Eigen opencv_core)
+target_link_libraries(billetmark_hal PUBLIC Eigen3::Eigen opencv_core PRIVATE opencv_imgcodecs)
 billetmark_warnings(billetmark_hal)
 
 # The plant's backends: `modbus` (libmodbus) and `aravis` (Aravis), from pkg-config.

@@ -57,6 +57,10 @@ billetmark_test(test_trial app/test_trial.cpp)
 target_link_libraries(test_trial PRIVATE billetmark_trial billetmark::scenarios)
 target_compile_definitions(test_trial PRIVATE BILLETMARK_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/scenarios")
 
+billetmark_test(test_session app/test_session.cpp)
+target_link_libraries(test_session PRIVATE billetmark_trial billetmark::scenarios)
+target_compile_definitions(test_session PRIVATE BILLETMARK_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/scenarios")
+
 billetmark_test(test_reloc_rendered app/test_reloc_rendered.cpp)
 target_link_libraries(test_reloc_rendered PRIVATE billetmark_trial billetmark::scenarios)
 target_compile_definitions(test_reloc_rendered PRIVATE BILLETMARK_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/scenarios")

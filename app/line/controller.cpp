@@ -289,6 +289,12 @@ struct LineController::Impl {
   std::vector<Work> work;
   std::deque<BilletTrack> billets;
   std::vector<std::string> alarms, frame_problems;
+  /// What has been said about a 2D camera's frames (so that a fault is reported once, not at
+  /// every poll).
+  struct CameraWatch {
+    bool failing = false;        ///< the last grab was a fault (not just no frame yet)
+    bool said_no_count = false;  ///< a frame came without its latched encoder count
+  } watch_a, watch_b;
   bool eye_detection = false, eye_camera3d = false;
   int next_billet = 0, next_flaw = 1;
   bool camera3d_busy = false;
@@ -455,9 +461,27 @@ struct LineController::Impl {
     }
     for (auto [cam, face] : {std::pair{dev.camera_a, pipeline::Face::kA},
                              std::pair{dev.camera_b, pipeline::Face::kB}}) {
+      CameraWatch& watch = face == pipeline::Face::kA ? watch_a : watch_b;
       for (;;) {
         auto f = cam->grab(0.0);
-        if (!f.ok()) break;
+        if (!f.ok()) {
+          // No frame yet is the usual answer; anything else is a fault, said once until a
+          // frame comes again (a frame lost here may have held part of a flaw).
+          if (f.status != hal::Status::kTimeout && !watch.failing) {
+            frame_problems.push_back(std::string("camera ") + cam->name() + ": no frame: " + hal::toString(f.status) +
+                                     (f.message.empty() ? std::string() : ": " + f.message));
+          }
+          watch.failing = f.status != hal::Status::kTimeout;
+          break;
+        }
+        watch.failing = false;
+        if (!f.value->encoder_count && !watch.said_no_count) {
+          frame_problems.push_back(std::string("camera ") + cam->name() + " frame " +
+                                   std::to_string(f.value->frame_id) +
+                                   ": no encoder count latched with it, so it cannot be placed on the billet "
+                                   "(nor can later frames without one)");
+          watch.said_no_count = true;
+        }
         if (billets.empty() || !f.value->encoder_count) continue;
         BilletTrack& b = billets.back();
         if (b.detection_finished) continue;

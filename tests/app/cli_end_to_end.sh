@@ -177,5 +177,27 @@ printf 'devices:\n  e1: {backend: modbus, adress: plc}\n' >"$work/typo.yaml"
 fails_with "unknown setting 'adress'" "$bm" devices --site "$work/typo.yaml"
 check "devices misspelt setting" test $? -eq 0
 
+# run --record and replay: the recorded trial played back does what it did; a changed
+# setting is caught and named; what is not a session is refused
+scn="$data/../../scenarios/nominal.yaml"
+# (the accuracy of a 6 m billet calibrated at one placement is not what is checked here)
+short=(--set billet.length_m=6 --set calibration.placements=1 --set latency.model=fixed_ms
+       --set expect.mean_dev_mm_max=100 --set expect.p95_dev_mm_max=100 --set expect.fully_covered_min=0)
+"$bm" run --scenario "$scn" "${short[@]}" --samples-every 0 --out "$work/rec_run" --record "$work/session" >"$work/rec.txt" 2>&1
+check "run --record exits 0" test $? -eq 0
+check "run --record says where" grep -q "session of trial 0 recorded: $work/session" "$work/rec.txt"
+check "session json" test "$(json "$work/session/session.json" "d['format']")" = "billetmark-session-1"
+"$bm" replay --session "$work/session" --out "$work/replay" >"$work/replay.txt" 2>&1
+check "replay exits 0" test $? -eq 0
+check "replay identical" test "$(json "$work/replay/replay.json" "d['summary']['identical']")" = "True"
+check "replay flaws same" test "$(json "$work/replay/replay.json" "d['summary']['flaws_same'] == d['summary']['flaws_recorded'] > 0")" = "True"
+fails_with "the replay differs from the recording" "$bm" replay --session "$work/session" --set marking.overdraw_mm=9
+check "changed setting diverges" test $? -eq 0
+check "divergence named" grep -q "divergence: manipulator: call" "$work/out.txt"
+fails_with "already holds a session" "$bm" run --scenario "$scn" "${short[@]}" --out "$work/rec_run2" --record "$work/session"
+check "record refuses a used folder" test $? -eq 0
+fails_with "not a recorded session\|cannot read .*session.json" "$bm" replay --session "$work/devices"
+check "replay refuses a folder that is not a session" test $? -eq 0
+
 echo "$passes passed, $failures failed"
 [ "$failures" -eq 0 ]

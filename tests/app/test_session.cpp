@@ -1,0 +1,194 @@
+// Recorded sessions: a trial's device calls recorded and played back to the controller through
+// the `replay` devices (hal/session.hpp). The replay of an unchanged controller does exactly what
+// the recorded one did; a changed one is caught at the first call it changes; a session that is
+// not whole is refused by name.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <unistd.h>
+
+#include "scenarios/scenario.hpp"
+#include "trial.hpp"
+
+using namespace billetmark;
+namespace fs = std::filesystem;
+
+namespace {
+
+/// A short billet with two flaws on the nominal line (its perturbations on), the latency fixed
+/// so that the timeline does not depend on how long the fits take in this process.
+app::TrialSpec sessionLine() {
+  app::TrialSpec spec = app::scenarioTrialSpec(scenarios::loadScenario(
+      std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml",
+      {"billet.length_m=6", "flaws.per_billet=2", "latency.model=fixed_ms", "latency.fixed_ms=400"}));
+  return spec;
+}
+
+const app::CalibrationOutcome& calibration() {
+  static const app::CalibrationOutcome cal = [] {
+    app::CalibrationProcedure one;
+    one.placements = 1;
+    const app::TrialSpec spec = sessionLine();
+    return app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 1, one);
+  }();
+  return cal;
+}
+
+/// A folder of this process under the test's temporary directory (ctest runs the tests of this
+/// file in processes of their own, at the same time).
+/// Removed when the process ends (a recorded session of this short line is about 60 MB).
+struct TempFolders {
+  std::vector<fs::path> paths;
+  ~TempFolders() {
+    std::error_code ec;
+    for (const auto& p : paths) fs::remove_all(p, ec);
+  }
+} temp_folders;
+
+fs::path tempPath(const std::string& name) {
+  const fs::path p = fs::path(testing::TempDir()) / (name + "_" + std::to_string(::getpid()));
+  temp_folders.paths.push_back(p);
+  return p;
+}
+
+/// A recorded trial, made once for every test here (each works on its own copy).
+struct Recorded {
+  std::string dir;
+  app::TrialResult result;
+};
+const Recorded& recorded() {
+  static const Recorded r = [] {
+    Recorded out;
+    out.dir = tempPath("billetmark_session").string();
+    fs::remove_all(out.dir);
+    app::TrialSpec spec = sessionLine();
+    spec.record_dir = out.dir;
+    out.result = app::runTrial(spec, calibration(), 1000);
+    return out;
+  }();
+  return r;
+}
+
+std::string copyOf(const std::string& dir, const std::string& name) {
+  const fs::path to = tempPath(name);
+  fs::remove_all(to);
+  fs::copy(dir, to, fs::copy_options::recursive);
+  return to.string();
+}
+
+std::vector<std::string> linesOf(const fs::path& p) {
+  std::ifstream in(p);
+  std::vector<std::string> v;
+  for (std::string l; std::getline(in, l);) v.push_back(l);
+  return v;
+}
+void writeLines(const fs::path& p, const std::vector<std::string>& v) {
+  std::ofstream out(p);
+  for (const auto& l : v) out << l << "\n";
+}
+
+}  // namespace
+
+TEST(Session, AReplayedTrialDoesExactlyWhatTheRecordedOneDid) {
+  ASSERT_EQ(calibration().error, "");
+  const Recorded& rec = recorded();
+  ASSERT_EQ(rec.result.error, "");
+  ASSERT_EQ(rec.result.records.size(), 2u) << "both flaws detected";
+  for (const auto& r : rec.result.records) ASSERT_EQ(line::toString(r.outcome), std::string("marked")) << r.reason;
+  EXPECT_TRUE(fs::exists(fs::path(rec.dir) / "clock.tsv"));
+  int frames = 0;
+  for (const auto& e : fs::directory_iterator(fs::path(rec.dir) / "frames")) frames += e.path().extension() == ".png";
+  EXPECT_GT(frames, 100) << "2D and 3D frames written";
+
+  const app::ReplayResult rep = app::replayTrial(sessionLine(), calibration(), rec.dir);
+  ASSERT_EQ(rep.error, "");
+  EXPECT_EQ(rep.calls_diverged, 0) << (rep.divergences.empty() ? "" : rep.divergences.front());
+  EXPECT_TRUE(rep.unreplayed.empty()) << rep.unreplayed.front();
+  EXPECT_GT(rep.calls_replayed, 10000);
+  ASSERT_EQ(rep.records.size(), rec.result.records.size());
+  for (size_t i = 0; i < rep.records.size(); ++i) {
+    const line::FlawRecord& a = rec.result.records[i];
+    const line::FlawRecord& b = rep.records[i];
+    EXPECT_EQ(a.id, b.id);
+    EXPECT_EQ(a.detection.x2d_mm, b.detection.x2d_mm) << "the same frames, bit for bit";
+    EXPECT_EQ(a.detection.start_mm, b.detection.start_mm);
+    EXPECT_EQ(a.outcome, b.outcome);
+    EXPECT_EQ(a.t_press_s, b.t_press_s);
+    ASSERT_EQ(a.commanded.size(), b.commanded.size());
+    for (size_t k = 0; k < a.commanded.size(); ++k) EXPECT_EQ(a.commanded[k].target_m, b.commanded[k].target_m);
+  }
+}
+
+TEST(Session, AChangedControllerIsCaughtAtTheFirstCallItChanges) {
+  const Recorded& rec = recorded();
+  ASSERT_EQ(rec.result.error, "");
+  app::TrialSpec changed = sessionLine();
+  changed.controller.overdraw_m += 0.003;  // the pen goes down 15 ms earlier at 0.2 m/s
+  const app::ReplayResult rep = app::replayTrial(changed, calibration(), rec.dir);
+  ASSERT_EQ(rep.error, "");
+  EXPECT_GT(rep.calls_diverged, 0);
+  ASSERT_FALSE(rep.divergences.empty());
+  EXPECT_NE(rep.divergences.front().find("manipulator"), std::string::npos) << rep.divergences.front();
+  // The detections are the recording's (the frames are), the strokes start earlier.
+  ASSERT_EQ(rep.records.size(), rec.result.records.size());
+  for (size_t i = 0; i < rep.records.size(); ++i) {
+    EXPECT_EQ(rep.records[i].detection.x2d_mm, rec.result.records[i].detection.x2d_mm);
+    EXPECT_NEAR(rep.records[i].t_press_s, rec.result.records[i].t_press_s - 0.015, 0.006);
+  }
+}
+
+TEST(Session, ASessionThatIsNotWholeIsRefusedByName) {
+  const Recorded& rec = recorded();
+  ASSERT_EQ(rec.result.error, "");
+  {
+    const std::string dir = copyOf(rec.dir, "billetmark_session_unfinished");
+    auto clock = linesOf(fs::path(dir) / "clock.tsv");
+    ASSERT_EQ(clock.back().rfind("#end", 0), 0u);
+    clock.pop_back();
+    writeLines(fs::path(dir) / "clock.tsv", clock);
+    const app::ReplayResult rep = app::replayTrial(sessionLine(), calibration(), dir);
+    EXPECT_NE(rep.error.find("clock.tsv: no #end line"), std::string::npos) << rep.error;
+  }
+  {
+    const std::string dir = copyOf(rec.dir, "billetmark_session_corrupt");
+    auto calls = linesOf(fs::path(dir) / "calls_e2.tsv");
+    ASSERT_GT(calls.size(), 10u);
+    calls[5] = "12.5\tread\t\tnot-a-status\t\t12.5\t";
+    writeLines(fs::path(dir) / "calls_e2.tsv", calls);
+    const app::ReplayResult rep = app::replayTrial(sessionLine(), calibration(), dir);
+    EXPECT_NE(rep.error.find("calls_e2.tsv:6: expected 7 tab-separated fields"), std::string::npos) << rep.error;
+  }
+  {
+    const app::ReplayResult rep =
+        app::replayTrial(sessionLine(), calibration(), tempPath("no_such_session").string());
+    EXPECT_NE(rep.error.find("not a recorded session"), std::string::npos) << rep.error;
+  }
+}
+
+TEST(Session, ALostFrameIsTheCamerasFaultNotACrash) {
+  const Recorded& rec = recorded();
+  ASSERT_EQ(rec.result.error, "");
+  const std::string dir = copyOf(rec.dir, "billetmark_session_lost_frame");
+  std::vector<std::string> frames_a;
+  for (const auto& e : fs::directory_iterator(fs::path(dir) / "frames")) {
+    const std::string n = e.path().filename().string();
+    if (n.rfind("camera_a_", 0) == 0) frames_a.push_back(n);
+  }
+  ASSERT_FALSE(frames_a.empty());
+  std::sort(frames_a.begin(), frames_a.end());
+  const std::string lost = frames_a[frames_a.size() / 2];
+  ASSERT_TRUE(fs::remove(fs::path(dir) / "frames" / lost));
+  const app::ReplayResult rep = app::replayTrial(sessionLine(), calibration(), dir);
+  ASSERT_EQ(rep.error, "");
+  bool said = false;
+  for (const auto& a : rep.alarms) said |= a.find(lost) != std::string::npos;
+  EXPECT_TRUE(said) << "the lost frame is named in an alarm";
+  // Both flaws are still accounted for (detected and given an outcome, or not seen at all if
+  // the frame held them: then the replay reports fewer, and says why above).
+  for (const auto& r : rep.records) EXPECT_NE(r.outcome, line::Outcome::kPending);
+}
