@@ -230,6 +230,8 @@ int runCommand(const RunOptions& o) {
   TrialSpec spec = scenarioTrialSpec(sc);
   const std::string err = spec.validate();
   if (!err.empty()) throw CliError(sc.origin + ": " + err);
+  if (!o.record.empty() && fs::exists(fs::path(o.record) / "session.json"))
+    throw CliError("--record: " + o.record + " already holds a session (choose a new folder)");
   if (!o.site.empty()) {
     spec.site = scenarios::loadSiteFile(o.site);
     // Every device is made once here, so that a wrong site file stops before any trial runs.
@@ -256,13 +258,9 @@ int runCommand(const RunOptions& o) {
   first.controller.sample_dir = o.sample_every > 0 ? (dir / "samples").string() : std::string();
   first.controller.sample_every = o.sample_every;
   first.scene_vtm = (dir / "scene.vtm").string();
-  if (!o.record.empty()) {
-    // The session holds the recorded device calls and what `replay` needs to rebuild the
-    // controller: the scenario as given, the calibration found, and what the controller reported.
-    if (fs::exists(fs::path(o.record) / "session.json"))
-      throw CliError("--record: " + o.record + " already holds a session (choose a new folder)");
-    first.record_dir = o.record;
-  }
+  // The session holds the recorded device calls and what `replay` needs to rebuild the
+  // controller: the scenario as given, the calibration found, and what the controller reported.
+  first.record_dir = o.record;
   int done = 0;
   std::vector<TrialResult> results = runParallel<TrialResult>(
       trials, o.jobs,
