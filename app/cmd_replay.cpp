@@ -47,6 +47,8 @@ Json recordJson(const line::FlawRecord& r) {
           {"outcome", line::toString(r.outcome)},
           {"reason", r.reason},
           {"late", r.late},
+          {"refreshes", r.refreshes},
+          {"refresh_note", r.refresh_note},
           {"t_press_s", r.t_press_s},
           {"t_lift_s", r.t_lift_s},
           {"targets_m", targets},
@@ -58,31 +60,47 @@ Eigen::Vector3d vecOf(const Json& j, const std::string& what) {
   return {j[0].get<double>(), j[1].get<double>(), j[2].get<double>()};
 }
 
-/// The differences between a recorded flaw and the replay's (empty: the same).
+/// A flaw's field, or null where the recording has none (a session from an older build).
+Json field(const Json& j, const char* k) { return j.is_object() && j.contains(k) ? j.at(k) : Json(nullptr); }
+
+/// The differences between a recorded flaw and the replay's (empty: the same), over what the
+/// recording has.
 std::vector<std::string> differences(const Json& a, const Json& b, double& max_target_mm) {
   std::vector<std::string> d;
-  for (const char* k : {"billet", "face", "method", "fusion_branch", "outcome", "reason", "late"}) {
-    if (a[k] != b[k]) d.push_back(std::string(k) + ": " + a[k].dump() + " -> " + b[k].dump());
+  for (const char* k : {"billet", "face", "method", "fusion_branch", "outcome", "reason", "late", "refreshes",
+                        "refresh_note"}) {
+    if (field(a, k).is_null()) continue;
+    if (field(a, k) != field(b, k)) d.push_back(std::string(k) + ": " + field(a, k).dump() + " -> " + field(b, k).dump());
   }
   for (const char* k : {"x2d_mm", "start_mm", "length_mm", "t_press_s", "t_lift_s"}) {
-    const double x = a[k].get<double>(), y = b[k].get<double>();
-    if (std::abs(x - y) > 1e-9 * std::max(1.0, std::abs(x))) {
+    const Json x = field(a, k), y = field(b, k);
+    if (x.is_null()) continue;
+    if (!x.is_number() || !y.is_number()) {
+      if (x != y) d.push_back(std::string(k) + ": " + x.dump() + " -> " + y.dump());
+      continue;
+    }
+    const double u = x.get<double>(), v = y.get<double>();
+    if (std::abs(u - v) > 1e-9 * std::max(1.0, std::abs(u))) {
       std::ostringstream s;
-      s << k << ": " << std::setprecision(10) << x << " -> " << y;
+      s << k << ": " << std::setprecision(10) << u << " -> " << v;
       d.push_back(s.str());
     }
   }
-  const Json& ca = a["commanded"];
-  const Json& cb = b["commanded"];
+  const Json ca = field(a, "commanded"), cb = field(b, "commanded");
+  if (!ca.is_array() || !cb.is_array()) {
+    d.push_back("targets sent: not recorded");
+    return d;
+  }
   if (ca.size() != cb.size())
     d.push_back("targets sent: " + std::to_string(ca.size()) + " -> " + std::to_string(cb.size()));
   for (size_t i = 0; i < std::min(ca.size(), cb.size()); ++i) {
-    const double dist = (vecOf(ca[i]["target_m"], "a target") - vecOf(cb[i]["target_m"], "a target")).norm() * 1e3;
+    const double dist = (vecOf(field(ca[i], "target_m"), "a target") - vecOf(field(cb[i], "target_m"), "a target")).norm() * 1e3;
+    const Json ta = field(ca[i], "t_s"), tb = field(cb[i], "t_s");
     max_target_mm = std::max(max_target_mm, dist);
-    if (dist > 1e-6 || std::abs(ca[i]["t_s"].get<double>() - cb[i]["t_s"].get<double>()) > 1e-9) {
+    if (dist > 1e-6 || ta != tb) {
       std::ostringstream s;
-      s << "target " << i + 1 << ": moved by " << std::setprecision(4) << dist << " mm, sent at "
-        << std::setprecision(10) << ca[i]["t_s"].get<double>() << " -> " << cb[i]["t_s"].get<double>() << " s";
+      s << "target " << i + 1 << ": moved by " << std::setprecision(4) << dist << " mm, sent at " << ta.dump()
+        << " -> " << tb.dump() << " s";
       d.push_back(s.str());
     }
   }
@@ -155,6 +173,8 @@ int replayCommand(const ReplayOptions& o) {
   double max_target_mm = 0.0;
   std::set<int> seen;
   for (const Json& a : recorded) {
+    if (!a.is_object() || !field(a, "id").is_number_integer())
+      throw CliError(meta_path.string() + ": a flaw without an id");
     const int id = a.at("id").get<int>();
     seen.insert(id);
     Json f = {{"id", id}, {"recorded", a}};

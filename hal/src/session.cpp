@@ -3,11 +3,13 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 namespace billetmark::hal {
@@ -399,11 +401,10 @@ struct ReplayLog {
     ++sh->timed;
     const std::string k = kind;
     if (k == "grab" || k == "fetch") {
-      for (size_t j = next_frame; j < calls.size() && calls[j].t <= t + kTimeEps; ++j) {
-        if (calls[j].kind == k && calls[j].status == static_cast<int>(Status::kOk)) {
-          next_frame = j + 1;
-          return &calls[j];
-        }
+      // Each recorded call is looked at once: what is not a frame is passed over for good.
+      while (next_frame < calls.size() && calls[next_frame].t <= t + kTimeEps) {
+        const Call& c = calls[next_frame++];
+        if (c.kind == k && c.status == static_cast<int>(Status::kOk)) return &c;
       }
       no_frame.kind = k;
       no_frame.status = static_cast<int>(Status::kTimeout);
@@ -411,18 +412,19 @@ struct ReplayLog {
       return &no_frame;
     }
     // Only the photo-eye's station tells answers of one kind apart.
-    const bool by_args = k == "photoEye";
-    const Call* before = nullptr;
-    for (const Call& c : calls) {
-      if (c.kind != k || (by_args && c.args != args)) continue;
-      if (c.t <= t + kTimeEps) {
-        before = &c;
-      } else {
-        return before ? before : &c;
-      }
+    const std::string key = k == "photoEye" ? k + '\t' + args : k;
+    if (by_kind.empty()) {
+      for (size_t j = 0; j < calls.size(); ++j)
+        by_kind[calls[j].kind == "photoEye" ? calls[j].kind + '\t' + calls[j].args : calls[j].kind].push_back(j);
     }
-    return before;
+    const auto it = by_kind.find(key);
+    if (it == by_kind.end()) return nullptr;
+    const std::vector<size_t>& idx = it->second;
+    const auto after = std::upper_bound(idx.begin(), idx.end(), t + kTimeEps,
+                                        [&](double v, size_t j) { return v < calls[j].t; });
+    return &calls[after == idx.begin() ? *after : *(after - 1)];
   }
+  std::map<std::string, std::vector<size_t>> by_kind;  ///< timed: the calls of each kind, in time order
 };
 
 template <typename Base>
