@@ -19,6 +19,7 @@ add_executable(billetmark
   cmd_detect.cpp
   cmd_run.cpp
   cmd_replay.cpp
+  cmd_line.cpp
   cmd_sweep.cpp
   run_support.cpp
   cmd_sim.cpp

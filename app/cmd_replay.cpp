@@ -136,6 +136,8 @@ int replayCommand(const ReplayOptions& o) {
     info.mode = meta.at("mode").get<std::string>();
     info.trial = meta.at("trial").get<int>();
     info.seed = meta.at("seed").get<std::uint64_t>();
+    info.end.t_end_s = meta.at("run_end").at("t_end_s").get<double>();
+    info.end.done_event = meta.at("run_end").at("done_at_clock_event").get<long>();
     const Json& c = meta.at("calibration");
     const Json& R = c.at("R");
     if (!R.is_array() || R.size() != 3) throw CliError(meta_path.string() + ": calibration.R is not 3 x 3");
@@ -145,6 +147,7 @@ int replayCommand(const ReplayOptions& o) {
     cal.static_a.direction = vecOf(c.at("static_a").at("direction"), "calibration.static_a");
     cal.static_b.origin_m = vecOf(c.at("static_b").at("origin_m"), "calibration.static_b");
     cal.static_b.direction = vecOf(c.at("static_b").at("direction"), "calibration.static_b");
+    cal.static_calibrated = c.value("static_calibrated", true);
     recorded = meta.at("flaws");
     if (!recorded.is_array()) throw CliError(meta_path.string() + ": flaws is not a list");
   } catch (const Json::exception& e) {
@@ -162,7 +165,7 @@ int replayCommand(const ReplayOptions& o) {
   const TrialSpec spec = scenarioTrialSpec(sc);
   const std::string err = spec.validate();
   if (!err.empty()) throw CliError(sc.origin + ": " + err);
-  const ReplayResult res = replayTrial(spec, cal, dir.string());
+  const ReplayResult res = replayTrial(spec, cal, dir.string(), info.end);
   if (!res.error.empty()) throw CliError(res.error);
 
   // What the controller did, flaw by flaw against the recording.
@@ -252,12 +255,14 @@ void writeSessionJson(const std::string& dir, const SessionInfo& info, const Cal
                {"mode", info.mode},
                {"trial", info.trial},
                {"seed", info.seed},
+               {"run_end", {{"t_end_s", info.end.t_end_s}, {"done_at_clock_event", info.end.done_event}}},
                {"calibration",
                 {{"R", R},
                  {"t_m", exactVec(cal.cam3d_to_manip.t)},
                  {"rms_mm", cal.rms_mm},
                  {"static_a", {{"origin_m", exactVec(cal.static_a.origin_m)}, {"direction", exactVec(cal.static_a.direction)}}},
-                 {"static_b", {{"origin_m", exactVec(cal.static_b.origin_m)}, {"direction", exactVec(cal.static_b.direction)}}}}},
+                 {"static_b", {{"origin_m", exactVec(cal.static_b.origin_m)}, {"direction", exactVec(cal.static_b.direction)}}},
+                 {"static_calibrated", cal.static_calibrated}}},
                {"flaws", Json::array()}};
   for (const auto& r : records) meta["flaws"].push_back(recordJson(r));
   const fs::path path = fs::path(dir) / "session.json";

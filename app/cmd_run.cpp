@@ -245,7 +245,7 @@ int runCommand(const RunOptions& o) {
       if (c.backend != "sim")
         throw CliError((c.where.empty() ? o.site : c.where) + ": devices." + hal::toString(r) + " is " + c.backend +
                        ": run drives the twin, whose devices are all sim (check plant devices with "
-                       "`billetmark devices --site " + o.site + "`)");
+                       "`billetmark devices --site " + o.site + "`, run the line on them with `billetmark line`)");
     }
   }
   Progress progress(trials);
@@ -277,6 +277,7 @@ int runCommand(const RunOptions& o) {
     info.mode = sc.mode;
     info.trial = o.first_trial;
     info.seed = sc.seed * 1000 + static_cast<std::uint64_t>(o.first_trial);
+    info.end = {results.front().record_t_end_s, results.front().record_done_event};
     writeSessionJson(o.record, info, cal, results.front().records);
     std::cout << "session of trial " << o.first_trial << " recorded: " << o.record
               << " (play it back with `billetmark replay --session " << o.record << "`)\n";

@@ -20,5 +20,6 @@ Command addLocateCommand(CLI::App& app);
 Command addSynthCloudCommand(CLI::App& app);
 Command addDevicesCommand(CLI::App& app);
 Command addReplayCommand(CLI::App& app);
+Command addLineCommand(CLI::App& app);
 
 }  // namespace billetmark::app

@@ -51,6 +51,7 @@ struct SessionInfo {
   std::string mode;
   int trial = 0;
   std::uint64_t seed = 0;
+  RecordedEnd end;                  ///< where the recorded run stopped
 };
 /// Writes dir/session.json: the info, the calibration (full precision) and the controller's
 /// flaws. A write failure is a CliError.

@@ -470,6 +470,7 @@ line::ControllerConfig trialControllerConfig(const TrialSpec& spec, const Calibr
   cc.cam3d_to_manip = cal.cam3d_to_manip;
   cc.static_a = cal.static_a;
   cc.static_b = cal.static_b;
+  cc.static_calibrated = cal.static_calibrated;
   for (auto [face, cam] : {std::pair{sim::BilletFace::kA, &cc.camera_a}, std::pair{sim::BilletFace::kB, &cc.camera_b}}) {
     const render::MtCameraConfig& mc = face == sim::BilletFace::kA ? spec.line.camera_a : spec.line.camera_b;
     const hal::MtCameraGeometry geo = hal::mtCameraGeometry(mc, face, spec.line.layout);
@@ -592,7 +593,13 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
       if (tailY(b) < chalk_y + 0.5) return false;
     return true;
   };
-  const std::string run_err = ctl.run(2.0 * travel / speed + 60.0, line_empty);
+  const double t_end = 2.0 * travel / speed + 60.0;
+  long done_event = -1;
+  const std::string run_err = ctl.run(t_end, [&] {
+    const bool empty = line_empty();
+    if (empty && recorder && done_event < 0) done_event = recorder->clockEvents();
+    return empty;
+  });
   if (!run_err.empty()) {
     res.error = run_err;
     return res;
@@ -604,6 +611,8 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
       return res;
     }
     res.records = ctl.flaws();
+    res.record_t_end_s = t_end;
+    res.record_done_event = done_event;
   }
   res.sim_time_s = simline.clock().nowS();
   for (int b = 0; b < spec.billets; ++b) {
@@ -693,7 +702,8 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
   return res;
 }
 
-ReplayResult replayTrial(const TrialSpec& spec, const CalibrationOutcome& cal, const std::string& dir) {
+ReplayResult replayTrial(const TrialSpec& spec, const CalibrationOutcome& cal, const std::string& dir,
+                         const RecordedEnd& rec_end) {
   ReplayResult res;
   const auto wall0 = std::chrono::steady_clock::now();
   const std::string err = spec.validate();
@@ -710,9 +720,12 @@ ReplayResult replayTrial(const TrialSpec& spec, const CalibrationOutcome& cal, c
   const hal::AssembledDevices& d = session->devices();
   line::LineDevices dev{d.clock, d.camera_a, d.camera_b, d.camera3d, d.e1, d.e2, d.manipulator, d.io};
   line::LineController ctl(trialControllerConfig(spec, cal), dev);
-  // The recording ended at the first tick its harness found the line empty: so does the replay.
+  // Stopped where the recording was: at its end time, or at the clock event where its harness
+  // found the line empty.
   const double end = session->endS();
-  const std::string run_err = ctl.run(end + 1.0, [&] { return d.clock->nowS() >= end - 1e-9; });
+  const std::string run_err = ctl.run(rec_end.t_end_s, [&] {
+    return rec_end.done_event >= 0 && session->clockEvents() >= rec_end.done_event;
+  });
   if (!run_err.empty()) {
     res.error = run_err;
     return res;

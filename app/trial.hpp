@@ -44,6 +44,7 @@ struct CalibrationOutcome {
   int placements = 0;                       ///< where the calibration billet rested
   int flagged = 0;                          ///< outliers the leave-one-out rule dropped
   line::StaticFaceCalibration static_a, static_b;
+  bool static_calibrated = true;            ///< false: no static 2D calibration (a plant line)
   double angle_to_truth_deg = 0.0;          ///< audit only: against the twin's true geometry
   double translation_to_truth_mm = 0.0;
 };
@@ -142,6 +143,9 @@ struct TrialResult {
   double render_s = 0.0;
   double peak_rss_mb = 0.0;
   std::vector<line::FlawRecord> records;  ///< every flaw the controller reported, in its order
+  /// Recording: where the run ended (RecordedEnd).
+  double record_t_end_s = 0.0;
+  long record_done_event = -1;
 };
 
 TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& calibration, std::uint64_t seed);
@@ -162,8 +166,17 @@ struct ReplayResult {
   double wall_s = 0.0;
 };
 
-/// Runs the controller of `spec` (with `calibration`) on the replay devices of session `dir`.
-ReplayResult replayTrial(const TrialSpec& spec, const CalibrationOutcome& calibration, const std::string& dir);
+/// Where a recorded run ended: the end time it was given, and the clock event at which its
+/// harness stopped it (-1: it ran to the end time).
+struct RecordedEnd {
+  double t_end_s = 0.0;
+  long done_event = -1;
+};
+
+/// Runs the controller of `spec` (with `calibration`) on the replay devices of session `dir`,
+/// stopped where the recording was.
+ReplayResult replayTrial(const TrialSpec& spec, const CalibrationOutcome& calibration, const std::string& dir,
+                         const RecordedEnd& end);
 
 }  // namespace billetmark::app
 

@@ -69,7 +69,8 @@ billetmark_test(test_registry hal/test_registry.cpp)
 target_link_libraries(test_registry PRIVATE billetmark::hal_sim billetmark::scenarios)
 
 billetmark_test(test_plant_backends hal/test_plant_backends.cpp)
-target_link_libraries(test_plant_backends PRIVATE billetmark::hal_sim billetmark::scenarios PkgConfig::MODBUS)
+target_link_libraries(test_plant_backends PRIVATE billetmark::hal_sim billetmark_trial billetmark::scenarios PkgConfig::MODBUS)
+target_compile_definitions(test_plant_backends PRIVATE BILLETMARK_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/scenarios")
 
 billetmark_test(test_scenario scenarios/test_scenario.cpp)
 target_link_libraries(test_scenario PRIVATE billetmark::scenarios)

@@ -256,6 +256,8 @@ std::string ControllerConfig::validate() const {
   if (!ds.empty()) s << ds << "; ";
   if (!fu.empty()) s << fu << "; ";
   if (!(chalk_offset_m > 0.0)) s << "controller.chalk_offset_m must be > 0; ";
+  if (!static_calibrated && mode == RelocMode::kNone)
+    s << "mode none needs the static 2D camera calibration, and there is none; ";
   if (!(acquisition_timeout_s > 0.0)) s << "controller.acquisition_timeout_s must be > 0; ";
   if (!(overdraw_m >= 0.0)) s << "controller.overdraw_m must be >= 0; ";
   if (!(pen_lead_s >= 0.0)) s << "controller.pen_lead_s must be >= 0; ";
@@ -945,7 +947,7 @@ struct LineController::Impl {
   }
 
   void stepMarking(double now, std::int64_t e2) {
-    if (cfg.preposition && manipulator_owner < 0) preposition();
+    if (cfg.preposition && cfg.static_calibrated && manipulator_owner < 0) preposition();
     // The manipulator serves one flaw at a time, in order of arrival at the chalk.
     const int next = manipulator_owner >= 0 ? manipulator_owner : nextInLine();
     for (size_t wi = 0; wi < work.size(); ++wi) {
@@ -959,6 +961,11 @@ struct LineController::Impl {
       const double start = r.detection.start_mm * 1e-3, end = start + r.detection.length_mm * 1e-3;
       if (w.stage == Stage::kScheduled) {
         if (manipulator_owner >= 0 && manipulator_owner != static_cast<int>(wi)) continue;
+        if (manipulator_owner < 0 && w.fallback_none && !cfg.static_calibrated) {
+          unmark(w, (r.reason.empty() ? std::string("no 3D result") : r.reason) +
+                        "; no static 2D camera calibration to fall back on");
+          continue;
+        }
         if (manipulator_owner < 0) {
           // Claim the manipulator unless another claimed flaw's stroke overlaps this one.
           manipulator_owner = static_cast<int>(wi);
@@ -1115,8 +1122,15 @@ std::string LineController::run(double t_end_s, const std::function<bool()>& don
   }
   for (hal::Device* d : std::initializer_list<hal::Device*>{m.dev.camera_a, m.dev.camera_b, m.dev.camera3d,
                                                             m.dev.e1, m.dev.e2, m.dev.manipulator, m.dev.io}) {
-    if (d->open() != hal::Status::kOk || d->start() != hal::Status::kOk) {
-      return "device " + d->name() + " could not be opened and started";
+    hal::Status st = d->open();
+    const char* step = "opened";
+    if (st == hal::Status::kOk) {
+      st = d->start();
+      step = "started";
+    }
+    if (st != hal::Status::kOk) {
+      const std::string why = d->lastError();
+      return "device " + d->name() + " could not be " + step + ": " + hal::toString(st) + (why.empty() ? "" : ": " + why);
     }
   }
   while (m.dev.clock->nowS() < t_end_s && !(done && done())) {

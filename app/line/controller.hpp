@@ -67,6 +67,10 @@ struct ControllerConfig {
   pipeline::FusionConfig fusion;
   pipeline::RigidTransform cam3d_to_manip;           ///< Eq. 7: p_M = R p_C3 + t
   StaticFaceCalibration static_a, static_b;          ///< for mode none (and its fallback)
+  /// false: there is no static 2D-camera calibration (a plant line calibrated for the 3D camera
+  /// only). Mode none is refused, the manipulator does not hover over static targets, and a flaw
+  /// without a 3D result is left unmarked instead of falling back.
+  bool static_calibrated = true;
   /// Travel from the 3D camera's plane y_3d = 0 to the chalk, m (DESIGN: 1.8 m). The
   /// calibration was made with the billet moved by this between marking and capture, so a point
   /// captured at y_3d = 0 maps to where the chalk meets it.

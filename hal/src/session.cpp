@@ -40,6 +40,7 @@ struct Call {
   int status = 0;
   std::string payload;   ///< what came back, per kind
   double t_after = 0.0;  ///< clock after the call
+  long event = 0;        ///< clock events (reads and waits of the controller) before the call
   std::string message;
 };
 
@@ -54,6 +55,7 @@ struct RecShared {
   Clock* clock = nullptr;
   std::string first_error;
   long frames = 0;
+  long events = 0;  ///< the controller's reads and waits of the clock so far
   void fail(const std::string& e) {
     if (first_error.empty()) first_error = e;
   }
@@ -74,7 +76,7 @@ struct RecLog {
   void write(double t, const char* kind, const std::string& args, Status st, const std::string& payload,
              const std::string& message) {
     out << num(t) << '\t' << kind << '\t' << args << '\t' << static_cast<int>(st) << '\t' << payload << '\t'
-        << num(sh->clock->nowS()) << '\t' << oneLine(message) << '\n';
+        << num(sh->clock->nowS()) << '\t' << sh->events << '\t' << oneLine(message) << '\n';
     if (!out) sh->fail("cannot write " + path);
   }
 };
@@ -238,13 +240,22 @@ struct RecIo : RecDevice<IoBus> {
   }
 };
 
+/// Every read and wait of the controller's clock, in order: on the wall clock the time read
+/// is what the controller decided by, and a replay must give it the same.
 struct RecClock : Clock {
   Clock* in = nullptr;
-  std::ofstream out;
-  double nowS() const override { return in->nowS(); }
+  RecShared* sh = nullptr;
+  mutable std::ofstream out;
+  double nowS() const override {
+    const double v = in->nowS();
+    out << "now\t" << num(v) << '\n';
+    ++sh->events;
+    return v;
+  }
   void waitUntil(double t_s) override {
     in->waitUntil(t_s);
-    out << num(t_s) << '\t' << num(in->nowS()) << '\n';
+    out << "wait\t" << num(t_s) << '\t' << num(in->nowS()) << '\n';
+    ++sh->events;
   }
 };
 
@@ -280,6 +291,7 @@ std::unique_ptr<SessionRecorder> SessionRecorder::create(const std::string& dir,
   m.shared.dir = dir;
   m.shared.clock = d.clock;
   m.clock.in = d.clock;
+  m.clock.sh = &m.shared;
   const std::string clock_path = (fs::path(dir) / "clock.tsv").string();
   m.clock.out.open(clock_path);
   if (!m.clock.out) {
@@ -319,6 +331,7 @@ std::unique_ptr<SessionRecorder> SessionRecorder::create(const std::string& dir,
 }
 
 AssembledDevices& SessionRecorder::devices() { return impl_->wrapped; }
+long SessionRecorder::clockEvents() const { return impl_->shared.events; }
 
 std::string SessionRecorder::finish() {
   Impl& m = *impl_;
@@ -344,8 +357,13 @@ struct ReplayShared {
   std::string dir;
   double now = 0.0;
   double start = 0.0, end = 0.0;
-  std::vector<std::pair<double, double>> waits;  ///< asked, reached
-  size_t next_wait = 0;
+  /// The controller's clock events: a read (value) or a wait (asked, reached).
+  struct ClockEvent {
+    bool wait = false;
+    double a = 0.0, b = 0.0;
+  };
+  std::vector<ClockEvent> events;
+  size_t next_event = 0;
   long replayed = 0, timed = 0, diverged = 0;  ///< diverged: devices (and the clock) that did
   std::vector<std::string> details;
   void diverge(const std::string& what) {
@@ -382,7 +400,7 @@ struct ReplayLog {
     if (!timed) {
       if (next < calls.size()) {
         const Call& c = calls[next];
-        if (c.kind == kind && c.args == args && std::abs(c.t - t) <= kTimeEps) {
+        if (c.kind == kind && c.args == args && c.event == static_cast<long>(sh->next_event)) {
           ++next;
           ++sh->replayed;
           sh->now = std::max(sh->now, c.t_after);
@@ -588,28 +606,50 @@ struct ReplayIo : ReplayDevice<IoBus> {
 
 struct ReplayClock : Clock {
   ReplayShared* sh = nullptr;
-  bool timed = false;  ///< diverged: the waits are no longer the recording's
-  double nowS() const override { return sh->now; }
-  void waitUntil(double t_s) override {
-    if (!timed && sh->next_wait < sh->waits.size() && std::abs(sh->waits[sh->next_wait].first - t_s) <= kTimeEps) {
-      sh->now = std::max(sh->now, sh->waits[sh->next_wait++].second);
-      ++sh->replayed;
-      return;
-    }
+  mutable bool timed = false;  ///< diverged: the clock is no longer the recording's
+  /// The next recorded event, if it is of this kind and the clock still follows the recording.
+  const ReplayShared::ClockEvent* next(bool wait) const {
+    if (timed || sh->next_event >= sh->events.size() || sh->events[sh->next_event].wait != wait) return nullptr;
+    return &sh->events[sh->next_event];
+  }
+  void diverge(const char* asked, double t_s) const {
     if (!timed) {
-      char b[200];
-      if (sh->next_wait < sh->waits.size()) {
-        std::snprintf(b, sizeof b,
-                      "clock: wait %zu: the controller waited until t = %.6f s, the recording until %.6f s; from "
-                      "here on the clock goes where it is asked",
-                      sh->next_wait + 1, t_s, sh->waits[sh->next_wait].first);
+      char b[240];
+      if (sh->next_event < sh->events.size()) {
+        const ReplayShared::ClockEvent& e = sh->events[sh->next_event];
+        if (e.wait) {
+          std::snprintf(b, sizeof b, "clock: event %zu: the controller %s t = %.6f s, the recording waited until %.6f s",
+                        sh->next_event + 1, asked, t_s, e.a);
+        } else {
+          std::snprintf(b, sizeof b, "clock: event %zu: the controller %s t = %.6f s, the recording read the time",
+                        sh->next_event + 1, asked, t_s);
+        }
       } else {
-        std::snprintf(b, sizeof b, "clock: the controller waited until t = %.6f s after the recording's end", t_s);
+        std::snprintf(b, sizeof b, "clock: the controller %s t = %.6f s after the recording's end", asked, t_s);
       }
-      sh->diverge(b);
+      sh->diverge(std::string(b) + "; from here on the clock goes where it is asked");
       timed = true;
     }
     ++sh->timed;
+  }
+  double nowS() const override {
+    if (const auto* e = next(false)) {
+      ++sh->next_event;
+      ++sh->replayed;
+      sh->now = std::max(sh->now, e->a);
+      return e->a;
+    }
+    diverge("read the time at", sh->now);
+    return sh->now;
+  }
+  void waitUntil(double t_s) override {
+    if (const auto* e = next(true); e && std::abs(e->a - t_s) <= kTimeEps) {
+      ++sh->next_event;
+      ++sh->replayed;
+      sh->now = std::max(sh->now, e->b);
+      return;
+    }
+    diverge("waited until", t_s);
     sh->now = std::max(sh->now, t_s);
   }
 };
@@ -651,17 +691,20 @@ std::string readCalls(const std::string& path, ReplayLog& log) {
       continue;
     }
     Call c;
-    long long st = 0;
-    if (f.size() != 7 || !toDouble(f[0], c.t) || !toInt(f[3], st) || !toDouble(f[5], c.t_after) ||
-        !std::isfinite(c.t) || !std::isfinite(c.t_after))
-      return where + "expected 7 tab-separated fields: t, call, arguments, status, answer, t after, message";
+    long long st = 0, ev = 0;
+    if (f.size() != 8 || !toDouble(f[0], c.t) || !toInt(f[3], st) || !toDouble(f[5], c.t_after) ||
+        !toInt(f[6], ev) || ev < 0 || !std::isfinite(c.t) || !std::isfinite(c.t_after))
+      return where +
+             "expected 8 tab-separated fields: t, call, arguments, status, answer, t after, clock events before, "
+             "message";
     if (st < 0 || st > static_cast<int>(Status::kDeviceError)) return where + "unknown status " + f[3];
     if (!log.calls.empty() && c.t < log.calls.back().t) return where + "time goes back";
     c.kind = f[1];
     c.args = f[2];
     c.status = static_cast<int>(st);
     c.payload = f[4];
-    c.message = f[6];
+    c.event = ev;
+    c.message = f[7];
     log.calls.push_back(std::move(c));
   }
   if (!named) return path + ": no #name header (not a recorded session?)";
@@ -706,10 +749,13 @@ std::unique_ptr<SessionReplay> SessionReplay::open(const std::string& dir, std::
       } else if (f[0] == "#end" && f.size() == 2 && toDouble(f[1], a)) {
         m.shared.end = a;
         have_end = true;
-      } else if (f.size() == 2 && toDouble(f[0], a) && toDouble(f[1], b) && std::isfinite(a) && std::isfinite(b)) {
-        m.shared.waits.emplace_back(a, b);
+      } else if (f.size() == 2 && f[0] == "now" && toDouble(f[1], a) && std::isfinite(a)) {
+        m.shared.events.push_back({false, a, a});
+      } else if (f.size() == 3 && f[0] == "wait" && toDouble(f[1], a) && toDouble(f[2], b) && std::isfinite(a) &&
+                 std::isfinite(b)) {
+        m.shared.events.push_back({true, a, b});
       } else {
-        error = where + "expected a wait (asked, reached) or #start / #end";
+        error = where + "expected now (time read), wait (asked, reached), #start or #end";
         return nullptr;
       }
     }
@@ -754,6 +800,7 @@ std::unique_ptr<SessionReplay> SessionReplay::open(const std::string& dir, std::
 AssembledDevices& SessionReplay::devices() { return impl_->devices; }
 double SessionReplay::startS() const { return impl_->shared.start; }
 double SessionReplay::endS() const { return impl_->shared.end; }
+long SessionReplay::clockEvents() const { return static_cast<long>(impl_->shared.next_event); }
 long SessionReplay::callsReplayed() const { return impl_->shared.replayed; }
 long SessionReplay::callsDiverged() const { return impl_->shared.timed; }
 std::vector<std::string> SessionReplay::divergences() const { return impl_->shared.details; }
@@ -761,8 +808,8 @@ std::vector<std::string> SessionReplay::divergences() const { return impl_->shar
 std::vector<std::string> SessionReplay::unreplayed() const {
   std::vector<std::string> out;
   const ReplayShared& sh = impl_->shared;
-  if (!impl_->clock.timed && sh.next_wait < sh.waits.size())
-    out.push_back("clock: " + std::to_string(sh.waits.size() - sh.next_wait) + " waits");
+  if (!impl_->clock.timed && sh.next_event < sh.events.size())
+    out.push_back("clock: " + std::to_string(sh.events.size() - sh.next_event) + " reads and waits");
   for (const ReplayLog* l : impl_->logs) {
     // A device that diverged left the recorded order: what it did not ask for says nothing.
     if (!l->timed && l->next < l->calls.size())

@@ -199,5 +199,30 @@ check "record refuses a used folder" test $? -eq 0
 fails_with "not a recorded session\|cannot read .*session.json" "$bm" replay --session "$work/devices"
 check "replay refuses a folder that is not a session" test $? -eq 0
 
+# line: the controller on plant devices; what it cannot run on is refused by name before it starts
+cat >"$work/line_site.yaml" <<'YAML'
+site: bench
+clock: steady
+devices:
+  camera_a: {backend: aravis, id: Fake_1}
+  camera_b: {backend: aravis, id: Fake_1}
+  camera3d: {backend: aravis, id: Fake_1, depth_format: Mono16, depth_scale_mm: 0.05, fx_px: 1200, cx_px: 256, cy_px: 256}
+  e1: {backend: modbus, address: 127.0.0.1, port: 1, register: 0, counts_per_mm: 4.0}
+  e2: {backend: modbus, address: 127.0.0.1, port: 1, register: 2, counts_per_mm: 4.0}
+  io: {backend: modbus, address: 127.0.0.1, port: 1}
+  manipulator: {backend: modbus, address: 127.0.0.1, port: 1}
+YAML
+line=("$bm" line --scenario "$scn" --calibration "$work/calib.yaml" --out "$work/line" --duration-s 1 --fake-camera)
+fails_with "could not be opened: device_error: cannot connect to 127.0.0.1:1" "${line[@]}" --site "$work/line_site.yaml"
+check "line names the device that did not open" test $? -eq 0
+fails_with "mode none needs the static 2D camera calibration" "${line[@]}" --site "$work/line_site.yaml" --mode none
+check "line refuses mode none" test $? -eq 0
+sed 's/^clock: steady/clock: sim/' "$work/line_site.yaml" >"$work/line_sim_clock.yaml"
+fails_with "the plant runs on wall time" "${line[@]}" --site "$work/line_sim_clock.yaml"
+check "line refuses the twin's clock" test $? -eq 0
+sed '/camera3d:/d' "$work/line_site.yaml" >"$work/line_sim_device.yaml"
+fails_with "camera3d.*the sim backend needs the twin" "${line[@]}" --site "$work/line_sim_device.yaml"
+check "line refuses a sim device" test $? -eq 0
+
 echo "$passes passed, $failures failed"
 [ "$failures" -eq 0 ]

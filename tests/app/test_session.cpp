@@ -74,6 +74,9 @@ const Recorded& recorded() {
   return r;
 }
 
+/// Where the recorded run stopped, as session.json keeps it for `billetmark replay`.
+app::RecordedEnd endOf(const Recorded& r) { return {r.result.record_t_end_s, r.result.record_done_event}; }
+
 std::string copyOf(const std::string& dir, const std::string& name) {
   const fs::path to = tempPath(name);
   fs::remove_all(to);
@@ -105,7 +108,7 @@ TEST(Session, AReplayedTrialDoesExactlyWhatTheRecordedOneDid) {
   for (const auto& e : fs::directory_iterator(fs::path(rec.dir) / "frames")) frames += e.path().extension() == ".png";
   EXPECT_GT(frames, 100) << "2D and 3D frames written";
 
-  const app::ReplayResult rep = app::replayTrial(sessionLine(), calibration(), rec.dir);
+  const app::ReplayResult rep = app::replayTrial(sessionLine(), calibration(), rec.dir, endOf(rec));
   ASSERT_EQ(rep.error, "");
   EXPECT_EQ(rep.calls_diverged, 0) << (rep.divergences.empty() ? "" : rep.divergences.front());
   EXPECT_TRUE(rep.unreplayed.empty()) << rep.unreplayed.front();
@@ -129,7 +132,7 @@ TEST(Session, AChangedControllerIsCaughtAtTheFirstCallItChanges) {
   ASSERT_EQ(rec.result.error, "");
   app::TrialSpec changed = sessionLine();
   changed.controller.overdraw_m += 0.003;  // the pen goes down 15 ms earlier at 0.2 m/s
-  const app::ReplayResult rep = app::replayTrial(changed, calibration(), rec.dir);
+  const app::ReplayResult rep = app::replayTrial(changed, calibration(), rec.dir, endOf(rec));
   ASSERT_EQ(rep.error, "");
   EXPECT_GT(rep.calls_diverged, 0);
   ASSERT_FALSE(rep.divergences.empty());
@@ -151,21 +154,21 @@ TEST(Session, ASessionThatIsNotWholeIsRefusedByName) {
     ASSERT_EQ(clock.back().rfind("#end", 0), 0u);
     clock.pop_back();
     writeLines(fs::path(dir) / "clock.tsv", clock);
-    const app::ReplayResult rep = app::replayTrial(sessionLine(), calibration(), dir);
+    const app::ReplayResult rep = app::replayTrial(sessionLine(), calibration(), dir, endOf(rec));
     EXPECT_NE(rep.error.find("clock.tsv: no #end line"), std::string::npos) << rep.error;
   }
   {
     const std::string dir = copyOf(rec.dir, "billetmark_session_corrupt");
     auto calls = linesOf(fs::path(dir) / "calls_e2.tsv");
     ASSERT_GT(calls.size(), 10u);
-    calls[5] = "12.5\tread\t\tnot-a-status\t\t12.5\t";
+    calls[5] = "12.5\tread\t\tnot-a-status\t\t12.5\t3\t";
     writeLines(fs::path(dir) / "calls_e2.tsv", calls);
-    const app::ReplayResult rep = app::replayTrial(sessionLine(), calibration(), dir);
-    EXPECT_NE(rep.error.find("calls_e2.tsv:6: expected 7 tab-separated fields"), std::string::npos) << rep.error;
+    const app::ReplayResult rep = app::replayTrial(sessionLine(), calibration(), dir, endOf(rec));
+    EXPECT_NE(rep.error.find("calls_e2.tsv:6: expected 8 tab-separated fields"), std::string::npos) << rep.error;
   }
   {
     const app::ReplayResult rep =
-        app::replayTrial(sessionLine(), calibration(), tempPath("no_such_session").string());
+        app::replayTrial(sessionLine(), calibration(), tempPath("no_such_session").string(), endOf(rec));
     EXPECT_NE(rep.error.find("not a recorded session"), std::string::npos) << rep.error;
   }
 }
@@ -183,7 +186,7 @@ TEST(Session, ALostFrameIsTheCamerasFaultNotACrash) {
   std::sort(frames_a.begin(), frames_a.end());
   const std::string lost = frames_a[frames_a.size() / 2];
   ASSERT_TRUE(fs::remove(fs::path(dir) / "frames" / lost));
-  const app::ReplayResult rep = app::replayTrial(sessionLine(), calibration(), dir);
+  const app::ReplayResult rep = app::replayTrial(sessionLine(), calibration(), dir, endOf(rec));
   ASSERT_EQ(rep.error, "");
   bool said = false;
   for (const auto& a : rep.alarms) said |= a.find(lost) != std::string::npos;

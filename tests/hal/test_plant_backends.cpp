@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <filesystem>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -17,8 +18,11 @@
 #include <thread>
 
 #include "hal/plant_backends.hpp"
+#include "hal/session.hpp"
 #include "hal/sim_line.hpp"
+#include "scenarios/scenario.hpp"
 #include "scenarios/site_file.hpp"
+#include "trial.hpp"
 
 using namespace billetmark;
 using hal::Role;
@@ -517,4 +521,99 @@ TEST_F(PlantBackends, AravisDepthCameraWithoutWhatItNeedsIsRefusedAtOpen) {
     EXPECT_EQ(dev.camera3d->open(), Status::kDeviceError) << c.settings;
     EXPECT_NE(dev.camera3d->lastError().find(c.why), std::string::npos) << dev.camera3d->lastError();
   }
+}
+
+// The line controller on the plant's backends, as `billetmark line` runs it: Aravis' fake camera
+// for the 2D cameras and the 3D camera, a Modbus server for each encoder, the I/O and the robot
+// cell, and the wall clock. The fake camera sends frames without the encoder count a plant
+// camera latches in its chunk data: the controller says so, once, instead of passing them over.
+TEST_F(PlantBackends, TheLineControllerRunsOnThePlantsBackends) {
+  hal::enableAravisFakeCamera();
+  ModbusServer e1, e2, io, arm;
+  CellEmulator cell(arm, /*take_ms=*/20, /*move_ms=*/50);
+  io.setDiscreteInput(0, true);  // a billet at the detection station
+  const auto port = [](const ModbusServer& s) { return std::to_string(s.port()); };
+  const hal::SiteConfig site = scenarios::parseSiteFile(
+      "site: bench\nclock: steady\ndevices:\n"
+      "  camera_a: {backend: aravis, id: Fake_1}\n"
+      "  camera_b: {backend: aravis, id: Fake_1}\n"
+      "  camera3d: {backend: aravis, id: Fake_1, depth_format: Mono16, depth_scale_mm: 0.05, fx_px: 1200, cx_px: 256, cy_px: 256}\n"
+      "  e1: {backend: modbus, address: 127.0.0.1, port: " + port(e1) + ", register: 0, counts_per_mm: 4.0}\n"
+      "  e2: {backend: modbus, address: 127.0.0.1, port: " + port(e2) + ", register: 0, counts_per_mm: 4.0}\n"
+      "  io: {backend: modbus, address: 127.0.0.1, port: " + port(io) + ", eye_detection: 0, eye_camera3d: 1, eye_chalk: 2}\n"
+      "  manipulator: {backend: modbus, address: 127.0.0.1, port: " + port(arm) + "}\n",
+      "bench.yaml");
+  hal::AssembledDevices plant;
+  ASSERT_EQ(hal::builtinRegistry().assemble(site, nullptr, plant), "");
+  app::TrialSpec spec = app::scenarioTrialSpec(
+      scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {}));
+  app::CalibrationOutcome cal;
+  cal.static_calibrated = false;  // a plant calibrated for the 3D camera only
+  // Recorded as `billetmark line --record` does, and played back below.
+  const std::string session = testing::TempDir() + "/billetmark_plant_session_" + std::to_string(::getpid());
+  std::filesystem::remove_all(session);
+  std::string rec_err;
+  auto recorder = hal::SessionRecorder::create(session, plant, rec_err);
+  ASSERT_TRUE(recorder) << rec_err;
+  const hal::AssembledDevices& rec = recorder->devices();
+  line::LineController ctl(app::trialControllerConfig(spec, cal),
+                           {rec.clock, rec.camera_a, rec.camera_b, rec.camera3d, rec.e1, rec.e2, rec.manipulator,
+                            rec.io});
+  const double t_end = plant.clock->nowS() + 1.5;
+  EXPECT_EQ(ctl.run(t_end), "");
+  ASSERT_EQ(recorder->finish(), "");
+  bool said = false;
+  int count_notes = 0;
+  for (const auto& p : ctl.frameProblems()) {
+    if (p.find("no encoder count latched") != std::string::npos) {
+      ++count_notes;
+      said |= p.rfind("camera " + plant.camera_a->name(), 0) == 0;
+    }
+  }
+  EXPECT_TRUE(said) << "camera_a's frames reached the controller";
+  EXPECT_LE(count_notes, 2) << "said once per camera";
+  EXPECT_TRUE(ctl.flaws().empty());
+  EXPECT_EQ(cell.moves(), 0) << "nothing to chalk, no move";
+
+  // The plant's session played back: the wall clock's waits, the frames and every answer as
+  // they were, so the controller does exactly the same (its frame problems included).
+  std::string open_err;
+  const auto replay = hal::SessionReplay::open(session, open_err);
+  ASSERT_TRUE(replay) << open_err;
+  const hal::AssembledDevices& r = replay->devices();
+  line::LineController again(app::trialControllerConfig(spec, cal),
+                             {r.clock, r.camera_a, r.camera_b, r.camera3d, r.e1, r.e2, r.manipulator, r.io});
+  EXPECT_EQ(again.run(t_end), "");
+  EXPECT_EQ(replay->callsDiverged(), 0) << (replay->divergences().empty() ? "" : replay->divergences().front());
+  EXPECT_GT(replay->callsReplayed(), 100);
+  EXPECT_TRUE(replay->unreplayed().empty()) << replay->unreplayed().front();
+  EXPECT_EQ(again.frameProblems(), ctl.frameProblems());
+  std::filesystem::remove_all(session);
+}
+
+TEST_F(PlantBackends, TheLineControllerSaysWhichPlantDeviceDidNotStart) {
+  ModbusServer e2, io, arm;
+  const hal::SiteConfig site = scenarios::parseSiteFile(
+      "clock: steady\ndevices:\n"
+      "  camera_a: {backend: aravis, id: Fake_1}\n  camera_b: {backend: aravis, id: Fake_1}\n"
+      "  camera3d: {backend: aravis, id: Fake_1, depth_format: Mono16, depth_scale_mm: 0.05, fx_px: 1200, cx_px: 256, cy_px: 256}\n"
+      "  e1: {backend: modbus, address: 127.0.0.1, port: 1, register: 0, counts_per_mm: 4.0}\n"
+      "  e2: {backend: modbus, address: 127.0.0.1, port: " + std::to_string(e2.port()) + ", register: 0, counts_per_mm: 4.0}\n"
+      "  io: {backend: modbus, address: 127.0.0.1, port: " + std::to_string(io.port()) + ", eye_detection: 0, eye_camera3d: 1, eye_chalk: 2}\n"
+      "  manipulator: {backend: modbus, address: 127.0.0.1, port: " + std::to_string(arm.port()) + "}\n",
+      "bench.yaml");
+  hal::enableAravisFakeCamera();
+  hal::AssembledDevices plant;
+  ASSERT_EQ(hal::builtinRegistry().assemble(site, nullptr, plant), "");
+  app::TrialSpec spec = app::scenarioTrialSpec(
+      scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {}));
+  app::CalibrationOutcome cal;
+  cal.static_calibrated = false;
+  line::LineController ctl(app::trialControllerConfig(spec, cal),
+                           {plant.clock, plant.camera_a, plant.camera_b, plant.camera3d, plant.e1, plant.e2,
+                            plant.manipulator, plant.io});
+  const std::string err = ctl.run(plant.clock->nowS() + 1.0);
+  EXPECT_NE(err.find("device " + plant.e1->name() + " could not be opened: device_error: cannot connect to 127.0.0.1:1"),
+            std::string::npos)
+      << err;
 }

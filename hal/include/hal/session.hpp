@@ -4,12 +4,14 @@
 // `replay` devices (SessionReplay), which it cannot tell from the ones recorded.
 //
 // A session folder holds, per device, `calls_<role>.tsv` (one line per call: clock time at the
-// call, the call, its arguments, the status, what it returned, the clock after it, the device's
-// message), `clock.tsv` (every wait of the clock: the time asked and the time reached) and
-// `frames/` (2D frames as PNG, 3D frames as 16-bit depth PNG and intensity PNG, lossless).
+// call, the call, its arguments, the status, what it returned, the clock after it, how many
+// clock events came before it, the device's message), `clock.tsv` (every read and every wait of
+// the clock by the controller: the time read; the time asked and the time reached) and `frames/`
+// (2D frames as PNG, 3D frames as 16-bit depth PNG and intensity PNG, lossless).
 //
-// Replay is exact: each call must be the next recorded call of its device, at the same clock
-// time and with the same arguments, and gets the recorded answer. A call that is not (the
+// Replay is exact, on the twin's clock and on the wall clock alike: the clock gives back the
+// times read and reached in the recording, and each call must be the next recorded call of its
+// device, after as many clock events and with the same arguments, and gets the recorded answer. A call that is not (the
 // controller or the pipeline behaves differently from the recording) is a divergence, described
 // in full; from there on that device answers by the clock: a frame is the next recorded frame
 // that had come by then, anything else the recorded answer of its kind at that time (the
@@ -37,6 +39,9 @@ class SessionRecorder {
   AssembledDevices& devices();
   /// Flushes and closes the logs. "" or the first write error (a frame or log not written).
   std::string finish();
+  /// The controller's reads and waits of the clock so far (a harness that stops the controller
+  /// notes when, so that the replay stops it at the same point).
+  long clockEvents() const;
 
  private:
   SessionRecorder();
@@ -59,6 +64,8 @@ class SessionReplay {
   /// The clock when the recording started and when it ended.
   double startS() const;
   double endS() const;
+  /// The controller's reads and waits of the clock replayed so far.
+  long clockEvents() const;
   /// Calls answered in the recorded order, and calls answered by the clock after a divergence.
   long callsReplayed() const;
   long callsDiverged() const;
