@@ -559,19 +559,29 @@ TEST_F(PlantBackends, TheLineControllerRunsOnThePlantsBackends) {
   line::LineController ctl(app::trialControllerConfig(spec, cal),
                            {rec.clock, rec.camera_a, rec.camera_b, rec.camera3d, rec.e1, rec.e2, rec.manipulator,
                             rec.io});
-  const double t_end = plant.clock->nowS() + 1.5;
-  EXPECT_EQ(ctl.run(t_end), "");
+  // Until both cameras' frames have reached the controller (at most a minute), and a while
+  // after, so that a camera that said it twice would show.
+  auto saidBy = [&](const hal::Camera2D* cam) {
+    int n = 0;
+    for (const auto& p : ctl.frameProblems())
+      n += p.rfind("camera " + cam->name() + " frame ", 0) == 0 && p.find("no encoder count latched") != std::string::npos;
+    return n;
+  };
+  long done_event = -1;
+  double both_at = -1.0;
+  const double t_end = plant.clock->nowS() + 60.0;
+  EXPECT_EQ(ctl.run(t_end,
+                    [&] {
+                      if (both_at < 0 && saidBy(plant.camera_a) > 0 && saidBy(plant.camera_b) > 0)
+                        both_at = plant.clock->nowS();
+                      const bool done = both_at >= 0 && plant.clock->nowS() > both_at + 0.5;
+                      if (done && done_event < 0) done_event = recorder->clockEvents();
+                      return done;
+                    }),
+            "");
   ASSERT_EQ(recorder->finish(), "");
-  bool said = false;
-  int count_notes = 0;
-  for (const auto& p : ctl.frameProblems()) {
-    if (p.find("no encoder count latched") != std::string::npos) {
-      ++count_notes;
-      said |= p.rfind("camera " + plant.camera_a->name(), 0) == 0;
-    }
-  }
-  EXPECT_TRUE(said) << "camera_a's frames reached the controller";
-  EXPECT_LE(count_notes, 2) << "said once per camera";
+  EXPECT_EQ(saidBy(plant.camera_a), 1) << "camera_a's frames reached the controller, and it said so once";
+  EXPECT_EQ(saidBy(plant.camera_b), 1);
   EXPECT_TRUE(ctl.flaws().empty());
   EXPECT_EQ(cell.moves(), 0) << "nothing to chalk, no move";
 
@@ -583,7 +593,7 @@ TEST_F(PlantBackends, TheLineControllerRunsOnThePlantsBackends) {
   const hal::AssembledDevices& r = replay->devices();
   line::LineController again(app::trialControllerConfig(spec, cal),
                              {r.clock, r.camera_a, r.camera_b, r.camera3d, r.e1, r.e2, r.manipulator, r.io});
-  EXPECT_EQ(again.run(t_end), "");
+  EXPECT_EQ(again.run(t_end, [&] { return replay->clockEvents() >= done_event; }), "");
   EXPECT_EQ(replay->callsDiverged(), 0) << (replay->divergences().empty() ? "" : replay->divergences().front());
   EXPECT_GT(replay->callsReplayed(), 100);
   EXPECT_TRUE(replay->unreplayed().empty()) << replay->unreplayed().front();
