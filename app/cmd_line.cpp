@@ -114,7 +114,7 @@ int lineCommand(const LineOptions& o) {
       if (it == said.end()) {
         std::cout << std::fixed << std::setprecision(2) << "t = " << clock.nowS() << " s: " << flawLine(r)
                   << " detected" << std::endl;
-        said[r.id] = r.outcome;
+        said[r.id] = line::Outcome::kPending;  // a flaw settled in the tick it came is said twice
       }
       if (said[r.id] != r.outcome) {
         std::cout << std::fixed << std::setprecision(2) << "t = " << clock.nowS() << " s: flaw " << r.id << " "
