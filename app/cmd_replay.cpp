@@ -109,6 +109,7 @@ std::vector<std::string> differences(const Json& a, const Json& b, double& max_t
 
 struct ReplayOptions {
   std::string session;
+  std::string scenario;
   std::vector<std::string> sets;
   std::string mode;
   std::string out_dir;
@@ -156,8 +157,11 @@ int replayCommand(const ReplayOptions& o) {
   // The scenario as recorded, then what this replay changes.
   std::vector<std::string> sets = info.sets;
   sets.insert(sets.end(), o.sets.begin(), o.sets.end());
+  // The recorded path, unless this replay names the file (a session moved to another machine).
+  if (!o.scenario.empty()) info.scenario_file = o.scenario;
   if (!fs::exists(info.scenario_file))
-    throw CliError(meta_path.string() + ": the recorded scenario " + info.scenario_file + " is not there any more");
+    throw CliError(meta_path.string() + ": the recorded scenario " + info.scenario_file +
+                   " is not there any more (name it with --scenario)");
   scenarios::Scenario sc = scenarios::loadScenario(info.scenario_file, sets);
   sc.mode = o.mode.empty() ? info.mode : o.mode;
   line::RelocMode m;
@@ -276,6 +280,8 @@ Command addReplayCommand(CLI::App& app) {
   app.add_option("--session", o->session, "Session folder written by `billetmark run --record`")
       ->required()
       ->check(CLI::ExistingDirectory);
+  app.add_option("--scenario", o->scenario, "Scenario file to use instead of the recorded path")
+      ->check(CLI::ExistingFile);
   app.add_option("--set", o->sets,
                  "Change a scenario key for the replay (key.path=value, repeatable), to see what it changes");
   app.add_option("--mode", o->mode, "Relocalization mode (default: the recorded one)");

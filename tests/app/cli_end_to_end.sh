@@ -196,6 +196,12 @@ check "changed setting diverges" test $? -eq 0
 check "divergence named" grep -q "divergence: manipulator: call" "$work/out.txt"
 fails_with "already holds a session" "$bm" run --scenario "$scn" "${short[@]}" --out "$work/rec_run2" --record "$work/session"
 check "record refuses a used folder" test $? -eq 0
+cp -r "$work/session" "$work/session_moved"
+python3 -c "import json; p='$work/session_moved/session.json'; d=json.load(open(p)); d['scenario_file']='/nowhere/nominal.yaml'; json.dump(d, open(p, 'w'))"
+fails_with "is not there any more (name it with --scenario)" "$bm" replay --session "$work/session_moved"
+check "replay names a scenario that moved" test $? -eq 0
+"$bm" replay --session "$work/session_moved" --scenario "$scn" >/dev/null 2>&1
+check "replay --scenario for a moved session" test $? -eq 0
 fails_with "not a recorded session\|cannot read .*session.json" "$bm" replay --session "$work/devices"
 check "replay refuses a folder that is not a session" test $? -eq 0
 
