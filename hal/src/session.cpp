@@ -364,10 +364,10 @@ struct ReplayShared {
   };
   std::vector<ClockEvent> events;
   size_t next_event = 0;
-  long replayed = 0, timed = 0, diverged = 0;  ///< diverged: devices (and the clock) that did
-  std::vector<std::string> details;
+  long replayed = 0;  ///< calls (and clock events) answered in the recorded order
+  long timed = 0;     ///< answered by the clock after a divergence
+  std::vector<std::string> details;  ///< the first divergence of each device and of the clock
   void diverge(const std::string& what) {
-    ++diverged;
     if (details.size() < 10) details.push_back(what);
   }
 };
