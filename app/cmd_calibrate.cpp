@@ -1,9 +1,12 @@
 // billetmark calibrate: the ICP solve of Section 5.2 / 6.1 (Algorithm 3) on point pairs.
+#include <algorithm>
 #include <chrono>
 #include <ctime>
 #include <iomanip>
 #include <iostream>
+#include <cmath>
 #include <memory>
+#include <optional>
 #include <sstream>
 
 #include "cli_error.hpp"
@@ -25,7 +28,64 @@ struct CalibrateOptions {
   bool keep_outliers = false;
   double outlier_min_mm = 30.0;
   double outlier_factor = 4.0;
+  std::string mt_pairs_path;
+  double static_scale_tolerance = 0.1;
 };
+
+/// The static 2D calibration of both faces from the --mt-pairs file; refused by name when a face
+/// has too few pairs or a fit that a rigid face cannot give.
+/// The marks' contact points are slid along the travel onto the chalk's plane, which the 3D
+/// calibration T gives (pipeline::ontoChalkPlane): the robot may make them anywhere along the
+/// resting billet, and the chalk meets every flaw on that plane.
+scenarios::CalibrationFile::Static2d fitStatic2d(const CalibrateOptions& o, const pipeline::RigidTransform& T, Json& j) {
+  const std::vector<pipeline::StaticPair> pairs = readMtPairsCsv(o.mt_pairs_path);
+  scenarios::CalibrationFile::Static2d s2;
+  s2.source = o.mt_pairs_path;
+  Json js;
+  js["pairs_file"] = o.mt_pairs_path;
+  for (const pipeline::Face face : {pipeline::Face::kA, pipeline::Face::kB}) {
+    const std::string name = pipeline::toString(face);
+    std::vector<double> xs;
+    std::vector<Eigen::Vector3d> ps;
+    std::vector<int> ids;
+    Json along = Json::array();
+    for (const auto& p : pairs) {
+      if (p.face != face) continue;
+      double a = 0.0;
+      xs.push_back(p.x2d_m);
+      ps.push_back(pipeline::ontoChalkPlane(T, p.p_manip_m, &a));
+      ids.push_back(p.id);
+      along.push_back(rounded(a * 1e3));
+    }
+    const pipeline::StaticLineFit fit = pipeline::fitStaticLine(xs, ps);
+    if (!fit.ok()) throw CliError(o.mt_pairs_path + ": face " + name + ": " + fit.message);
+    const double scale = fit.direction.norm();
+    if (std::abs(scale - 1.0) > o.static_scale_tolerance) {
+      std::ostringstream why;
+      why << o.mt_pairs_path << ": face " << name << ": the fit moves " << std::fixed << std::setprecision(3) << scale
+          << " mm in the manipulator's frame per mm of x_2d; a rigid face gives 1 (within "
+          << o.static_scale_tolerance << "): check the pairs' faces and units";
+      throw CliError(why.str());
+    }
+    scenarios::CalibrationFile::StaticFace& sf = face == pipeline::Face::kA ? s2.a : s2.b;
+    sf.origin_m = fit.origin_m;
+    sf.direction = fit.direction;
+    sf.rms_m = fit.rms_m;
+    sf.pairs = static_cast<int>(xs.size());
+    Json res = Json::array();
+    for (double r : fit.residuals_m) res.push_back(rounded(r * 1e3));
+    js[name] = {{"origin_mm", vec(fit.origin_m, 1e3)},
+                {"direction", vec(fit.direction, 1.0, 1e-6)},
+                {"scale", rounded(scale, 1e-6)},
+                {"rms_mm", rounded(fit.rms_m * 1e3)},
+                {"x2d_span_mm", rounded(fit.x_span_m * 1e3)},
+                {"pairs", ids},
+                {"along_from_chalk_plane_mm", along},
+                {"residuals_mm", res}};
+  }
+  j["static_2d"] = js;
+  return s2;
+}
 
 std::string utcNow() {
   const std::time_t now = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
@@ -64,6 +124,9 @@ int run(const CalibrateOptions& o) {
                    (result.without_outliers ? result.without_outliers->message : "not computed"));
   const pipeline::RigidFit& final_fit = dropped ? *result.without_outliers : result.all_pairs;
   const pipeline::RigidTransform& T = final_fit.T_manip_cam3d;
+  Json j;
+  std::optional<scenarios::CalibrationFile::Static2d> static_2d;
+  if (!o.mt_pairs_path.empty()) static_2d = fitStatic2d(o, T, j);
 
   // Residual of every input pair, in input order, against the transform that is kept.
   std::vector<double> residuals;
@@ -73,7 +136,6 @@ int run(const CalibrateOptions& o) {
     all_ids.push_back(p.id);
   }
 
-  Json j;
   j["pairs_file"] = o.pairs_path;
   j["pair_count"] = pairs.size();
   j["R"] = mat(T.R);
@@ -107,6 +169,7 @@ int run(const CalibrateOptions& o) {
     file.rms_m = final_fit.rms_m;
     file.residuals_m = final_fit.residuals_m;
     for (const auto& f : result.outliers) file.outliers.push_back({f.id, f.loo_residual_m});
+    file.static_2d = static_2d;
     scenarios::saveCalibrationFile(o.out_path, file);
     j["calibration_file"] = o.out_path;
   }
@@ -136,6 +199,25 @@ int run(const CalibrateOptions& o) {
     for (std::size_t i = 0; i < residuals.size(); ++i)
       std::cout << " " << pairs[i].id << ":" << residuals[i] * 1e3;
     std::cout << "\n";
+    if (static_2d) {
+      std::cout << "static 2D calibration (" << o.mt_pairs_path << "):\n";
+      for (const char* face : {"A", "B"}) {
+        const Json& f = j["static_2d"][face];
+        double lo = 1e300, hi = -1e300;
+        for (const auto& a : f["along_from_chalk_plane_mm"]) {
+          lo = std::min(lo, a.get<double>());
+          hi = std::max(hi, a.get<double>());
+        }
+        std::cout << "  face " << face << ": " << f["pairs"].size() << " pairs over " << f["x2d_span_mm"].get<double>()
+                  << " mm of x_2d (marks " << std::setprecision(0) << lo << " to " << hi
+                  << " mm along from the chalk's plane, slid onto it), RMS " << std::setprecision(3)
+                  << f["rms_mm"].get<double>() << " mm, scale " << std::setprecision(4) << f["scale"].get<double>()
+                  << std::setprecision(3) << ", residuals_mm:";
+        for (std::size_t i = 0; i < f["pairs"].size(); ++i)
+          std::cout << " " << f["pairs"][i].get<int>() << ":" << f["residuals_mm"][i].get<double>();
+        std::cout << "\n";
+      }
+    }
     if (j.contains("calibration_file")) std::cout << "wrote " << o.out_path << "\n";
   }
   if (refuse) {
@@ -172,6 +254,14 @@ Command addCalibrateCommand(CLI::App& app) {
       ->check(CLI::PositiveNumber);
   app.add_option("--outlier-factor", o->outlier_factor,
                  "... nor below this times the RMS of the fit without it")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--mt-pairs", o->mt_pairs_path,
+                 "CSV of the static 2D calibration: k,face,x2d_mm,p_x_mm,p_y_mm,p_z_mm (a mark's x_2d on face A or "
+                 "B, and the manipulator's contact point that made it); for mode none and the fallback")
+      ->check(CLI::ExistingFile);
+  app.add_option("--static-scale-tolerance", o->static_scale_tolerance,
+                 "refuse a static fit whose mm in M per mm of x_2d differs from 1 by more than this")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   return [o] { return run(*o); };

@@ -72,8 +72,13 @@ int lineCommand(const LineOptions& o) {
   CalibrationOutcome cal;
   cal.cam3d_to_manip = calf.T_manip_cam3d;
   cal.rms_mm = calf.rms_m * 1e3;
-  // The calibration file is the 3D camera's: there is no static 2D camera calibration here.
-  cal.static_calibrated = false;
+  // The static 2D camera calibration, when the file has one (calibrate --mt-pairs): mode none and
+  // the fallback of a flaw without a 3D result. Without it, such a flaw is left unmarked.
+  cal.static_calibrated = calf.static_2d.has_value();
+  if (calf.static_2d) {
+    cal.static_a = {calf.static_2d->a.origin_m, calf.static_2d->a.direction};
+    cal.static_b = {calf.static_2d->b.origin_m, calf.static_2d->b.direction};
+  }
   const line::ControllerConfig cc = trialControllerConfig(spec, cal);
   const std::string cerr = cc.validate();
   if (!cerr.empty()) throw CliError(cerr);
@@ -103,6 +108,8 @@ int lineCommand(const LineOptions& o) {
   std::signal(SIGINT, onStopSignal);
   std::signal(SIGTERM, onStopSignal);
   std::cout << "line " << spec.site.name << " (" << o.site << "), " << sc.mode << ", calibration " << o.calibration
+            << (cal.static_calibrated ? " (with the static 2D calibration)"
+                                      : " (no static 2D calibration: a flaw without a 3D result stays unmarked)")
             << (o.duration_s > 0 ? ", for " + num(o.duration_s) + " s" : std::string(", until stopped (Ctrl-C)"))
             << std::endl;
   // What happens to each flaw, said as it happens (checked at every tick of the controller).
@@ -175,6 +182,7 @@ int lineCommand(const LineOptions& o) {
               {"scenario_file", sc.origin},
               {"mode", sc.mode},
               {"calibration_file", o.calibration},
+              {"static_2d_calibrated", cal.static_calibrated},
               {"ran_s", rounded(clock.nowS(), 1e-3)},
               {"stopped", g_stop.load() ? "signal" : "duration"},
               {"flaws", flaws},

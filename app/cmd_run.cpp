@@ -15,6 +15,7 @@
 #include "cli_error.hpp"
 #include "commands.hpp"
 #include "json_out.hpp"
+#include "pairs_csv.hpp"
 #include "scenarios/config_error.hpp"
 #include "scenarios/scenario.hpp"
 #include "scenarios/intrinsics_file.hpp"
@@ -252,6 +253,14 @@ int runCommand(const RunOptions& o) {
   const CalibrationOutcome cal = calibrateInTwin(spec.line, spec.controller.chalk_offset_m, sc.seed,
                                                  scenarioCalibration(sc));
   if (!cal.error.empty()) throw CliError(cal.error);
+  // What the calibration procedure measured, in the files `billetmark calibrate` reads: the way
+  // a commissioning engineer calibrates the plant, tried on the twin.
+  writePairsCsv((dir / "calibration_pairs.csv").string(), cal.pairs,
+                "3D camera -> manipulator pairs of the calibration in the twin (Section 6.1): p the robot's contact\n"
+                "point, q the chalk dot found in the 3D frame. `billetmark calibrate --pairs` fits them.");
+  writeMtPairsCsv((dir / "calibration_mt_pairs.csv").string(), cal.mt_pairs,
+                  "Static 2D camera -> manipulator pairs of the calibration in the twin: each dot's x_2d in its face's\n"
+                  "MT camera and the robot's contact point. `billetmark calibrate --mt-pairs` fits them.");
   // Sample frames of the first trial, for people to look at.
   fs::create_directories(dir / "samples", ec);
   TrialSpec first = spec;

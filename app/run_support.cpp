@@ -135,6 +135,7 @@ Json calibrationJson(const CalibrationOutcome& c) {
           {"rms_mm", rounded(c.rms_mm, 1e-4)},
           {"R", mat(c.cam3d_to_manip.R)},
           {"t_mm", vec(c.cam3d_to_manip.t, 1e3, 1e-3)},
+          {"static_2d_rms_mm", {{"A", rounded(c.static_rms_a_mm, 1e-4)}, {"B", rounded(c.static_rms_b_mm, 1e-4)}}},
           {"audit_angle_to_truth_deg", rounded(c.angle_to_truth_deg, 1e-4)},
           {"audit_translation_to_truth_mm", rounded(c.translation_to_truth_mm, 1e-3)}};
 }

@@ -273,6 +273,7 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
     return out;
   }
   const pipeline::CalibrationResult cr = pipeline::calibrate(pairs, {}, true);
+  out.pairs = pairs;
   const pipeline::RigidFit& fit = cr.without_outliers ? *cr.without_outliers : cr.all_pairs;
   if (!fit.ok()) {
     out.error = "calibration: " + fit.message;
@@ -315,22 +316,23 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
       out.error = std::string("static 2D calibration of face ") + sim::toString(face) + ": too few dots seen";
       return out;
     }
-    double mx = 0;
-    Eigen::Vector3d mp = Eigen::Vector3d::Zero();
+    std::vector<double> xs;
+    std::vector<Eigen::Vector3d> ps;
     for (auto& [x, p] : obs) {
-      mx += x;
-      mp += p;
+      xs.push_back(x);
+      // The dots lie along the resting billet; the chalk meets every flaw on its plane.
+      ps.push_back(pipeline::ontoChalkPlane(fit.T_manip_cam3d, p));
+      const pipeline::Face pf = face == sim::BilletFace::kA ? pipeline::Face::kA : pipeline::Face::kB;
+      out.mt_pairs.push_back({static_cast<int>(out.mt_pairs.size()) + 1, pf, x, p});
     }
-    mx /= obs.size();
-    mp /= obs.size();
-    double sxx = 0;
-    Eigen::Vector3d sxp = Eigen::Vector3d::Zero();
-    for (auto& [x, p] : obs) {
-      sxx += (x - mx) * (x - mx);
-      sxp += (x - mx) * (p - mp);
+    const pipeline::StaticLineFit line_fit = pipeline::fitStaticLine(xs, ps);
+    if (!line_fit.ok()) {
+      out.error = std::string("static 2D calibration of face ") + sim::toString(face) + ": " + line_fit.message;
+      return out;
     }
-    sc.direction = sxx > 0 ? Eigen::Vector3d(sxp / sxx) : Eigen::Vector3d::Zero();
-    sc.origin_m = mp - mx * sc.direction;
+    sc.direction = line_fit.direction;
+    sc.origin_m = line_fit.origin_m;
+    (face == sim::BilletFace::kA ? out.static_rms_a_mm : out.static_rms_b_mm) = line_fit.rms_m * 1e3;
   }
   return out;
 }

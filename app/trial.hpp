@@ -45,6 +45,11 @@ struct CalibrationOutcome {
   int flagged = 0;                          ///< outliers the leave-one-out rule dropped
   line::StaticFaceCalibration static_a, static_b;
   bool static_calibrated = true;            ///< false: no static 2D calibration (a plant line)
+  double static_rms_a_mm = 0.0, static_rms_b_mm = 0.0;  ///< the static lines' fit, per face
+  /// What the procedure measured, as `billetmark calibrate` reads it (--pairs, --mt-pairs): the
+  /// 3D pairs of every placement (before outliers are dropped), and each face's (x_2d, p_M).
+  std::vector<pipeline::PointPair> pairs;
+  std::vector<pipeline::StaticPair> mt_pairs;
   double angle_to_truth_deg = 0.0;          ///< audit only: against the twin's true geometry
   double translation_to_truth_mm = 0.0;
 };

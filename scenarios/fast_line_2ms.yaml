@@ -9,4 +9,4 @@ expect:
   marked_min: 0.5
   mean_dev_mm_max: 2.0
   p95_dev_mm_max: 3.5
-  fully_covered_min: 0.0
+  fully_covered_min: 0.5

@@ -257,7 +257,7 @@ std::string ControllerConfig::validate() const {
   if (!fu.empty()) s << fu << "; ";
   if (!(chalk_offset_m > 0.0)) s << "controller.chalk_offset_m must be > 0; ";
   if (!static_calibrated && mode == RelocMode::kNone)
-    s << "mode none needs the static 2D camera calibration, and there is none; ";
+    s << "mode none needs the static 2D camera calibration, and there is none (calibrate --mt-pairs); ";
   if (!(acquisition_timeout_s > 0.0)) s << "controller.acquisition_timeout_s must be > 0; ";
   if (!(overdraw_m >= 0.0)) s << "controller.overdraw_m must be >= 0; ";
   if (!(pen_lead_s >= 0.0)) s << "controller.pen_lead_s must be >= 0; ";

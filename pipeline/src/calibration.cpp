@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <numeric>
+#include <sstream>
 #include <utility>
 
 #include <Eigen/LU>   // determinant()
@@ -262,6 +263,66 @@ CalibrationResult calibrate(const std::vector<PointPair>& pairs, const Calibrati
     for (const PointPair& pp : pairs) result.used_ids.push_back(pp.id);
   }
   return result;
+}
+
+Eigen::Vector3d ontoChalkPlane(const RigidTransform& T_manip_cam3d, const Eigen::Vector3d& p_m, double* along_m) {
+  const Eigen::Vector3d u = T_manip_cam3d.R.col(1).normalized();
+  const double a = (p_m - T_manip_cam3d.t).dot(u);
+  if (along_m) *along_m = a;
+  return p_m - a * u;
+}
+
+StaticLineFit fitStaticLine(const std::vector<double>& x_m, const std::vector<Eigen::Vector3d>& p_m,
+                            double min_span_m) {
+  StaticLineFit out;
+  if (x_m.size() != p_m.size()) {
+    out.message = std::to_string(x_m.size()) + " x_2d values for " + std::to_string(p_m.size()) + " points";
+    return out;
+  }
+  if (x_m.size() < 2) {
+    out.message = std::to_string(x_m.size()) + " pair(s): at least 2 are needed";
+    return out;
+  }
+  for (std::size_t i = 0; i < x_m.size(); ++i) {
+    if (!std::isfinite(x_m[i]) || !p_m[i].allFinite()) {
+      out.message = "pair " + std::to_string(i + 1) + " is not finite";
+      return out;
+    }
+  }
+  const auto [lo, hi] = std::minmax_element(x_m.begin(), x_m.end());
+  out.x_span_m = *hi - *lo;
+  if (!(out.x_span_m >= min_span_m)) {
+    std::ostringstream why;
+    why << "the pairs' x_2d span " << out.x_span_m * 1e3 << " mm (at least " << min_span_m * 1e3
+        << " mm is needed: spread the points across the face)";
+    out.message = why.str();
+    return out;
+  }
+  const double n = static_cast<double>(x_m.size());
+  double mx = 0;
+  Eigen::Vector3d mp = Eigen::Vector3d::Zero();
+  for (std::size_t i = 0; i < x_m.size(); ++i) {
+    mx += x_m[i];
+    mp += p_m[i];
+  }
+  mx /= n;
+  mp /= n;
+  double sxx = 0;
+  Eigen::Vector3d sxp = Eigen::Vector3d::Zero();
+  for (std::size_t i = 0; i < x_m.size(); ++i) {
+    sxx += (x_m[i] - mx) * (x_m[i] - mx);
+    sxp += (x_m[i] - mx) * (p_m[i] - mp);
+  }
+  out.direction = sxp / sxx;
+  out.origin_m = mp - mx * out.direction;
+  double ss = 0;
+  for (std::size_t i = 0; i < x_m.size(); ++i) {
+    const double r = (p_m[i] - (out.origin_m + x_m[i] * out.direction)).norm();
+    out.residuals_m.push_back(r);
+    ss += r * r;
+  }
+  out.rms_m = std::sqrt(ss / n);
+  return out;
 }
 
 }  // namespace billetmark::pipeline

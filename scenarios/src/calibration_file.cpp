@@ -18,7 +18,7 @@ CalibrationFile loadCalibrationFile(const std::string& path, double rotation_tol
   const detail::Doc doc = detail::Doc::load(path);
   const YAML::Node& root = doc.root();
   doc.onlyKeys(root, "", {"kind", "version", "created_utc", "source", "pair_count", "used_pairs",
-                          "R", "t_mm", "rms_mm", "residuals_mm", "outliers"});
+                          "R", "t_mm", "rms_mm", "residuals_mm", "outliers", "static_2d"});
   if (doc.text(root, "", "kind", "") != kKind)
     doc.error(root["kind"], "kind", std::string("expected '") + kKind + "'");
   CalibrationFile f;
@@ -68,6 +68,31 @@ CalibrationFile loadCalibrationFile(const std::string& path, double rotation_tol
       f.outliers.push_back({doc.integer(o[i], p, "k", 0), doc.number(o[i], p, "residual_mm") * 1e-3});
     }
   }
+  if (const YAML::Node st = root["static_2d"]; st.IsDefined()) {
+    doc.requireMap(st, "static_2d");
+    doc.onlyKeys(st, "static_2d", {"source", "A", "B"});
+    CalibrationFile::Static2d s2;
+    s2.source = doc.text(st, "static_2d", "source", "");
+    for (const char* face : {"A", "B"}) {
+      const std::string p = std::string("static_2d.") + face;
+      const YAML::Node n = st[face];
+      if (!n.IsDefined()) doc.error(st, p, "missing: both faces are calibrated together");
+      doc.requireMap(n, p);
+      doc.onlyKeys(n, p, {"origin_mm", "direction", "rms_mm", "pairs"});
+      CalibrationFile::StaticFace& sf = face[0] == 'A' ? s2.a : s2.b;
+      const std::vector<double> o = doc.numbers(n, p, "origin_mm", 3);
+      const std::vector<double> d = doc.numbers(n, p, "direction", 3);
+      sf.origin_m = Eigen::Vector3d(o[0], o[1], o[2]) * 1e-3;
+      sf.direction = Eigen::Vector3d(d[0], d[1], d[2]);
+      if (!sf.origin_m.allFinite()) doc.error(n["origin_mm"], p + ".origin_mm", "must be finite");
+      if (!sf.direction.allFinite() || !(sf.direction.norm() > 0.1) || !(sf.direction.norm() < 10.0))
+        doc.error(n["direction"], p + ".direction",
+                  "its length must lie between 0.1 and 10 (mm of M per mm of x_2d; a rigid face gives about 1)");
+      sf.rms_m = doc.number(n, p, "rms_mm", 0.0) * 1e-3;
+      sf.pairs = doc.integer(n, p, "pairs", 0);
+    }
+    f.static_2d = s2;
+  }
   return f;
 }
 
@@ -101,7 +126,26 @@ void saveCalibrationFile(const std::string& path, const CalibrationFile& f) {
     out << YAML::Flow << YAML::BeginMap << YAML::Key << "k" << YAML::Value << o.id << YAML::Key
         << "residual_mm" << YAML::Value << o.residual_m * 1e3 << YAML::EndMap;
   }
-  out << YAML::EndSeq << YAML::EndMap;
+  out << YAML::EndSeq;
+  if (f.static_2d) {
+    out << YAML::Key << "static_2d" << YAML::Value << YAML::BeginMap;
+    out << YAML::Key << "source" << YAML::Value << f.static_2d->source;
+    for (const char* face : {"A", "B"}) {
+      const CalibrationFile::StaticFace& sf = face[0] == 'A' ? f.static_2d->a : f.static_2d->b;
+      out << YAML::Key << face << YAML::Value << YAML::BeginMap;
+      out << YAML::Key << "origin_mm" << YAML::Value << YAML::Flow << YAML::BeginSeq;
+      for (int i = 0; i < 3; ++i) out << sf.origin_m(i) * 1e3;
+      out << YAML::EndSeq;
+      out << YAML::Key << "direction" << YAML::Value << YAML::Flow << YAML::BeginSeq;
+      for (int i = 0; i < 3; ++i) out << sf.direction(i);
+      out << YAML::EndSeq;
+      out << YAML::Key << "rms_mm" << YAML::Value << sf.rms_m * 1e3;
+      out << YAML::Key << "pairs" << YAML::Value << sf.pairs;
+      out << YAML::EndMap;
+    }
+    out << YAML::EndMap;
+  }
+  out << YAML::EndMap;
   std::ofstream file(path);
   if (!file) throw ConfigError(path + ": cannot write the calibration file");
   file << out.c_str() << "\n";

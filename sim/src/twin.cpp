@@ -152,6 +152,7 @@ struct Twin::Impl {
     int open_stroke = -1;     // index into strokes, or -1
     Eigen::Vector3d last_contact_b = Eigen::Vector3d::Zero();
     bool has_last_contact = false;
+    bool touched_last_step = false;  // the open stroke's previous step was in contact
   };
 
   TwinConfig config;
@@ -543,6 +544,15 @@ void Twin::Impl::updateChalk() {
     rec->max_compression_m = std::max(rec->max_compression_m, c.compression_m);
     std::vector<Eigen::Vector3d>& pts = rec->stroke.points;
     if (pts.empty() || (c.point_billet - pts.back()).norm() >= mc.chalk_point_spacing_m) {
+      // The chalk is dragged over the surface between two steps in contact. On a fast line a
+      // step moves it further than the spacing: the line drawn between goes in as points too.
+      const double spacing = mc.chalk_point_spacing_m;
+      const double gap = pts.empty() ? 0.0 : (c.point_billet - pts.back()).norm();
+      if (manip.touched_last_step && spacing > 0.0 && gap > 2.0 * spacing) {
+        const int n = static_cast<int>(std::ceil(gap / spacing));
+        const Eigen::Vector3d from = pts.back();
+        for (int k = 1; k < n; ++k) pts.push_back(from + (c.point_billet - from) * (static_cast<double>(k) / n));
+      }
       pts.push_back(c.point_billet);
       manip.has_last_contact = false;
     } else {
@@ -552,6 +562,7 @@ void Twin::Impl::updateChalk() {
   } else if (manip.pen >= 1.0) {
     ++rec->missed_steps;
   }
+  manip.touched_last_step = c.touching;
 }
 
 void Twin::Impl::closeStroke() {
@@ -559,6 +570,7 @@ void Twin::Impl::closeStroke() {
   ChalkStrokeRecord& rec = strokes[static_cast<std::size_t>(manip.open_stroke)];
   if (manip.has_last_contact) rec.stroke.points.push_back(manip.last_contact_b);  // end exactly
   manip.has_last_contact = false;
+  manip.touched_last_step = false;
   rec.open = false;
   rec.end_time_s = time_s;
   manip.open_stroke = -1;

@@ -205,6 +205,41 @@ check "replay --scenario for a moved session" test $? -eq 0
 fails_with "not a recorded session\|cannot read .*session.json" "$bm" replay --session "$work/devices"
 check "replay refuses a folder that is not a session" test $? -eq 0
 
+# calibrate on what the twin's calibration measured (run writes it as the pairs files a
+# commissioning engineer would fill in): the same 3D calibration, and the static 2D one
+"$bm" calibrate --pairs "$work/rec_run/calibration_pairs.csv" --drop-outliers \
+  --mt-pairs "$work/rec_run/calibration_mt_pairs.csv" --out "$work/calib_twin.yaml" --json >"$work/cal_twin.json"
+check "calibrate --mt-pairs exits 0" test $? -eq 0
+check "the twin's pairs give the twin's calibration" python3 -c "
+import json
+c = json.load(open('$work/cal_twin.json')); r = json.load(open('$work/rec_run/report.json'))['calibration']
+assert max(abs(a - b) for ra, rb in zip(c['R'], r['R']) for a, b in zip(ra, rb)) < 1e-6, (c['R'], r['R'])
+assert max(abs(a - b) for a, b in zip(c['t_mm'], r['t_mm'])) < 2e-3, (c['t_mm'], r['t_mm'])
+for f in 'AB':
+    s = c['static_2d'][f]
+    assert abs(s['rms_mm'] - r['static_2d_rms_mm'][f]) < 1e-3, (s, r['static_2d_rms_mm'])
+    assert abs(s['scale'] - 1) < 0.02 and s['rms_mm'] < 0.5 and len(s['pairs']) >= 2, s
+"
+check "the file holds the static calibration" grep -q "^static_2d:" "$work/calib_twin.yaml"
+sed 's/^\([0-9]*\),A,/\1,C,/' "$work/rec_run/calibration_mt_pairs.csv" >"$work/mt_bad_face.csv"
+fails_with "face: 'C' is not A or B" "$bm" calibrate --pairs "$work/rec_run/calibration_pairs.csv" --mt-pairs "$work/mt_bad_face.csv"
+check "static pairs: a bad face named" test $? -eq 0
+grep -v ',B,' "$work/rec_run/calibration_mt_pairs.csv" >"$work/mt_only_a.csv"
+fails_with "face B: 0 pair(s): at least 2 are needed" "$bm" calibrate --pairs "$work/rec_run/calibration_pairs.csv" --mt-pairs "$work/mt_only_a.csv"
+check "static pairs: a face without pairs refused" test $? -eq 0
+python3 -c "
+import sys
+out = []
+for l in open('$work/rec_run/calibration_mt_pairs.csv'):
+    c = l.rstrip().split(',')
+    if len(c) == 6 and c[0].isdigit(): c[2] = str(float(c[2]) * 2)  # x_2d in half-millimetre pixels
+    out.append(','.join(c))
+open('$work/mt_px.csv', 'w').write(chr(10).join(out) + chr(10))
+"
+fails_with "a rigid face gives 1" "$bm" calibrate --pairs "$work/rec_run/calibration_pairs.csv" --mt-pairs "$work/mt_px.csv" --out "$work/never.yaml"
+check "static pairs in the wrong unit refused" test $? -eq 0
+check "nothing written on a refused static fit" test ! -e "$work/never.yaml"
+
 # line: the controller on plant devices; what it cannot run on is refused by name before it starts
 cat >"$work/line_site.yaml" <<'YAML'
 site: bench
@@ -223,6 +258,9 @@ fails_with "could not be opened: device_error: cannot connect to 127.0.0.1:1" "$
 check "line names the device that did not open" test $? -eq 0
 fails_with "mode none needs the static 2D camera calibration" "${line[@]}" --site "$work/line_site.yaml" --mode none
 check "line refuses mode none" test $? -eq 0
+fails_with "could not be opened" "$bm" line --scenario "$scn" --calibration "$work/calib_twin.yaml" --out "$work/line" \
+  --duration-s 1 --fake-camera --site "$work/line_site.yaml" --mode none
+check "line takes mode none with the static 2D calibration" test $? -eq 0
 sed 's/^clock: steady/clock: sim/' "$work/line_site.yaml" >"$work/line_sim_clock.yaml"
 fails_with "the plant runs on wall time" "${line[@]}" --site "$work/line_sim_clock.yaml"
 check "line refuses the twin's clock" test $? -eq 0

@@ -752,4 +752,65 @@ TEST(Outlier, StopsWithThreePairsLeft) {
   EXPECT_EQ(res.used_ids.size() + res.outliers.size(), pairs.size());
 }
 
+
+// ---- The static 2D-camera calibration (mode none): x_2d -> M along a line per face ----
+
+using billetmark::pipeline::fitStaticLine;
+using billetmark::pipeline::ontoChalkPlane;
+using billetmark::pipeline::StaticLineFit;
+
+TEST(StaticLine, RecoversTheLineAndItsResiduals) {
+  const Eigen::Vector3d origin(-0.0312, 0.0021, -0.7701);
+  const Eigen::Vector3d direction = Eigen::Vector3d(0.70, 0.01, -0.71).normalized();
+  std::vector<double> x = {0.024, 0.069, 0.115, 0.030, 0.092};
+  std::vector<Eigen::Vector3d> p;
+  for (double xi : x) p.push_back(origin + xi * direction);
+  const StaticLineFit exact = fitStaticLine(x, p);
+  ASSERT_TRUE(exact.ok()) << exact.message;
+  EXPECT_LT((exact.origin_m - origin).norm(), 1e-12);
+  EXPECT_LT((exact.direction - direction).norm(), 1e-12);
+  EXPECT_LT(exact.rms_m, 1e-12);
+  EXPECT_NEAR(exact.x_span_m, 0.091, 1e-12);
+  // One point 3 mm off the line across it: its residual is the largest, and the RMS follows.
+  const Eigen::Vector3d off = direction.unitOrthogonal() * 0.003;
+  p[1] += off;  // the middle point: least squares takes up little of it
+  const StaticLineFit one_off = fitStaticLine(x, p);
+  ASSERT_TRUE(one_off.ok());
+  ASSERT_EQ(one_off.residuals_m.size(), 5u);
+  const auto worst = std::max_element(one_off.residuals_m.begin(), one_off.residuals_m.end());
+  EXPECT_EQ(worst - one_off.residuals_m.begin(), 1);
+  EXPECT_GT(*worst, 0.002);
+  EXPECT_LT(*worst, 0.003);
+  double ss = 0;
+  for (double r : one_off.residuals_m) ss += r * r;
+  EXPECT_NEAR(one_off.rms_m, std::sqrt(ss / 5.0), 1e-15);
+}
+
+TEST(StaticLine, RefusesWhatDoesNotDetermineALine) {
+  const Eigen::Vector3d p0(0, 0, -0.8), p1(0.05, 0, -0.85);
+  EXPECT_NE(fitStaticLine({0.02}, {p0}).message.find("at least 2"), std::string::npos);
+  EXPECT_NE(fitStaticLine({0.02, 0.07}, {p0}).message.find("2 x_2d values for 1 points"), std::string::npos);
+  const StaticLineFit same_x = fitStaticLine({0.050, 0.052}, {p0, p1});
+  EXPECT_FALSE(same_x.ok());
+  EXPECT_NE(same_x.message.find("span 2 mm"), std::string::npos) << same_x.message;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_NE(fitStaticLine({0.02, nan}, {p0, p1}).message.find("pair 2 is not finite"), std::string::npos);
+  EXPECT_NE(fitStaticLine({0.02, 0.07}, {p0, Eigen::Vector3d(nan, 0, 0)}).message.find("pair 2"), std::string::npos);
+}
+
+TEST(StaticLine, MarksAlongTheBilletLandOnTheChalkPlane) {
+  // The 3D camera's y_3d is the travel; T maps y_3d = 0 to where the chalk meets the flaw.
+  RigidTransform T;
+  T.R = Eigen::AngleAxisd(0.4, Eigen::Vector3d(0.2, -1, 0.5).normalized()).toRotationMatrix();
+  T.t = Eigen::Vector3d(0.134, -0.784, -0.074);
+  const Eigen::Vector3d q(0.031, 0.0, 0.55);  // on y_3d = 0
+  for (double along : {-0.2, 0.0, 0.15}) {
+    double a = 1.0;
+    const Eigen::Vector3d p = T.apply(q + Eigen::Vector3d(0, along, 0));
+    const Eigen::Vector3d on = ontoChalkPlane(T, p, &a);
+    EXPECT_NEAR(a, along, 1e-12);
+    EXPECT_LT((on - T.apply(q)).norm(), 1e-12);
+  }
+}
+
 }  // namespace

@@ -87,6 +87,50 @@ TEST(CalibrationFile, RefusesBadFiles) {
             std::string::npos);
 }
 
+TEST(CalibrationFile, KeepsTheStatic2dCalibration) {
+  CalibrationFile f;
+  f.T_manip_cam3d.t = Eigen::Vector3d(0.1, -0.7, -0.07);
+  CalibrationFile::Static2d s;
+  s.source = "mt_pairs.csv";
+  s.a = {Eigen::Vector3d(-0.03, 0.0011, -0.77), Eigen::Vector3d(0.7071, 0.001, -0.7071), 0.00005, 4};
+  s.b = {Eigen::Vector3d(-0.13, 0.0012, -0.83), Eigen::Vector3d(0.7071, -0.002, 0.7071), 0.00004, 5};
+  f.static_2d = s;
+  const std::string path = tempPath("calib_static.yaml");
+  saveCalibrationFile(path, f);
+  const CalibrationFile g = loadCalibrationFile(path);
+  ASSERT_TRUE(g.static_2d.has_value());
+  EXPECT_EQ(g.static_2d->source, "mt_pairs.csv");
+  EXPECT_TRUE(g.static_2d->a.origin_m.isApprox(s.a.origin_m, 1e-9));
+  EXPECT_TRUE(g.static_2d->a.direction.isApprox(s.a.direction, 1e-9));
+  EXPECT_TRUE(g.static_2d->b.origin_m.isApprox(s.b.origin_m, 1e-9));
+  EXPECT_TRUE(g.static_2d->b.direction.isApprox(s.b.direction, 1e-9));
+  EXPECT_NEAR(g.static_2d->b.rms_m, 0.00004, 1e-12);
+  EXPECT_EQ(g.static_2d->b.pairs, 5);
+  // A file without the key has no static calibration.
+  f.static_2d.reset();
+  saveCalibrationFile(path, f);
+  EXPECT_FALSE(loadCalibrationFile(path).static_2d.has_value());
+}
+
+TEST(CalibrationFile, RefusesABadStatic2dCalibration) {
+  const std::string path = tempPath("bad_static.yaml");
+  const std::string head =
+      "kind: billetmark.calibration.cam3d_to_manip\nR: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\nt_mm: [0, 0, 0]\n";
+  const std::string a = "  A: {origin_mm: [0, 0, 0], direction: [1, 0, 0]}\n";
+  writeText(path, head + "static_2d:\n" + a);
+  const std::string e1 = errorOf([&] { loadCalibrationFile(path); });
+  EXPECT_NE(e1.find("static_2d.B: missing"), std::string::npos) << e1;
+  writeText(path, head + "static_2d:\n" + a + "  B: {origin_mm: [0, 0, 0], direction: [0, 0, 0]}\n");
+  const std::string e2 = errorOf([&] { loadCalibrationFile(path); });
+  EXPECT_NE(e2.find("static_2d.B.direction"), std::string::npos) << e2;
+  writeText(path, head + "static_2d:\n" + a + "  B: {origin_mm: [0, .nan, 0], direction: [1, 0, 0]}\n");
+  const std::string e3 = errorOf([&] { loadCalibrationFile(path); });
+  EXPECT_NE(e3.find("static_2d.B.origin_mm"), std::string::npos) << e3;
+  writeText(path, head + "static_2d:\n" + a + "  B: {origin_mm: [0, 0, 0], direction: [1, 0, 0], gain: 2}\n");
+  const std::string e4 = errorOf([&] { loadCalibrationFile(path); });
+  EXPECT_NE(e4.find("gain: unknown key"), std::string::npos) << e4;
+}
+
 TEST(RelocalizationConfig, DefaultsRoundTripAndOverrides) {
   const RelocalizationConfig d = parseRelocalizationConfig(defaultRelocalizationConfigYaml(), "defaults");
   const pipeline::FaceExtractionConfig def;

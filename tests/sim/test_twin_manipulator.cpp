@@ -2,6 +2,7 @@
 // and the chalk's trace recorded in billet coordinates, with misses and bottoming out.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -119,9 +120,10 @@ struct MarkingRig {
   TwinConfig config;
   std::unique_ptr<Twin> twin;
   int billet = -1;
-  explicit MarkingRig(double press_m) {
+  explicit MarkingRig(double press_m, double speed_m_s = 0.2, double length_m = 4.0, double head_m = 13.5) {
+    config.line.roller_surface_speed_m_s = speed_m_s;
     twin = std::make_unique<Twin>(config, 5);
-    billet = twin->addBillet(billetOfLength(4.0), {}, 13.5);  // 9.5..13.5: under the chalk at 11.8
+    billet = twin->addBillet(billetOfLength(length_m), {}, head_m);  // 9.5..13.5: under the chalk at 11.8
     twin->stepFor(0.05);
     const ManipulatorConfig& mc = config.manipulator;
     const Eigen::Vector3d axis_w = mc.T_world_M.linear() * mc.tool_axis_in_m;
@@ -169,6 +171,34 @@ TEST(TwinManipulator, ChalkTraceIsRecordedOnTheBilletInItsOwnCoordinates) {
   }
   // The trace covers what ran under the chalk while it was down.
   EXPECT_NEAR(pts.front().y() - pts.back().y(), 0.2 * rec.touching_steps * 0.001, 0.002);
+}
+
+TEST(TwinManipulator, AFastLinesChalkTraceHasNoGaps) {
+  // At 2 m/s a 1 ms step moves the billet 2 mm under the chalk: the line drawn between two
+  // steps' contacts is in the trace too, so the metrics see the mark the chalk made.
+  MarkingRig rig(0.005, 2.0, 8.0, 14.5);
+  Twin& twin = *rig.twin;
+  twin.penDown(9);
+  twin.stepFor(0.4);
+  twin.penUp();
+  twin.stepFor(0.3);
+  ASSERT_EQ(twin.chalkStrokes().size(), 1u);
+  const ChalkStrokeRecord& rec = twin.chalkStrokes().front();
+  EXPECT_EQ(rec.missed_steps, 0);
+  const std::vector<Eigen::Vector3d>& pts = rec.stroke.points;
+  ASSERT_GT(pts.size(), 100u);
+  const double spacing = rig.config.manipulator.chalk_point_spacing_m;
+  const BilletGeometry& g = twin.billetGeometry(rig.billet);
+  double max_gap = 0.0;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    EXPECT_NEAR(sectionSignedDistance(g, pts[i]), 0.0, 1e-6);  // between contacts on a flat face
+    EXPECT_NEAR(pts[i].x() * std::sqrt(2.0), 0.07, 0.001);
+    if (i > 0) max_gap = std::max(max_gap, (pts[i] - pts[i - 1]).norm());
+  }
+  EXPECT_LE(max_gap, spacing + 1e-9);
+  // The case it is about: the billet ran more than twice the spacing per step under the chalk.
+  const double per_step = (pts.front().y() - pts.back().y()) / rec.touching_steps;
+  EXPECT_GT(per_step, 2.0 * spacing) << per_step;
 }
 
 TEST(TwinManipulator, ChalkOutOfReachIsRecordedAsMissed) {

@@ -13,6 +13,8 @@
 
 #include <Eigen/Core>
 
+#include "pipeline/geometry.hpp"
+
 namespace billetmark::pipeline {
 
 /// A proper rigid motion: p_target = R * p_source + t (Eq. 7). R is assumed orthonormal with
@@ -112,5 +114,42 @@ struct CalibrationResult {
 /// is judged against), so only one gross error among few pairs is reliably caught.
 CalibrationResult calibrate(const std::vector<PointPair>& pairs,
                             const CalibrationConfig& config = {}, bool drop_outliers = false);
+
+/// The static 2D-camera -> manipulator calibration of one face, which the paper's initial method
+/// uses: p_M(x) = origin + x * direction, where x is the flaw's x_2d (across the face from its
+/// reference edge) and p_M the manipulator's contact point, with the billet at its calibrated
+/// place. Least squares over (x_2d, p_M) pairs. The face is rigid, so |direction| is about 1.
+struct StaticLineFit {
+  std::string message;  ///< why it failed; empty when ok
+  Eigen::Vector3d origin_m = Eigen::Vector3d::Zero();
+  Eigen::Vector3d direction = Eigen::Vector3d::UnitX();
+  std::vector<double> residuals_m;  ///< |p - (origin + x direction)| per pair, input order
+  double rms_m = 0.0;
+  double x_span_m = 0.0;  ///< max x - min x over the pairs
+
+  bool ok() const { return message.empty(); }
+};
+
+/// One point of the static calibration: a mark's x_2d on `face` and the manipulator's contact
+/// point where it made the mark.
+struct StaticPair {
+  int id = 0;
+  Face face = Face::kA;
+  double x2d_m = 0.0;
+  Eigen::Vector3d p_manip_m = Eigen::Vector3d::Zero();
+};
+
+/// p (in M) slid along the line's travel onto the chalk's plane. The travel in M is the 3D
+/// camera's y_3d axis (R e_y), and the chalk meets a flaw where T_manip_cam3d maps y_3d = 0, so
+/// the plane is {p : (p - t) . R e_y = 0}. A static calibration's marks lie along the resting
+/// billet wherever the robot could make them; their targets lie on this plane. `along_m`, when
+/// given, receives how far p was from it.
+Eigen::Vector3d ontoChalkPlane(const RigidTransform& T_manip_cam3d, const Eigen::Vector3d& p_m,
+                               double* along_m = nullptr);
+
+/// Fails (with the reason) on fewer than 2 pairs, unequal lengths, a non-finite value, or x_2d
+/// values spanning less than min_span_m (the direction is then not determined).
+StaticLineFit fitStaticLine(const std::vector<double>& x_m, const std::vector<Eigen::Vector3d>& p_m,
+                            double min_span_m = 0.005);
 
 }  // namespace billetmark::pipeline
