@@ -20,6 +20,7 @@ add_executable(billetmark
   cmd_run.cpp
   cmd_replay.cpp
   cmd_line.cpp
+  cmd_marks.cpp
   cmd_sweep.cpp
   run_support.cpp
   cmd_sim.cpp

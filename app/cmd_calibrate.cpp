@@ -124,9 +124,10 @@ int run(const CalibrateOptions& o) {
                    (result.without_outliers ? result.without_outliers->message : "not computed"));
   const pipeline::RigidFit& final_fit = dropped ? *result.without_outliers : result.all_pairs;
   const pipeline::RigidTransform& T = final_fit.T_manip_cam3d;
-  Json j;
+  Json static_json;
   std::optional<scenarios::CalibrationFile::Static2d> static_2d;
-  if (!o.mt_pairs_path.empty()) static_2d = fitStatic2d(o, T, j);
+  if (!o.mt_pairs_path.empty()) static_2d = fitStatic2d(o, T, static_json);
+  Json j;
 
   // Residual of every input pair, in input order, against the transform that is kept.
   std::vector<double> residuals;
@@ -157,6 +158,7 @@ int run(const CalibrateOptions& o) {
   j["dropped_outliers"] = dropped;
   j["fits"]["all_pairs"] = fitJson(result.all_pairs, all_ids);
   if (dropped) j["fits"]["without_outliers"] = fitJson(*result.without_outliers, result.used_ids);
+  if (static_2d) j["static_2d"] = static_json["static_2d"];
 
   const bool refuse = !result.outliers.empty() && !o.drop_outliers && !o.keep_outliers;
   if (!o.out_path.empty() && !refuse) {

@@ -21,5 +21,6 @@ Command addSynthCloudCommand(CLI::App& app);
 Command addDevicesCommand(CLI::App& app);
 Command addReplayCommand(CLI::App& app);
 Command addLineCommand(CLI::App& app);
+Command addMarksCommand(CLI::App& app);
 
 }  // namespace billetmark::app

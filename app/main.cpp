@@ -33,6 +33,8 @@ int main(int argc, char** argv) {
   add("merge", "Combine the shards of a sweep into what one machine would have written",
       addMergeCommand);
   add("line", "Run the line controller on the plant's devices (a site file), until stopped", addLineCommand);
+  add("marks", "Find the static calibration's chalk marks in a 2D camera's frames (before, after): their x_2d",
+      addMarksCommand);
   add("replay", "Play a session recorded by `run --record` back to the controller; compare what it did",
       addReplayCommand);
   add("sim", "Write the twin's frames, cloud and VTK scene at one moment of a scenario", addSimCommand);

@@ -150,6 +150,7 @@ std::string CalibrationProcedure::validate() const {
   std::ostringstream s;
   if (points < 4) s << "calibration.points must be >= 4; ";
   if (!(picking_error_m >= 0.0)) s << "calibration.picking_error_mm must be >= 0; ";
+  if (!(static_picking_error_m >= 0.0)) s << "calibration.static_picking_error_mm must be >= 0; ";
   if (placements < 1) s << "calibration.placements must be >= 1; ";
   if (!(placement_spacing_m >= 0.0)) s << "calibration.placement_spacing_m must be >= 0; ";
   if (!(approach_m >= 0.0)) s << "calibration.approach_m must be >= 0; ";
@@ -292,7 +293,11 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
   out.translation_to_truth_mm = (T_true.translation() - fit.T_manip_cam3d.t).norm() * 1e3;
 
   // 3. Mode none's static calibration: the dots seen by each face's MT camera with the billet at
-  //    rest at the detection station; x_2d -> M by a least-squares line per face.
+  //    rest at the detection station; x_2d -> M by a least-squares line per face. A person reading
+  //    the marks off the image by hand adds static_picking_error_m to each x_2d (its own stream:
+  //    the rest of the calibration stays as it is).
+  std::mt19937_64 static_rng(seed ^ 0x57A71Cu);
+  std::normal_distribution<double> static_pick(0.0, proc.static_picking_error_m > 0 ? proc.static_picking_error_m : 1.0);
   for (sim::BilletFace face : {sim::BilletFace::kA, sim::BilletFace::kB}) {
     const render::MtCameraConfig& mc = face == sim::BilletFace::kA ? rest.camera_a : rest.camera_b;
     const hal::MtCameraGeometry geo = hal::mtCameraGeometry(mc, face, rest.layout);
@@ -308,7 +313,8 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
       if (!before.error.empty() || !after.error.empty() || before.mono8.empty()) continue;
       double u = 0, v = 0;
       if (!newBrightBlob(before.mono8, after.mono8, after.width, proc.dot_min_increase, u, v)) continue;
-      const double x2d = (geo.flip_columns ? geo.x_origin_px - u : u - geo.x_origin_px) * geo.mm_per_px * 1e-3;
+      double x2d = (geo.flip_columns ? geo.x_origin_px - u : u - geo.x_origin_px) * geo.mm_per_px * 1e-3;
+      if (proc.static_picking_error_m > 0) x2d += static_pick(static_rng);
       obs.emplace_back(x2d, d.p_manip);
     }
     line::StaticFaceCalibration& sc = face == sim::BilletFace::kA ? out.static_a : out.static_b;
@@ -749,6 +755,7 @@ CalibrationProcedure scenarioCalibration(const scenarios::Scenario& s) {
   CalibrationProcedure p;
   p.points = s.calibration_points;
   p.picking_error_m = s.picking_error_mm * 1e-3;
+  p.static_picking_error_m = s.static_picking_error_mm * 1e-3;
   p.placements = s.calibration_placements;
   p.placement_spacing_m = s.calibration_placement_spacing_m;
   p.approach_m = s.calibration_approach_m;

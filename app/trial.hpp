@@ -58,6 +58,8 @@ struct CalibrationOutcome {
 struct CalibrationProcedure {
   int points = 8;                ///< chalk dots at each placement
   double picking_error_m = 0.0;  ///< a person picking the dots by hand: Gaussian per axis, m
+  /// The static 2D calibration's marks read off the MT images by hand: Gaussian on x_2d, m.
+  double static_picking_error_m = 0.0;
   /// The calibration billet is set down (or carried in) at this many places along the line, each
   /// `placement_spacing_m` further downstream, with its dots always under the chalk and the 3D
   /// camera (so further back on the billet at each), and one SVD fit takes the pairs of all. A

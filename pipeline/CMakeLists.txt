@@ -10,7 +10,8 @@ add_library(billetmark_pipeline
   src/point_cloud.cpp
   src/projection.cpp
   src/section_turn.cpp
-  src/mt_section.cpp)
+  src/mt_section.cpp
+  src/marks.cpp)
 add_library(billetmark::pipeline ALIAS billetmark_pipeline)
 target_include_directories(billetmark_pipeline PUBLIC include)
 target_link_libraries(billetmark_pipeline

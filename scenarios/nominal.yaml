@@ -23,6 +23,9 @@ perturbations:
 calibration:
   points: 8
   picking_error_mm: 0.0
+  # Each static 2D calibration mark's x_2d read off the MT image by hand (Gaussian sd, mm); the
+  # twin finds them in the image (0).
+  static_picking_error_mm: 0.0
 # expect: the issue's targets for the nominal line (p95 of the per-flaw mean |d| <= 1.0 mm, every
 # flaw fully covered), met on this build; the scenarios based on this file set their own.
 expect:

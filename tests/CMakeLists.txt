@@ -14,7 +14,7 @@ target_link_libraries(test_detection PRIVATE billetmark::pipeline billetmark_tes
 billetmark_test(test_descriptor pipeline/test_descriptor.cpp pipeline/test_fusion.cpp)
 target_link_libraries(test_descriptor PRIVATE billetmark::pipeline billetmark_test_support)
 
-billetmark_test(test_calibration pipeline/test_calibration.cpp)
+billetmark_test(test_calibration pipeline/test_calibration.cpp pipeline/test_marks.cpp)
 target_link_libraries(test_calibration PRIVATE billetmark::pipeline)
 
 billetmark_test(test_projection pipeline/test_projection.cpp pipeline/test_mt_section.cpp)

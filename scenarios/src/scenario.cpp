@@ -236,6 +236,7 @@ const std::map<std::string, Field>& schema() {
       {"refresh.twist_min_points", integer(&Scenario::refresh_twist_min_points, 3, 10000000)},
       {"calibration.points", integer(&Scenario::calibration_points, 4, 40)},
       {"calibration.picking_error_mm", number(&Scenario::picking_error_mm, 0, 100)},
+      {"calibration.static_picking_error_mm", number(&Scenario::static_picking_error_mm, 0, 100)},
       {"calibration.approach_m", number(&Scenario::calibration_approach_m, 0, 10)},
       {"calibration.approach_speed_m_s", number(&Scenario::calibration_approach_speed_m_s, 0.01, 5.0)},
       {"calibration.placements", integer(&Scenario::calibration_placements, 1, 20)},

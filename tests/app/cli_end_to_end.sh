@@ -240,6 +240,41 @@ fails_with "a rigid face gives 1" "$bm" calibrate --pairs "$work/rec_run/calibra
 check "static pairs in the wrong unit refused" test $? -eq 0
 check "nothing written on a refused static fit" test ! -e "$work/never.yaml"
 
+# marks: the static calibration's chalk marks in a 2D camera's frames, x_2d as the controller maps
+# columns (frames as the scenario's camera gives them: 1936 x 1216)
+python3 -c "
+import math
+w, h = 1936, 1216
+def frame(path, marks):
+    px = bytearray(w * h)
+    for r in range(h):
+        px[r * w:(r + 1) * w] = bytes(60 + (c % 29) for c in range(w))
+    for (u, v) in marks:
+        for r in range(int(v) - 12, int(v) + 13):
+            for c in range(int(u) - 12, int(u) + 13):
+                if math.hypot(c - u, r - v) <= 7: px[r * w + c] = 200
+    open(path, 'wb').write(b'P5 %d %d 255\\n' % (w, h) + bytes(px))
+frame('$work/mt_before.pgm', [])
+frame('$work/mt_after.pgm', [(700.0, 400.0), (1300.0, 800.0)])
+frame('$work/mt_small.pgm', [])
+"
+"$bm" marks --scenario "$scn" --face A --before "$work/mt_before.pgm" --after "$work/mt_after.pgm" --json >"$work/marks.json"
+check "marks exits 0" test $? -eq 0
+check "marks: both, x_2d through the camera's columns" python3 -c "
+import json
+d = json.load(open('$work/marks.json')); m = d['marks']
+assert len(m) == 2, d
+for mk, u in zip(m, (700.0, 1300.0)) if not d['flip_columns'] else zip(m, (1300.0, 700.0)):
+    assert abs(mk['u_px'] - u) < 0.1, mk  # the background's ramp weighs the centroid a little
+    x = (d['x_origin_px'] - u if d['flip_columns'] else u - d['x_origin_px']) * d['mm_per_px']
+    assert abs(mk['x2d_mm'] - x) < 0.01, (mk, x)
+"
+fails_with "no mark found" "$bm" marks --scenario "$scn" --before "$work/mt_before.pgm" --after "$work/mt_small.pgm"
+check "marks: none found is an error" test $? -eq 0
+printf 'P5 10 10 255\n' >"$work/tiny.pgm" && head -c 100 /dev/zero >>"$work/tiny.pgm"
+fails_with "10x10, but the scenario's camera of face B is 1936x1216" "$bm" marks --scenario "$scn" --face B --before "$work/tiny.pgm" --after "$work/tiny.pgm"
+check "marks: a frame of another size refused" test $? -eq 0
+
 # line: the controller on plant devices; what it cannot run on is refused by name before it starts
 cat >"$work/line_site.yaml" <<'YAML'
 site: bench

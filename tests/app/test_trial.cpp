@@ -347,16 +347,56 @@ TEST(TrialDeterminism, ATrialAfterAnotherOnTheSameThreadIsTheSameAsAlone) {
 // The calibration's dots are found in the 3D frame by the depth around them. A speckle outlier
 // or a flying pixel in that window once tilted the fitted plane past its flatness check and lost
 // the dot: with the nominal line's seed 3, 3 of 8 dots were lost.
-TEST(TrialCalibration, EveryDotIsFoundThoughItsDepthWindowHoldsOutliers) {
+namespace {
+/// The calibration in the twin of the nominal line's seed 3, the billet at one placement.
+app::CalibrationOutcome calibrateSeed3(app::CalibrationProcedure proc, app::TrialSpec* spec_out = nullptr) {
   const scenarios::Scenario sc = scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {"seed=3"});
   const app::TrialSpec spec = app::scenarioTrialSpec(sc);
-  app::CalibrationProcedure one_placement;
-  one_placement.placements = 1;
-  const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 3, one_placement);
+  if (spec_out) *spec_out = spec;
+  proc.placements = 1;
+  return app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 3, proc);
+}
+}  // namespace
+
+TEST(TrialCalibration, EveryDotIsFoundThoughItsDepthWindowHoldsOutliers) {
+  const app::CalibrationOutcome cal = calibrateSeed3({});
   ASSERT_EQ(cal.error, "");
   EXPECT_EQ(cal.points, 8);
   EXPECT_EQ(cal.flagged, 0);
   EXPECT_LT(cal.rms_mm, 0.5);
+}
+
+// The static 2D calibration's dots lie along the resting billet, up to 210 mm either side of the
+// chalk's plane. Fitted as they lie, that spread went into the x_2d line: a flaw's chalk started
+// up to 60 mm early or late with where it lay across its face. Slid onto the plane first, every
+// static target lies on it, and the line moves 1 mm in M per mm of x_2d, as a rigid face does.
+TEST(TrialCalibration, TheStaticCalibrationsTargetsLieOnTheChalksPlane) {
+  const app::CalibrationOutcome cal = calibrateSeed3({});
+  ASSERT_EQ(cal.error, "");
+  const Eigen::Vector3d u = cal.cam3d_to_manip.R.col(1);
+  const Eigen::Vector3d t = cal.cam3d_to_manip.t;
+  double farthest_mark_m = 0.0;
+  for (const auto& p : cal.mt_pairs) farthest_mark_m = std::max(farthest_mark_m, std::abs((p.p_manip_m - t).dot(u)));
+  EXPECT_GT(farthest_mark_m, 0.1);  // the case: marks far from the plane
+  for (const line::StaticFaceCalibration* f : {&cal.static_a, &cal.static_b}) {
+    EXPECT_NEAR(f->direction.norm(), 1.0, 0.01);
+    for (double x : {0.0, 0.07, 0.14}) EXPECT_LT(std::abs((f->origin_m + x * f->direction - t).dot(u)), 1e-4) << x;
+  }
+  // Fitted as they lay, the residuals were up to 197 mm (the spread along the billet).
+  EXPECT_LT(cal.static_rms_a_mm, 0.6);
+  EXPECT_LT(cal.static_rms_b_mm, 0.6);
+
+  // Marks read off the image by hand: the static lines move, the 3D calibration does not.
+  app::CalibrationProcedure by_hand;
+  by_hand.static_picking_error_m = 0.002;
+  const app::CalibrationOutcome h = calibrateSeed3(by_hand);
+  ASSERT_EQ(h.error, "");
+  EXPECT_EQ(h.cam3d_to_manip.R, cal.cam3d_to_manip.R);
+  EXPECT_EQ(h.cam3d_to_manip.t, cal.cam3d_to_manip.t);
+  EXPECT_GT((h.static_a.origin_m - cal.static_a.origin_m).norm() + (h.static_b.origin_m - cal.static_b.origin_m).norm(), 1e-4);
+  EXPECT_GT(h.static_rms_a_mm + h.static_rms_b_mm, cal.static_rms_a_mm + cal.static_rms_b_mm);
+  by_hand.static_picking_error_m = -1.0;
+  EXPECT_NE(by_hand.validate().find("calibration.static_picking_error_mm"), std::string::npos);
 }
 
 namespace {

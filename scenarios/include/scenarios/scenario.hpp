@@ -110,6 +110,8 @@ struct Scenario {
   // calibration (Section 6.1 in the twin)
   int calibration_points = 8;
   double picking_error_mm = 0.0;
+  /// The static 2D calibration's marks read off the MT images by hand: Gaussian on each x_2d, mm.
+  double static_picking_error_mm = 0.0;
   /// The calibration billet is carried into each of its places by the rollers from this far
   /// upstream and stopped there, as the line would bring it (0: set down at rest in place; over
   /// six seeds of the nominal line the two were as far from the truth, 0.32 and 0.34 mm).
