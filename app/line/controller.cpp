@@ -1129,7 +1129,10 @@ std::string LineController::run(double t_end_s, const std::function<bool()>& don
       step = "started";
     }
     if (st != hal::Status::kOk) {
-      const std::string why = d->lastError();
+      // A backend's message may start with the device's name already: it is said once.
+      std::string why = d->lastError();
+      const std::string own = d->name() + ": ";
+      if (why.rfind(own, 0) == 0) why = why.substr(own.size());
       return "device " + d->name() + " could not be " + step + ": " + hal::toString(st) + (why.empty() ? "" : ": " + why);
     }
   }

@@ -601,6 +601,33 @@ TEST_F(PlantBackends, TheLineControllerRunsOnThePlantsBackends) {
   std::filesystem::remove_all(session);
 }
 
+// The Aravis backend's own message starts with the device's name; the controller says it once.
+TEST_F(PlantBackends, TheLineControllerNamesADeviceThatDidNotOpenOnce) {
+  const hal::SiteConfig site = scenarios::parseSiteFile(
+      "clock: steady\ndevices:\n"
+      "  camera_a: {backend: aravis, id: Basler-0000}\n  camera_b: {backend: aravis, id: Fake_1}\n"
+      "  camera3d: {backend: aravis, id: Fake_1, depth_format: Mono16, depth_scale_mm: 0.05, fx_px: 1200, cx_px: 256, cy_px: 256}\n"
+      "  e1: {backend: modbus, address: 127.0.0.1, port: 1, register: 0, counts_per_mm: 4.0}\n"
+      "  e2: {backend: modbus, address: 127.0.0.1, port: 1, register: 2, counts_per_mm: 4.0}\n"
+      "  io: {backend: modbus, address: 127.0.0.1, port: 1}\n  manipulator: {backend: modbus, address: 127.0.0.1, port: 1}\n",
+      "bench.yaml");
+  hal::enableAravisFakeCamera();
+  hal::AssembledDevices plant;
+  ASSERT_EQ(hal::builtinRegistry().assemble(site, nullptr, plant), "");
+  app::TrialSpec spec = app::scenarioTrialSpec(
+      scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {}));
+  app::CalibrationOutcome cal;
+  cal.static_calibrated = false;
+  line::LineController ctl(app::trialControllerConfig(spec, cal),
+                           {plant.clock, plant.camera_a, plant.camera_b, plant.camera3d, plant.e1, plant.e2,
+                            plant.manipulator, plant.io});
+  const std::string err = ctl.run(plant.clock->nowS() + 1.0);
+  const std::string name = plant.camera_a->name();
+  EXPECT_NE(err.find("device " + name + " could not be opened: device_error: no camera 'Basler-0000'"), std::string::npos)
+      << err;
+  EXPECT_EQ(err.find(name, err.find(name) + name.size()), std::string::npos) << err;
+}
+
 TEST_F(PlantBackends, TheLineControllerSaysWhichPlantDeviceDidNotStart) {
   ModbusServer e2, io, arm;
   const hal::SiteConfig site = scenarios::parseSiteFile(
