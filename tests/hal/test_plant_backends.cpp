@@ -601,19 +601,14 @@ TEST_F(PlantBackends, TheLineControllerRunsOnThePlantsBackends) {
   std::filesystem::remove_all(session);
 }
 
-// The Aravis backend's own message starts with the device's name; the controller says it once.
-TEST_F(PlantBackends, TheLineControllerNamesADeviceThatDidNotOpenOnce) {
-  const hal::SiteConfig site = scenarios::parseSiteFile(
-      "clock: steady\ndevices:\n"
-      "  camera_a: {backend: aravis, id: Basler-0000}\n  camera_b: {backend: aravis, id: Fake_1}\n"
-      "  camera3d: {backend: aravis, id: Fake_1, depth_format: Mono16, depth_scale_mm: 0.05, fx_px: 1200, cx_px: 256, cy_px: 256}\n"
-      "  e1: {backend: modbus, address: 127.0.0.1, port: 1, register: 0, counts_per_mm: 4.0}\n"
-      "  e2: {backend: modbus, address: 127.0.0.1, port: 1, register: 2, counts_per_mm: 4.0}\n"
-      "  io: {backend: modbus, address: 127.0.0.1, port: 1}\n  manipulator: {backend: modbus, address: 127.0.0.1, port: 1}\n",
-      "bench.yaml");
+namespace {
+/// The line controller on the plant devices of `site_text`, run for 1 s of the steady clock: its
+/// error (or why the site could not be assembled), with the devices in `plant` for their names.
+std::string runLineOnSite(const std::string& site_text, hal::AssembledDevices& plant) {
+  const hal::SiteConfig site = scenarios::parseSiteFile(site_text, "bench.yaml");
   hal::enableAravisFakeCamera();
-  hal::AssembledDevices plant;
-  ASSERT_EQ(hal::builtinRegistry().assemble(site, nullptr, plant), "");
+  const std::string assembled = hal::builtinRegistry().assemble(site, nullptr, plant);
+  if (!assembled.empty()) return "the site was not assembled: " + assembled;
   app::TrialSpec spec = app::scenarioTrialSpec(
       scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {}));
   app::CalibrationOutcome cal;
@@ -621,7 +616,22 @@ TEST_F(PlantBackends, TheLineControllerNamesADeviceThatDidNotOpenOnce) {
   line::LineController ctl(app::trialControllerConfig(spec, cal),
                            {plant.clock, plant.camera_a, plant.camera_b, plant.camera3d, plant.e1, plant.e2,
                             plant.manipulator, plant.io});
-  const std::string err = ctl.run(plant.clock->nowS() + 1.0);
+  return ctl.run(plant.clock->nowS() + 1.0);
+}
+}  // namespace
+
+// The Aravis backend's own message starts with the device's name; the controller says it once.
+TEST_F(PlantBackends, TheLineControllerNamesADeviceThatDidNotOpenOnce) {
+  hal::AssembledDevices plant;
+  const std::string err = runLineOnSite(
+      "clock: steady\ndevices:\n"
+      "  camera_a: {backend: aravis, id: Basler-0000}\n  camera_b: {backend: aravis, id: Fake_1}\n"
+      "  camera3d: {backend: aravis, id: Fake_1, depth_format: Mono16, depth_scale_mm: 0.05, fx_px: 1200, cx_px: 256, cy_px: 256}\n"
+      "  e1: {backend: modbus, address: 127.0.0.1, port: 1, register: 0, counts_per_mm: 4.0}\n"
+      "  e2: {backend: modbus, address: 127.0.0.1, port: 1, register: 2, counts_per_mm: 4.0}\n"
+      "  io: {backend: modbus, address: 127.0.0.1, port: 1}\n  manipulator: {backend: modbus, address: 127.0.0.1, port: 1}\n",
+      plant);
+  ASSERT_TRUE(plant.camera_a) << err;
   const std::string name = plant.camera_a->name();
   EXPECT_NE(err.find("device " + name + " could not be opened: device_error: no camera 'Basler-0000'"), std::string::npos)
       << err;
@@ -630,7 +640,8 @@ TEST_F(PlantBackends, TheLineControllerNamesADeviceThatDidNotOpenOnce) {
 
 TEST_F(PlantBackends, TheLineControllerSaysWhichPlantDeviceDidNotStart) {
   ModbusServer e2, io, arm;
-  const hal::SiteConfig site = scenarios::parseSiteFile(
+  hal::AssembledDevices plant;
+  const std::string err = runLineOnSite(
       "clock: steady\ndevices:\n"
       "  camera_a: {backend: aravis, id: Fake_1}\n  camera_b: {backend: aravis, id: Fake_1}\n"
       "  camera3d: {backend: aravis, id: Fake_1, depth_format: Mono16, depth_scale_mm: 0.05, fx_px: 1200, cx_px: 256, cy_px: 256}\n"
@@ -638,18 +649,8 @@ TEST_F(PlantBackends, TheLineControllerSaysWhichPlantDeviceDidNotStart) {
       "  e2: {backend: modbus, address: 127.0.0.1, port: " + std::to_string(e2.port()) + ", register: 0, counts_per_mm: 4.0}\n"
       "  io: {backend: modbus, address: 127.0.0.1, port: " + std::to_string(io.port()) + ", eye_detection: 0, eye_camera3d: 1, eye_chalk: 2}\n"
       "  manipulator: {backend: modbus, address: 127.0.0.1, port: " + std::to_string(arm.port()) + "}\n",
-      "bench.yaml");
-  hal::enableAravisFakeCamera();
-  hal::AssembledDevices plant;
-  ASSERT_EQ(hal::builtinRegistry().assemble(site, nullptr, plant), "");
-  app::TrialSpec spec = app::scenarioTrialSpec(
-      scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {}));
-  app::CalibrationOutcome cal;
-  cal.static_calibrated = false;
-  line::LineController ctl(app::trialControllerConfig(spec, cal),
-                           {plant.clock, plant.camera_a, plant.camera_b, plant.camera3d, plant.e1, plant.e2,
-                            plant.manipulator, plant.io});
-  const std::string err = ctl.run(plant.clock->nowS() + 1.0);
+      plant);
+  ASSERT_TRUE(plant.e1) << err;
   EXPECT_NE(err.find("device " + plant.e1->name() + " could not be opened: device_error: cannot connect to 127.0.0.1:1"),
             std::string::npos)
       << err;
