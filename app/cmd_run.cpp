@@ -157,6 +157,20 @@ std::vector<std::string> checkExpect(const scenarios::ScenarioExpect& e, const S
   if (e.false_detections_max && s.false_det > *e.false_detections_max) {
     fail("false_detections " + std::to_string(s.false_det) + " > " + std::to_string(*e.false_detections_max));
   }
+  if (e.descriptor_matched_min) {
+    int fused = 0, matched = 0;
+    for (const auto& [branch, n] : s.branches) {
+      fused += n;
+      if (branch == "descriptor" || branch == "projection_disagree") matched += n;
+    }
+    const double share = fused ? static_cast<double>(matched) / fused : 0.0;
+    if (fused == 0 && *e.descriptor_matched_min > 0.0) {
+      fail("descriptor_matched: no flaw reached Eq. 6 (mode none or projection, or no 3D result)");
+    } else if (share < *e.descriptor_matched_min) {
+      fail("descriptor_matched " + std::to_string(share) + " < " + std::to_string(*e.descriptor_matched_min) +
+           " (" + std::to_string(matched) + " of " + std::to_string(fused) + " flaws at Eq. 6)");
+    }
+  }
   return broken;
 }
 

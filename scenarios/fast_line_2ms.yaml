@@ -10,3 +10,6 @@ expect:
   mean_dev_mm_max: 2.0
   p95_dev_mm_max: 3.5
   fully_covered_min: 0.5
+  # Every 3D result comes too late at 2 m/s (the flaws are marked from the static calibration):
+  # no flaw reaches Eq. 6.
+  descriptor_matched_min: 0

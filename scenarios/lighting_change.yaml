@@ -6,3 +6,6 @@ sensors:
   mt_gain_db: 4.0
 expect:
   p95_dev_mm_max: 1.2
+  # The 3D camera's light at half its gain and the MT cameras' at +4 dB: the descriptor matched
+  # 1 of the 4 starts on this build.
+  descriptor_matched_min: 0.25

@@ -11,3 +11,5 @@ expect:
   mean_dev_mm_max: 2.5
   p95_dev_mm_max: 3.0
   fully_covered_min: 0.5
+  # Mode none: no flaw reaches Eq. 6.
+  descriptor_matched_min: 0

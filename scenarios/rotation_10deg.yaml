@@ -9,7 +9,7 @@ trials: 4
 flaws:
   per_billet: 10
 # Measured on this build (README, "Figures measured"), 4 trials, 40 flaws: all 40 marked,
-# 34 fully covered, mean 1.34 mm, p95 3.20 mm. The issue's target is p95 <= 1.5 mm.
+# 34 fully covered, mean 1.29 mm, p95 3.17 mm. The issue's target is p95 <= 1.5 mm.
 expect:
   detected_min: 0.95
   marked_min: 0.95

@@ -13,8 +13,8 @@ refresh:
   min_s: 1.0
   # A frame may start while the next flaw is 0.8 s from the camera (its acquisition is 0.7 s).
   guard_s: 0.8
-# Measured on this build, 4 trials, 40 flaws: all 40 marked, 39 fully covered, mean 0.73 mm,
-# p95 2.22 mm; over 24 trials (240 flaws) p95 1.59 mm, against 2.45 mm with one refresh frame per
+# Measured on this build, 4 trials, 40 flaws: all 40 marked, 39 fully covered, mean 0.72 mm,
+# p95 2.05 mm; over 24 trials (240 flaws) p95 1.57 mm, against 2.45 mm with one refresh frame per
 # flaw (README, "Where the deviation comes from"). The issue's target is p95 <= 1.5 mm.
 expect:
   mean_dev_mm_max: 1.0

@@ -39,17 +39,42 @@ double median(std::vector<double> v) {
   return v[mid];
 }
 
+/// The flaw's own band in a patch of p x p samples, patch-relative and half-open: columns
+/// [x0, x1) from just before the start (row y0) to the patch's end. Empty when the mask is off.
+struct Band {
+  int x0 = 0, x1 = 0, y0 = 0;
+};
+Band flawBand(int p, const DescriptorConfig& cfg) {
+  Band b;
+  if (!(cfg.flaw_mask_half_width_mm > 0.0)) return b;
+  const double mid = 0.5 * (p - 1);
+  const double hw = cfg.flaw_mask_half_width_mm / cfg.sample_mm;
+  b.x0 = std::max(0, static_cast<int>(std::floor(mid - hw + 0.5)));
+  b.x1 = std::min(p, static_cast<int>(std::ceil(mid + hw + 0.5)));
+  b.y0 = std::max(0, static_cast<int>(std::floor(mid - cfg.flaw_mask_before_mm / cfg.sample_mm + 0.5)));
+  return b;
+}
+
+/// Samples [c0, c1) x [r0, r1) left out of the contrast normalisation's median and MAD.
+struct StatsExclusion {
+  int c0 = 0, r0 = 0, c1 = 0, r1 = 0;
+};
+
 /// The grid blurred by a Gaussian of smooth_mm (missing samples stay missing), so that the 2D
 /// camera's fine pixels and the 3D camera's coarser ones describe the same scales.
-FaceGrid smoothed(const FaceGrid& in_raw, const DescriptorConfig& cfg) {
+FaceGrid smoothed(const FaceGrid& in_raw, const DescriptorConfig& cfg, const StatsExclusion& ex = {}) {
   // Robust contrast normalisation first: (value - median) / MAD, clipped. Gain, offset and most
   // of a gamma change drop out, and neither the UV particle line nor a specular spot can
   // outweigh the texture they sit on.
   FaceGrid in = in_raw;
   if (cfg.clip_sigma > 0.0) {
     std::vector<double> v;
-    for (float x : in.values) {
-      if (std::isfinite(x)) v.push_back(x);
+    for (int r = 0; r < in.rows; ++r) {
+      for (int c = 0; c < in.cols; ++c) {
+        const float x = in.at(c, r);
+        if (c >= ex.c0 && c < ex.c1 && r >= ex.r0 && r < ex.r1) continue;
+        if (std::isfinite(x)) v.push_back(x);
+      }
     }
     const double med = median(v);
     for (double& x : v) x = std::abs(x - med);
@@ -81,8 +106,8 @@ FaceGrid smoothed(const FaceGrid& in_raw, const DescriptorConfig& cfg) {
   return out;
 }
 
-Channels makeChannels(const FaceGrid& g_in, const DescriptorConfig& cfg) {
-  const FaceGrid g = smoothed(g_in, cfg);
+Channels makeChannels(const FaceGrid& g_in, const DescriptorConfig& cfg, const StatsExclusion& ex = {}) {
+  const FaceGrid g = smoothed(g_in, cfg, ex);
   Channels ch;
   ch.cols = g.cols;
   ch.rows = g.rows;
@@ -144,15 +169,8 @@ bool descriptorAt(const Channels& ch, int c0, int r0, const DescriptorConfig& cf
   // The flaw's own band (from just before its start onward) is left out: under UV it is a
   // bright particle line, after cleaning a faint crack, so it would describe the two cameras
   // differently. The texture around it is the same in both.
-  int bx0 = 0, bx1 = 0, by0 = 0, by1 = 0;  // band, patch-relative, half-open
-  if (cfg.flaw_mask_half_width_mm > 0.0) {
-    const double mid = 0.5 * (p - 1);
-    const double hw = cfg.flaw_mask_half_width_mm / cfg.sample_mm;
-    bx0 = std::max(0, static_cast<int>(std::floor(mid - hw + 0.5)));
-    bx1 = std::min(p, static_cast<int>(std::ceil(mid + hw + 0.5)));
-    by0 = std::max(0, static_cast<int>(std::floor(mid - cfg.flaw_mask_before_mm / cfg.sample_mm + 0.5)));
-    by1 = p;
-  }
+  const Band band = flawBand(p, cfg);
+  const int bx0 = band.x0, bx1 = band.x1, by0 = band.y0, by1 = band.x1 > band.x0 ? p : 0;
   const auto boxSum = [&](const std::vector<double>& ii, int x0, int y0, int x1, int y1) {
     double v = ch.at(ii, c0 + x0, r0 + y0, c0 + x1, r0 + y1);
     const int ix0 = std::max(x0, bx0), ix1 = std::min(x1, bx1);
@@ -455,10 +473,15 @@ std::optional<Descriptor> computeDescriptor(const FaceGrid& grid, const Descript
     if (note) *note = "patch too small";
     return std::nullopt;
   }
-  const Channels ch = makeChannels(grid, cfg);
   const int p = cfg.grid * cellSamples(cfg);
   // The patch centred on the grid's centre (p samples starting (size - p) / 2).
   const int c0 = (grid.cols - p) / 2, r0 = (grid.rows - p) / 2;
+  // The 2D patch's median and MAD without the flaw's band: under UV the band holds the bright
+  // particle line and its halo, which would set the contrast of the texture around it.
+  const Band band = flawBand(p, cfg);
+  StatsExclusion ex;
+  if (band.x1 > band.x0) ex = {c0 + band.x0, r0 + band.y0, c0 + band.x1, grid.rows};
+  const Channels ch = makeChannels(grid, cfg, ex);
   Descriptor d;
   d.grid = cfg.grid;
   d.harmonic_m = cfg.harmonic_m;

@@ -570,6 +570,35 @@ struct FlawDetector::Impl {
     return std::nullopt;
   }
 
+  /// `row` (sampled from frame `other` at `along`) scaled by the gain that brings `other` to
+  /// `ref`: the ratio of their sums over the rows both frames hold within kSeamReachMm of `along`.
+  template <class MapFn>
+  std::vector<float> matchedRow(const HeldFrame& ref, const HeldFrame& other, double along, int n,
+                                double pitch_mm, const MapFn& mapIn, std::vector<float> row) const {
+    constexpr double kSeamReachMm = 15.0;  // more than a patch: the overlap's rows near the seam
+    double sum_ref = 0.0, sum_other = 0.0;
+    const int reach = static_cast<int>(std::ceil(kSeamReachMm / pitch_mm));
+    for (int d = -reach; d <= reach; ++d) {
+      const double a = along + d * pitch_mm;
+      const double k_ref = (a - ref.base_mm) / cam.mm_per_px_along;
+      const double k_oth = (a - other.base_mm) / cam.mm_per_px_along;
+      if (k_ref < 1.0 || k_ref > cam.height_px - 2.0 || k_oth < 1.0 || k_oth > cam.height_px - 2.0) continue;
+      const FaceGrid r1 = sampleImage(ref.image, mapIn(ref, a), n, 1, pitch_mm);
+      const FaceGrid r2 = sampleImage(other.image, mapIn(other, a), n, 1, pitch_mm);
+      for (int c = 0; c < n; ++c) {
+        const float x = r1.values[static_cast<size_t>(c)], y = r2.values[static_cast<size_t>(c)];
+        if (std::isfinite(x) && std::isfinite(y)) {
+          sum_ref += x;
+          sum_other += y;
+        }
+      }
+    }
+    if (!(sum_other > 0.0) || !(sum_ref > 0.0)) return row;
+    const float gain = static_cast<float>(sum_ref / sum_other);
+    for (float& v : row) v *= gain;
+    return row;
+  }
+
   /// Descriptor D_2d at (x at start, start): the held frames resampled into face coordinates.
   void describeStart(Track& t) {
     if (!cfg.compute_descriptors) return;
@@ -585,25 +614,49 @@ struct FlawDetector::Impl {
     int k_lo = 0, k_hi = 0;
     const HeldFrame* f_lo = frameAt(t.start_mm - half_mm, k_lo);
     const HeldFrame* f_hi = frameAt(t.start_mm + half_mm, k_hi);
-    if (f_lo != f || f_hi != f) {
-      // The patch straddles two frames: take the frame that holds most of it, or give up.
-      const HeldFrame* pick = f_lo == f_hi ? f_lo : nullptr;
-      if (!pick) {
-        t.descriptor_note = "the descriptor patch straddles two frames";
-        return;
+    // The map of frame `h` whose origin is the face point `along` on the line's column.
+    const auto mapIn = [&](const HeldFrame& h, double along) {
+      FaceToImage map;
+      map.col0 = t.xAt(t.start_mm) + h.shift_px;
+      map.row0 = rowOf(0) + (along - h.base_mm) / cam.mm_per_px_along * (cam.rows_toward_tail ? 1.0 : -1.0);
+      map.dcol_dacross = (cam.flip_columns ? -1.0 : 1.0) / cam.mm_per_px;
+      map.drow_dalong = (cam.rows_toward_tail ? 1.0 : -1.0) / cam.mm_per_px_along;
+      map.dcol_dalong = 0.0;
+      map.drow_dacross = 0.0;
+      return map;
+    };
+    FaceGrid grid;
+    if (f_lo == f && f_hi == f) {
+      grid = sampleImage(f->image, mapIn(*f, t.start_mm), n, n, dc.sample_mm);
+    } else {
+      // The patch straddles two frames (their overlap is narrower than the patch): each row of
+      // samples from the frame that holds it furthest from its edge, in face columns.
+      grid.cols = grid.rows = n;
+      grid.pitch_mm = dc.sample_mm;
+      grid.values.assign(static_cast<size_t>(n) * n, std::numeric_limits<float>::quiet_NaN());
+      for (int j = 0; j < n; ++j) {
+        const double along = t.start_mm + (j - 0.5 * (n - 1)) * dc.sample_mm;
+        const HeldFrame* best = nullptr;
+        double margin = -1.0;
+        for (const HeldFrame& h : held) {
+          const double kk = (along - h.base_mm) / cam.mm_per_px_along;
+          const double m = std::min(kk, cam.height_px - 1 - kk);
+          if (m > margin) {
+            margin = m;
+            best = &h;
+          }
+        }
+        if (!best || margin < 0.0) continue;
+        FaceGrid row = sampleImage(best->image, mapIn(*best, along), n, 1, dc.sample_mm);
+        if (best != f) {
+          // Frames differ in brightness at their ends (vignetting, the light's falloff): the
+          // row is brought to the start's frame by the gain that matches the two frames on the
+          // rows they share near it.
+          row.values = matchedRow(*f, *best, along, n, dc.sample_mm, mapIn, row.values);
+        }
+        std::copy(row.values.begin(), row.values.end(), grid.values.begin() + static_cast<std::ptrdiff_t>(j) * n);
       }
-      f = pick;
-      k = static_cast<int>(std::lround((t.start_mm - f->base_mm) / cam.mm_per_px_along));
     }
-    FaceToImage map;
-    map.col0 = t.xAt(t.start_mm) + f->shift_px;
-    map.row0 = rowOf(k) + ((t.start_mm - f->base_mm) / cam.mm_per_px_along - k) *
-                              (cam.rows_toward_tail ? 1.0 : -1.0);
-    map.dcol_dacross = (cam.flip_columns ? -1.0 : 1.0) / cam.mm_per_px;
-    map.drow_dalong = (cam.rows_toward_tail ? 1.0 : -1.0) / cam.mm_per_px_along;
-    map.dcol_dalong = 0.0;
-    map.drow_dacross = 0.0;
-    const FaceGrid grid = sampleImage(f->image, map, n, n, dc.sample_mm);
     std::string note;
     t.descriptor = computeDescriptor(grid, dc, &note);
     if (!t.descriptor) t.descriptor_note = note;

@@ -359,12 +359,10 @@ TextureUniforms textureUniforms(const SurfaceAppearance& a, double footprint_m) 
   t.tex0[1] = static_cast<float>(a.mill_scale_contrast);
   t.tex0[2] = static_cast<float>(valueNoiseQuantile(1.0 - a.grinding_coverage));
   t.tex0[3] = static_cast<float>(a.grinding_contrast);
-  // Detail finer than about two pixels fades out (no aliasing in the coarser 3D camera).
-  auto lod = [&](double size) { return std::clamp((size / footprint_m - 1.5) / 1.5, 0.0, 1.0); };
   t.tex1[0] = static_cast<float>(1.0 / a.grinding_pitch_m);
-  t.tex1[1] = static_cast<float>(a.grain_contrast * lod(a.grain_size_m));
+  t.tex1[1] = static_cast<float>(a.grain_contrast * detail::grainContrastFactor(footprint_m / a.grain_size_m));
   t.tex1[2] = static_cast<float>(1.0 / a.grain_size_m);
-  t.tex1[3] = static_cast<float>(0.7 * lod(a.grinding_pitch_m / 3.1));
+  t.tex1[3] = 0.0f;  // unused
   return t;
 }
 

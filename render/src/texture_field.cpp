@@ -1,5 +1,6 @@
 #include "texture_field.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "rng.hpp"
@@ -40,6 +41,12 @@ float groundField(std::uint32_t seed, const Eigen::Vector2d& s) {
 float floorField(const Eigen::Vector2d& xy) {
   const Eigen::Vector2d q = xy * 6.0;
   return static_cast<float>(0.6 + 0.8 * valueNoise(0.8 * q.x() - 0.6 * q.y(), 0.6 * q.x() + 0.8 * q.y(), 0x51ed270du));
+}
+
+double grainContrastFactor(double w) {
+  if (!(w > 0.0)) return 1.0;
+  const double box = 1.0 / std::sqrt(1.0 + 0.55 * w * w);
+  return box * std::clamp(3.0 - w, 0.0, 1.0);
 }
 
 }  // namespace billetmark::render::detail

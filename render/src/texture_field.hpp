@@ -23,6 +23,14 @@ constexpr double kGroundCellM = 0.08;
 /// above the coverage threshold.
 float groundField(std::uint32_t seed, const Eigen::Vector2d& s);
 
+/// The grain's contrast as a pixel of footprint `w` (in grain cells) records it, relative to a
+/// point sample: the standard deviation of the shader's value noise averaged over a w x w box is
+/// 1 / sqrt(1 + 0.55 w^2) of the noise's own (0.93 at w = 0.5, 0.80 at 1, 0.56 at 2; numerical
+/// integration, within 0.01). A coarse pixel keeps most of the grain a fine one sees. The shader
+/// samples the grain once per pixel, so beyond two cells a pixel it fades to nothing at three
+/// instead of aliasing.
+double grainContrastFactor(double w);
+
 /// Floor blotches at world (x, y), in [0.6, 1.4] (170 mm cells).
 float floorField(const Eigen::Vector2d& xy);
 

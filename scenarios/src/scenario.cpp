@@ -251,6 +251,7 @@ const std::map<std::string, Field>& schema() {
       {"expect.fully_covered_max", expectNumber(&ScenarioExpect::fully_covered_max)},
       {"expect.marked_min", expectNumber(&ScenarioExpect::marked_min)},
       {"expect.detected_min", expectNumber(&ScenarioExpect::detected_min)},
+      {"expect.descriptor_matched_min", expectNumber(&ScenarioExpect::descriptor_matched_min)},
       {"expect.unmarked_max", {[](Scenario& s, const Leaf& l, const std::string& k) {
          s.expect.unmarked_max = static_cast<int>(toNumber(l, k));
        }}},

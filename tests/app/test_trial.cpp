@@ -83,6 +83,49 @@ TEST(TrialAccuracy, LineModeChalksAlongTheMeasuredLine) {
   EXPECT_TRUE(r.false_detections.empty());
 }
 
+TEST(TrialDescriptor, MatchesTheTwinsFramesAroundEveryFlawStart) {
+  // Eqs. 2-3 on what the twin renders: D_2d from the MT camera's frame under UV (the particle
+  // line, its halo, the texture at the 2D camera's 0.09 mm pixel) against the 3D camera's
+  // intensity (the cleaned face under its own light, 0.4-0.55 mm pixels, seen at 45 degrees).
+  // Twelve flaws of every width on a quiet line; the descriptor matches around most starts (the
+  // build that faded the grain out of the 3D camera's view matched about one in five), and its
+  // P_sif lies where P_proj does across the face (P_proj is good to about 0.1 mm there).
+  app::TrialSpec spec = shortLine("fused");
+  spec.flaws.clear();
+  for (int k = 0; k < 12; ++k) {
+    sim::FlawLine f;
+    f.id = k + 1;
+    f.face = k % 2 ? sim::BilletFace::kB : sim::BilletFace::kA;
+    f.across_m = 0.025 + 0.008 * k;
+    f.start_m = 0.4 + 0.3 * k;
+    f.length_m = 0.12;
+    f.width_m = 0.0005 + 0.00015 * k;
+    f.contrast = 0.6;
+    spec.flaws.push_back(f);
+  }
+  const app::TrialResult r = calibrateAndRun(spec);
+  ASSERT_EQ(r.error, "");
+  ASSERT_EQ(r.flaws.size(), 12u);
+  int matched = 0;
+  for (const app::FlawResult& f : r.flaws) {
+    ASSERT_TRUE(f.record.has_value()) << "flaw " << f.truth.id << " not detected";
+    ASSERT_EQ(f.outcome, "marked") << "flaw " << f.truth.id << ": " << f.reason;
+    const line::FlawRecord& rec = *f.record;
+    ASSERT_TRUE(rec.p_proj_cam.has_value());
+    if (!rec.p_sif_cam) continue;
+    ++matched;
+    EXPECT_LE(rec.descriptor_distance, spec.controller.descriptor.h1);
+    // A match anywhere else in the +-8 mm window would be millimetres off; along the billet
+    // P_sif may correct P_proj by what the encoders' transport got wrong (about a millimetre).
+    EXPECT_LT((*rec.p_sif_cam - *rec.p_proj_cam).norm(), 0.003) << "flaw " << f.truth.id;
+    if (rec.fusion_branch == "descriptor") {
+      ASSERT_TRUE(f.budget.has_value());
+      EXPECT_LT(std::abs(f.budget->relocalization_mm), 0.5) << "flaw " << f.truth.id;
+    }
+  }
+  EXPECT_GE(matched, 8) << "of 12 flaw starts (10 on this build)";
+}
+
 TEST(TrialAccuracy, A3dCameraThatNeverDeliversFallsBackToTheStaticCalibration) {
   const app::TrialResult r = calibrateAndRun(shortLine("fused", {"sensors.camera3d_fail_probability=1"}));
   ASSERT_EQ(r.error, "");

@@ -314,7 +314,11 @@ TEST(DepthIntensity, ChalkIsBrightAndTheCrackFaintlyDark) {
     if (f.flaw_id == 5) f4 = &f;  // flaw 5 carries no chalk
   }
   ASSERT_NE(f4, nullptr);
-  const double on = meanAlong(cap, f4->centre_px, 0.0);
+  // The crack is narrower than a pixel and its centre line falls anywhere within one: the
+  // darkest of the columns within a pixel of it (the texture's grain moves a column's mean by
+  // about 1%).
+  double on = meanAlong(cap, f4->centre_px, 0.0);
+  for (double o : {-1.0, 1.0}) on = std::min(on, meanAlong(cap, f4->centre_px, o));
   const double beside = 0.5 * (meanAlong(cap, f4->centre_px, -6.0) + meanAlong(cap, f4->centre_px, 6.0));
   EXPECT_LT(on, 0.97 * beside);  // visible ...
   EXPECT_GT(on, 0.6 * beside);   // ... but faint

@@ -6,7 +6,8 @@ billetmark_test(test_render
   render/test_render_mt.cpp
   render/test_render_depth.cpp
   render/test_render_vtk.cpp
-  render/test_mt_sensor.cpp)
+  render/test_mt_sensor.cpp
+  render/test_texture_field.cpp)
 target_link_libraries(test_render PRIVATE billetmark::render billetmark::sim ${VTK_LIBRARIES})
 # render/src for the sensor model's internal header (test_mt_sensor.cpp).
 target_include_directories(test_render PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/render ${PROJECT_SOURCE_DIR}/render/src)

@@ -38,7 +38,10 @@ struct DescriptorConfig {
   double sample_mm = 0.4;            ///< pitch of the face-coordinate resampling, mm
   double smooth_mm = 0.5;            ///< Gaussian sigma applied before gradients, mm (0 = off)
   double clip_sigma = 2.0;           ///< samples normalised by median and MAD, clipped here (0 = off)
-  double flaw_mask_half_width_mm = 2.0; ///< the flaw's band left out of D, half-width, mm (0 = off)
+  /// The flaw's band left out of D, half-width, mm (0 = off). Wider than the patch's half (6.4 mm)
+  /// by default, so that D describes the texture ahead of the start and none of the flaw: under
+  /// UV the particle line's halo reaches 6 mm either side of a 2 mm wide flaw.
+  double flaw_mask_half_width_mm = 7.0;
   double flaw_mask_before_mm = 1.0;  ///< the band starts this far ahead of the start point, mm
   double clip = 0.2;                 ///< cap on each normalised component before renormalising
   bool compress_magnitude = true;    ///< g -> g / (g + median g) before summing

@@ -119,7 +119,7 @@ struct SurfaceAppearance {
   double grinding_contrast = 0.2;     ///< swing of the grinding streaks inside ground areas, 0..1
   double grinding_pitch_m = 0.0015;   ///< typical spacing of the streaks, m
   double grain_contrast = 0.12;       ///< swing of the fine grain, 0..1
-  double grain_size_m = 0.0007;       ///< grain size, m (faded out where a pixel is coarser)
+  double grain_size_m = 0.0007;       ///< grain size, m (a coarser pixel records it with less contrast)
   /// Billets are tessellated this finely (along and across) in every camera: the ground-patch
   /// field (80 mm cells) is evaluated at the vertices and interpolated, m.
   double texture_mesh_step_m = 0.02;

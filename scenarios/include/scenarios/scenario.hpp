@@ -21,6 +21,9 @@ struct ScenarioExpect {
   std::optional<int> unmarked_max;         ///< unmarked flaws, at most
   std::optional<double> detected_min;      ///< share of true flaws the 2D detection reported
   std::optional<int> false_detections_max; ///< reported flaws that match no true one, at most
+  /// Share of the flaws that reached Eq. 6 whose descriptor matched (Eq. 3: branch `descriptor`
+  /// or `projection_disagree`), at least.
+  std::optional<double> descriptor_matched_min;
 };
 
 struct Scenario {
@@ -82,7 +85,7 @@ struct Scenario {
   double descriptor_cell_mm = 3.0;    ///< side of one subdivision on the face
   double descriptor_smooth_mm = 0.5;  ///< Gaussian sigma before gradients (0: off)
   double descriptor_search_half_mm = 8.0;  ///< search window half-size, across and along
-  double descriptor_mask_half_width_mm = 2.0;  ///< the flaw's own band left out of D (0: off)
+  double descriptor_mask_half_width_mm = 7.0;  ///< the flaw's own band left out of D (0: off)
   double fusion_h2_mm = 1.0;          ///< Eq. 6: P_sif is taken when within this of P_proj
   // marking (the controller's chalk; a site tunes these to its manipulator and pen)
   double overdraw_mm = 5.0;           ///< the chalk starts this early and ends this late
