@@ -846,7 +846,10 @@ struct LineController::Impl {
               r.p_proj_cam = out.p_proj;
               r.p_sif_cam = out.p_sif;
               r.descriptor_distance = out.descriptor_distance;
-              r.fusion_branch = pipeline::toString(out.fused.branch);
+              // Eq. 6 is applied in modes fused and line only: the others record no branch.
+              if (cfg.mode == RelocMode::kFused || cfg.mode == RelocMode::kLine) {
+                r.fusion_branch = pipeline::toString(out.fused.branch);
+              }
             }
             Eigen::Vector3d p = *out.p_proj;
             std::string method = "projection";

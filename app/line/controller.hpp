@@ -141,7 +141,7 @@ struct FlawRecord {
   pipeline::DetectedFlaw detection;
   RelocMode mode = RelocMode::kFused;
   std::string method;            ///< what placed the chalk: none, projection, descriptor, fused...
-  std::string fusion_branch;     ///< Eq. 6 branch when fused
+  std::string fusion_branch;     ///< Eq. 6 branch in modes fused and line (empty in the others)
   std::optional<Eigen::Vector3d> p_proj_cam, p_sif_cam, p_cam;  ///< camera frame, m
   std::vector<Eigen::Vector3d> targets_m;  ///< chalk targets in M (line mode: several)
   /// pose_refresh: the billet's motion since the relocalization, moved into the targets (camera

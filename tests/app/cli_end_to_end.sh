@@ -191,11 +191,11 @@ check "session json" test "$(json "$work/session/session.json" "d['format']")" =
 check "replay exits 0" test $? -eq 0
 check "replay identical" test "$(json "$work/replay/replay.json" "d['summary']['identical']")" = "True"
 check "replay flaws same" test "$(json "$work/replay/replay.json" "d['summary']['flaws_same'] == d['summary']['flaws_recorded'] > 0")" = "True"
-# an expect: bound on the descriptor's matches is checked: mode projection never matches one
+# an expect: bound on the descriptor's matches is checked: mode projection never reaches Eq. 6
 "$bm" run --scenario "$scn" "${short[@]}" --set mode=projection --set expect.descriptor_matched_min=0.5 \
   --samples-every 0 --out "$work/dm_run" >"$work/dm.txt" 2>&1
 check "a broken descriptor bound exits 3" test $? -eq 3
-check "the broken descriptor bound is named" grep -q "expect broken: nominal: descriptor_matched 0.000000 < 0.500000" "$work/dm.txt"
+check "the broken descriptor bound is named" grep -q "expect broken: nominal: descriptor_matched: no flaw reached Eq. 6" "$work/dm.txt"
 fails_with "the replay differs from the recording" "$bm" replay --session "$work/session" --set marking.overdraw_mm=9
 check "changed setting diverges" test $? -eq 0
 check "divergence named" grep -q "divergence: manipulator: call" "$work/out.txt"
