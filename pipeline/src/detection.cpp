@@ -570,11 +570,11 @@ struct FlawDetector::Impl {
     return std::nullopt;
   }
 
-  /// `row` (sampled from frame `other` at `along`) scaled by the gain that brings `other` to
-  /// `ref`: the ratio of their sums over the rows both frames hold within kSeamReachMm of `along`.
+  /// The gain that brings frame `other` to `ref` near `along`: the ratio of their sums over the
+  /// rows both frames hold within kSeamReachMm of it (1 when they share none).
   template <class MapFn>
-  std::vector<float> matchedRow(const HeldFrame& ref, const HeldFrame& other, double along, int n,
-                                double pitch_mm, const MapFn& mapIn, std::vector<float> row) const {
+  float frameGain(const HeldFrame& ref, const HeldFrame& other, double along, int n, double pitch_mm,
+                  const MapFn& mapIn) const {
     constexpr double kSeamReachMm = 15.0;  // more than a patch: the overlap's rows near the seam
     double sum_ref = 0.0, sum_other = 0.0;
     const int reach = static_cast<int>(std::ceil(kSeamReachMm / pitch_mm));
@@ -593,10 +593,8 @@ struct FlawDetector::Impl {
         }
       }
     }
-    if (!(sum_other > 0.0) || !(sum_ref > 0.0)) return row;
-    const float gain = static_cast<float>(sum_ref / sum_other);
-    for (float& v : row) v *= gain;
-    return row;
+    if (!(sum_other > 0.0) || !(sum_ref > 0.0)) return 1.0f;
+    return static_cast<float>(sum_ref / sum_other);
   }
 
   /// Descriptor D_2d at (x at start, start): the held frames resampled into face coordinates.
@@ -611,9 +609,12 @@ struct FlawDetector::Impl {
     }
     const int n = patchSamples(dc);
     const double half_mm = 0.5 * n * dc.sample_mm;
-    int k_lo = 0, k_hi = 0;
-    const HeldFrame* f_lo = frameAt(t.start_mm - half_mm, k_lo);
-    const HeldFrame* f_hi = frameAt(t.start_mm + half_mm, k_hi);
+    // The margin (rows) by which frame h holds the face rows [lo, hi] along; < 0: it does not.
+    const auto margin = [&](const HeldFrame& h, double lo, double hi) {
+      const double k_lo = (lo - h.base_mm) / cam.mm_per_px_along;
+      const double k_hi = (hi - h.base_mm) / cam.mm_per_px_along;
+      return std::min(k_lo, cam.height_px - 1 - k_hi);
+    };
     // The map of frame `h` whose origin is the face point `along` on the line's column.
     const auto mapIn = [&](const HeldFrame& h, double along) {
       FaceToImage map;
@@ -625,34 +626,51 @@ struct FlawDetector::Impl {
       map.drow_dacross = 0.0;
       return map;
     };
+    // The patch from one frame where one holds it whole: the one that holds it furthest from
+    // its edges (the least vignetting and distortion), the latest of equals.
+    const double lo = t.start_mm - half_mm, hi = t.start_mm + half_mm;
+    const HeldFrame* whole = nullptr;
+    double whole_margin = 1.0;  // a row clear of the edge at least
+    for (auto it = held.rbegin(); it != held.rend(); ++it) {
+      const double m = margin(*it, lo, hi);
+      if (m >= whole_margin && (!whole || m > whole_margin)) {
+        whole = &*it;
+        whole_margin = m;
+      }
+    }
     FaceGrid grid;
-    if (f_lo == f && f_hi == f) {
-      grid = sampleImage(f->image, mapIn(*f, t.start_mm), n, n, dc.sample_mm);
+    if (whole) {
+      grid = sampleImage(whole->image, mapIn(*whole, t.start_mm), n, n, dc.sample_mm);
     } else {
       // The patch straddles two frames (their overlap is narrower than the patch): each row of
       // samples from the frame that holds it furthest from its edge, in face columns.
       grid.cols = grid.rows = n;
       grid.pitch_mm = dc.sample_mm;
       grid.values.assign(static_cast<size_t>(n) * n, std::numeric_limits<float>::quiet_NaN());
+      // Frames differ in brightness at their ends (vignetting, the light's falloff): a row from
+      // another frame is brought to the start's by the gain that matches the two frames on the
+      // rows they share near the start, measured once per frame.
+      std::vector<std::pair<const HeldFrame*, float>> gains;
       for (int j = 0; j < n; ++j) {
         const double along = t.start_mm + (j - 0.5 * (n - 1)) * dc.sample_mm;
         const HeldFrame* best = nullptr;
-        double margin = -1.0;
+        double best_margin = -1.0;
         for (const HeldFrame& h : held) {
-          const double kk = (along - h.base_mm) / cam.mm_per_px_along;
-          const double m = std::min(kk, cam.height_px - 1 - kk);
-          if (m > margin) {
-            margin = m;
+          const double m = margin(h, along, along);
+          if (m > best_margin) {
+            best_margin = m;
             best = &h;
           }
         }
-        if (!best || margin < 0.0) continue;
+        if (!best || best_margin < 0.0) continue;
         FaceGrid row = sampleImage(best->image, mapIn(*best, along), n, 1, dc.sample_mm);
         if (best != f) {
-          // Frames differ in brightness at their ends (vignetting, the light's falloff): the
-          // row is brought to the start's frame by the gain that matches the two frames on the
-          // rows they share near it.
-          row.values = matchedRow(*f, *best, along, n, dc.sample_mm, mapIn, row.values);
+          auto g = std::find_if(gains.begin(), gains.end(), [&](const auto& e) { return e.first == best; });
+          if (g == gains.end()) {
+            gains.emplace_back(best, frameGain(*f, *best, t.start_mm, n, dc.sample_mm, mapIn));
+            g = gains.end() - 1;
+          }
+          for (float& v : row.values) v *= g->second;
         }
         std::copy(row.values.begin(), row.values.end(), grid.values.begin() + static_cast<std::ptrdiff_t>(j) * n);
       }

@@ -36,15 +36,16 @@ inline void span(const float* src, T* dst, std::size_t first, std::size_t n, con
 
 }  // namespace
 
-// One build for AVX2 machines and one for the rest, chosen when the library loads; both do the
-// same IEEE single-precision arithmetic (no FMA contraction), so the images are the same.
-__attribute__((target_clones("avx2", "default"))) void mtSensorToMono8(const float* electrons, std::uint8_t* out,
+// One build each for AVX-512 and AVX2 machines and one for the rest, chosen when the library
+// loads; all do the same IEEE single-precision arithmetic (no FMA contraction), so the images
+// are the same.
+__attribute__((target_clones("avx512f", "avx2", "default"))) void mtSensorToMono8(const float* electrons, std::uint8_t* out,
                                                                      std::size_t first, std::size_t n,
                                                                      const MtSensorParams& p) {
   span(electrons + first, out + first, first, n, p);
 }
 
-__attribute__((target_clones("avx2", "default"))) void mtSensorToMono16(const float* electrons,
+__attribute__((target_clones("avx512f", "avx2", "default"))) void mtSensorToMono16(const float* electrons,
                                                                       std::uint16_t* out, std::size_t first,
                                                                       std::size_t n, const MtSensorParams& p) {
   span(electrons + first, out + first, first, n, p);

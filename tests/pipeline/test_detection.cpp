@@ -120,6 +120,60 @@ TEST(Detection, StitchesAFlawAcrossFramesWithAndWithoutOverlap) {
   }
 }
 
+// D_2d at a start near the seam of two frames: from the frame that holds the whole patch where
+// one does, put together row by row where none does (frames overlapping by less than the patch,
+// the rows from the other frame scaled to the start's). Either way it must be as close to D_2d of
+// the same start in a densely triggered stream (each patch well inside a frame) as two such
+// streams' D_2d are to each other: each frame has its own noise, so they are never equal.
+TEST(Detection, DescriptorAtAFrameSeamIsAsGoodAsInsideAFrame) {
+  auto stream = [](double start_mm, double step_mm) {
+    MtStreamConfig s = oneFlaw(150.0);
+    s.flaws[0].start_mm = start_mm;
+    s.step_mm = step_mm;
+    s.read_noise = 0.3;  // a tenth of the default, the line as bright against it as by default
+    s.shot_noise = false;
+    s.flaws[0].contrast_sigma = 50.0;
+    // This generator's texture is faint (2 grey levels) beside its vignetting's gradient near a
+    // frame's ends, so the frames' own vignetting would decide D_2d here: off.
+    s.vignetting = false;
+    return s;
+  };
+  auto d2d = [](const MtStreamConfig& s) {
+    const StreamRun r = detect(s);
+    EXPECT_EQ(r.flaws.size(), 1u) << "step " << s.step_mm << " start " << s.flaws[0].start_mm;
+    if (r.flaws.size() != 1u) return bm::pipeline::Descriptor{};
+    EXPECT_NEAR(r.flaws[0].start_mm, s.flaws[0].start_mm, 0.6);
+    EXPECT_TRUE(r.flaws[0].descriptor.has_value()) << r.flaws[0].descriptor_note;
+    return r.flaws[0].descriptor.value_or(bm::pipeline::Descriptor{});
+  };
+  const double half_patch_mm = 0.5 * bm::pipeline::patchSamples(DetectionConfig{}.descriptor) *
+                               DetectionConfig{}.descriptor.sample_mm;
+  // Frame k holds [k * step, k * step + 121.6] mm. Step 100: a 21.6 mm overlap, more than the
+  // patch; step 110: 11.6 mm, less.
+  ASSERT_LT(2.0 * half_patch_mm, 21.6);
+  ASSERT_GT(2.0 * half_patch_mm, 11.6);
+  double seam_sum = 0.0, dense_sum = 0.0;
+  int n = 0;
+  for (const double step : {100.0, 110.0}) {
+    for (const double off : {-6.0, 1.0, 5.0, 9.0, 15.0}) {
+      const double start = 2 * step + off;
+      const auto seam = d2d(stream(start, step));
+      const auto dense = d2d(stream(start, 25.0));
+      const auto dense2 = d2d(stream(start, 35.0));
+      if (::testing::Test::HasFailure()) return;
+      const double d_seam = bm::pipeline::descriptorDistance(seam, dense);
+      const double d_dense = bm::pipeline::descriptorDistance(dense2, dense);
+      EXPECT_LT(d_seam, 2.0 * d_dense + 0.1) << "step " << step << " start " << start;
+      seam_sum += d_seam;
+      dense_sum += d_dense;
+      ++n;
+    }
+  }
+  std::printf("mean distance to the dense stream's D_2d: at a seam %.3f, another dense stream %.3f\n",
+              seam_sum / n, dense_sum / n);
+  EXPECT_LT(seam_sum / n, 1.3 * dense_sum / n);
+}
+
 TEST(Detection, BridgesDashesIntoOneFlaw) {
   MtStreamConfig s = oneFlaw(300.0);
   s.flaws[0].dash_period_mm = 16.0;
