@@ -544,7 +544,7 @@ Command addRunCommand(CLI::App& app) {
   app.add_option("--samples-every", o->sample_every,
                  "Write every N-th 2D frame and every 3D frame of the first trial to OUT/samples (0: none)")
       ->capture_default_str();
-  app.add_option("--jobs", o->jobs, "Trials run at once (0: one per core)")->capture_default_str();
+  app.add_option("--jobs", o->jobs, "Trials run at once (0: one more than the cores)")->capture_default_str();
   app.add_option("--site", o->site, "Site file: the backend of each device (default: every device sim)")
       ->check(CLI::ExistingFile);
   app.add_option("--out", o->out_dir, "Output directory")->required();
@@ -560,7 +560,7 @@ Command addFig9Command(CLI::App& app) {
       ->check(CLI::ExistingFile);
   app.add_option("--set", o->sets, "Override a scenario key: key.path=value (repeatable)");
   app.add_option("--trials", o->trials, "Number of trials")->capture_default_str();
-  app.add_option("--jobs", o->jobs, "Trials run at once (0: one per core)")->capture_default_str();
+  app.add_option("--jobs", o->jobs, "Trials run at once (0: one more than the cores)")->capture_default_str();
   app.add_option("--out", o->out_dir, "Output directory")->required();
   return [o] { return fig9Command(*o); };
 }

@@ -648,7 +648,7 @@ Command addSweepCommand(CLI::App& app) {
                  "be swept)")->required();
   app.add_option("--modes", o->modes, "Relocalization modes, comma-separated")->capture_default_str();
   app.add_option("--trials", o->trials, "Trials per value and mode (default: the scenario's)");
-  app.add_option("--jobs", o->jobs, "Trials run at once (0: one per core)")->capture_default_str();
+  app.add_option("--jobs", o->jobs, "Trials run at once (0: one more than the cores)")->capture_default_str();
   app.add_option("--shard", o->shard, "Run only part i of N of the trials (a batch array job); "
                  "combine the parts with `billetmark merge`")->capture_default_str();
   app.add_option("--out", o->out_dir, "Output directory")->required();

@@ -178,7 +178,10 @@ void Progress::update(int done, const std::string& what) {
 }
 
 int workerThreads(int jobs, int count) {
-  int n = jobs > 0 ? jobs : static_cast<int>(std::thread::hardware_concurrency());
+  // By default one trial more than there are cores: a trial's thread waits while the renderer's
+  // own threads shade its frames, and the extra trial fills those gaps (a 24-trial sweep on 2
+  // cores: 112 s with 3 at a time, 116.5 s with 2, 112.6 s with 4; the same CPU time).
+  const int n = jobs > 0 ? jobs : static_cast<int>(std::thread::hardware_concurrency()) + 1;
   return std::max(1, std::min(n, count));
 }
 

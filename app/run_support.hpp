@@ -80,7 +80,7 @@ class Progress {
   std::mutex mutex_;
 };
 
-/// Worker threads for `jobs` (0: the machine's cores), at most `count`.
+/// Worker threads for `jobs` (0: one more than the machine's cores), at most `count`.
 int workerThreads(int jobs, int count);
 
 /// Runs job(0) .. job(count - 1) on `threads` threads; result i lands at index i whatever the

@@ -33,3 +33,9 @@ add_executable(bench_trial bench_trial.cpp)
 target_link_libraries(bench_trial PRIVATE billetmark_trial billetmark::scenarios benchmark::benchmark)
 target_compile_definitions(bench_trial PRIVATE BILLETMARK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 billetmark_warnings(bench_trial)
+
+# The bound on the pose refresh's tracking, from the twin's truth: the billet's motion between a
+# 3D frame and the chalk, held or extrapolated (not a benchmark: a table on stdout).
+add_executable(refresh_bound refresh_bound.cpp)
+target_link_libraries(refresh_bound PRIVATE billetmark_trial billetmark::scenarios)
+billetmark_warnings(refresh_bound)

@@ -1,0 +1,149 @@
+// What the billet's motion after a 3D frame leaves at the chalk, from the twin's truth alone (no
+// sensors, no controller): the bound on the pose refresh's tracking (`refresh.track`).
+//
+// The 3D camera takes frames back to back, one every --frame-s; a frame's pose is known
+// --latency-s after it was taken (acquisition and fit). At every instant the chalk uses the latest
+// known pose, either held as it was or extrapolated from the last two (a fraction alpha of the
+// velocity they give). The error is the across-face displacement of the face centre under the
+// chalk between its true position and the one so predicted, on both faces, over the middle of the
+// billet (1 m from either end). Trials use the seeds `billetmark run` gives them.
+//
+//   refresh_bound SCENARIO [--trials N] [--frame-s S] [--latency-s S]
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <exception>
+#include <string>
+#include <vector>
+
+#include "scenarios/scenario.hpp"
+#include "sim/billet_surface.hpp"
+#include "sim/twin.hpp"
+#include "trial.hpp"
+
+namespace bm = billetmark;
+
+namespace {
+
+struct Sample {
+  double t;
+  Eigen::Isometry3d pose;
+  double travel_m;
+};
+
+int usage(const char* why) {
+  std::fprintf(stderr, "refresh_bound: %s\nusage: refresh_bound SCENARIO [--trials N] [--frame-s S] [--latency-s S]\n", why);
+  return 2;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2) return usage("no scenario");
+  int trials = 4;
+  double frame_s = 0.7, latency_s = 0.95;
+  for (int i = 2; i < argc; ++i) {
+    const bool has_value = i + 1 < argc;
+    if (!std::strcmp(argv[i], "--trials") && has_value) {
+      trials = std::atoi(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--frame-s") && has_value) {
+      frame_s = std::atof(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--latency-s") && has_value) {
+      latency_s = std::atof(argv[++i]);
+    } else {
+      return usage((std::string("unknown or incomplete option ") + argv[i]).c_str());
+    }
+  }
+  if (trials < 1 || !(frame_s > 0.0) || !(latency_s >= 0.0)) return usage("--trials >= 1, --frame-s > 0, --latency-s >= 0");
+  bm::scenarios::Scenario sc;
+  try {
+    sc = bm::scenarios::loadScenario(argv[1]);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "refresh_bound: %s\n", e.what());
+    return 2;
+  }
+  const bm::app::TrialSpec spec = bm::app::scenarioTrialSpec(sc);
+  const std::string problems = spec.validate();
+  if (!problems.empty()) {
+    std::fprintf(stderr, "refresh_bound: %s\n", problems.c_str());
+    return 2;
+  }
+  constexpr double kSampleS = 0.05;
+  const int frame_k = std::max(1, static_cast<int>(std::lround(frame_s / kSampleS)));
+  const int latency_k = static_cast<int>(std::lround(latency_s / kSampleS));
+  const std::vector<double> alphas = {0.0, 0.25, 0.5, 1.0};
+  std::vector<std::vector<double>> errors(alphas.size());
+  for (int trial = 0; trial < trials; ++trial) {
+    // The rollers as runTrial lays them for one billet.
+    bm::sim::TwinConfig cfg = spec.line.twin;
+    const double train = spec.billet.length_m + spec.gap_m;
+    cfg.line.first_roller_y_m = std::min(cfg.line.first_roller_y_m, spec.head_start_y_m - train - 2.0);
+    cfg.line.last_roller_y_m = std::max(cfg.line.last_roller_y_m, cfg.line.chalk_y_m + train + spec.billet.length_m);
+    bm::sim::Twin twin(cfg, sc.seed * 1000 + static_cast<std::uint64_t>(trial));
+    const int id = twin.addBillet(spec.billet, {}, spec.head_start_y_m);
+    const double chalk_y = cfg.line.chalk_y_m;
+    std::vector<Sample> trace;
+    const double t_max = 2.0 * (chalk_y - spec.head_start_y_m + spec.billet.length_m + 1.0) /
+                         std::max(1e-3, cfg.line.roller_surface_speed_m_s);
+    while (twin.timeS() < t_max) {
+      twin.stepFor(kSampleS);
+      trace.push_back({twin.timeS(), twin.billetPose(id), twin.billetTravel(id)});
+      if (spec.head_start_y_m + trace.back().travel_m - spec.billet.length_m > chalk_y + 0.5) break;
+    }
+    for (std::size_t i = 0; i < trace.size(); ++i) {
+      const double along = spec.head_start_y_m + trace[i].travel_m - chalk_y;  // section under the chalk
+      if (along < 1.0 || along > spec.billet.length_m - 1.0) continue;
+      int j = static_cast<int>(i) - latency_k;  // the latest frame whose pose is known by now
+      if (j < 0) continue;
+      j -= j % frame_k;
+      const int jp = j - frame_k;
+      if (jp < 0) continue;
+      for (const double side : {1.0, -1.0}) {
+        // The face centre under the chalk: a vertical ray at the face's middle (ridge-up, 45 deg).
+        const Eigen::Isometry3d& T = trace[i].pose;
+        const double half = 0.25 * std::sqrt(2.0) * spec.billet.width_m;
+        const Eigen::Vector3d origin_w(T.translation().x() + side * half, chalk_y, T.translation().z() + 0.5);
+        const auto hit = bm::sim::raycastBillet(spec.billet, T.inverse() * origin_w,
+                                                T.linear().transpose() * Eigen::Vector3d(0.0, 0.0, -1.0));
+        if (!hit) continue;
+        const Eigen::Vector3d across = (T.linear() * hit->normal_b).cross(Eigen::Vector3d::UnitY()).normalized();
+        const Eigen::Vector3d truth = T * hit->point_b;
+        const Eigen::Vector3d last = trace[static_cast<std::size_t>(j)].pose * hit->point_b;
+        const Eigen::Vector3d before = trace[static_cast<std::size_t>(jp)].pose * hit->point_b;
+        const double ahead = (trace[i].t - trace[static_cast<std::size_t>(j)].t) /
+                             (trace[static_cast<std::size_t>(j)].t - trace[static_cast<std::size_t>(jp)].t);
+        for (std::size_t a = 0; a < alphas.size(); ++a) {
+          const Eigen::Vector3d predicted = last + alphas[a] * ahead * (last - before);
+          errors[a].push_back((truth - predicted).dot(across));
+        }
+      }
+    }
+  }
+  std::printf("%s: %d trial(s), a 3D frame every %.2f s, its pose known %.2f s after it\n", argv[1], trials, frame_s,
+              latency_s);
+  std::printf("%-34s %8s %10s %10s %10s\n", "chalk's pose", "points", "rms mm", "p95 mm", "max mm");
+  for (std::size_t a = 0; a < alphas.size(); ++a) {
+    std::vector<double> mag;
+    double ss = 0.0;
+    for (const double e : errors[a]) {
+      mag.push_back(std::abs(e));
+      ss += e * e;
+    }
+    if (mag.empty()) {
+      std::printf("no point of the billet passed the chalk\n");
+      return 1;
+    }
+    std::sort(mag.begin(), mag.end());
+    char label[64];
+    if (alphas[a] == 0.0) {
+      std::snprintf(label, sizeof label, "the latest, held");
+    } else {
+      std::snprintf(label, sizeof label, "extrapolated, %.0f%% of the velocity", 100.0 * alphas[a]);
+    }
+    std::printf("%-34s %8zu %10.3f %10.3f %10.3f\n", label, mag.size(), 1e3 * std::sqrt(ss / mag.size()),
+                1e3 * mag[mag.size() * 95 / 100], 1e3 * mag.back());
+  }
+  return 0;
+}
