@@ -73,9 +73,9 @@ class GaussianStream {
 
 /// Half-space normal.dot(p) + offset <= 0, normal unit and outward.
 struct HalfSpace {
-  Eigen::Vector3d normal;
-  double offset;
-  SurfaceLabel label;
+  Eigen::Vector3d normal = Eigen::Vector3d::Zero();
+  double offset = 0.0;
+  SurfaceLabel label{};
 };
 
 /// Convex solid as an intersection of at most kMaxPlanes half-spaces.
