@@ -494,6 +494,19 @@ line::ControllerConfig trialControllerConfig(const TrialSpec& spec, const Calibr
   return cc;
 }
 
+hal::SimLineConfig trialLineConfig(const TrialSpec& spec) {
+  // Rollers for the whole train of billets, from behind the last tail to past the chalk by one
+  // billet (a billet that runs off the last roller falls).
+  hal::SimLineConfig line = spec.line;
+  const double train = spec.billets * (spec.billet.length_m + spec.gap_m);
+  line.twin.line.first_roller_y_m = std::min(line.twin.line.first_roller_y_m, spec.head_start_y_m - train - 2.0);
+  line.twin.line.last_roller_y_m =
+      std::max(line.twin.line.last_roller_y_m, line.twin.line.chalk_y_m + train + spec.billet.length_m);
+  line.layout.first_roller_y_m = line.twin.line.first_roller_y_m;
+  line.layout.last_roller_y_m = line.twin.line.last_roller_y_m;
+  return line;
+}
+
 TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::uint64_t seed) {
   TrialResult res;
   const auto wall0 = std::chrono::steady_clock::now();
@@ -506,17 +519,7 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
     res.error = cal.error;
     return res;
   }
-  // Rollers for the whole train of billets, from behind the last tail to past the chalk by one
-  // billet (a billet that runs off the last roller falls).
-  hal::SimLineConfig line_cfg = spec.line;
-  const double train = spec.billets * (spec.billet.length_m + spec.gap_m);
-  line_cfg.twin.line.first_roller_y_m =
-      std::min(line_cfg.twin.line.first_roller_y_m, spec.head_start_y_m - train - 2.0);
-  line_cfg.twin.line.last_roller_y_m = std::max(
-      line_cfg.twin.line.last_roller_y_m, line_cfg.twin.line.chalk_y_m + train + spec.billet.length_m);
-  line_cfg.layout.first_roller_y_m = line_cfg.twin.line.first_roller_y_m;
-  line_cfg.layout.last_roller_y_m = line_cfg.twin.line.last_roller_y_m;
-  hal::SimLine simline(line_cfg, seed);
+  hal::SimLine simline(trialLineConfig(spec), seed);
   sim::Twin& twin = simline.twin();
   // Flaws: given, or random on faces A and B, 50-500 mm long, never overlapping on a face.
   std::mt19937_64 rng(seed * 2654435761u + 17);

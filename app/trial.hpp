@@ -155,6 +155,8 @@ struct TrialResult {
   long record_done_event = -1;
 };
 
+/// The line a trial runs on: spec.line with rollers for its whole train of billets.
+hal::SimLineConfig trialLineConfig(const TrialSpec& spec);
 TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& calibration, std::uint64_t seed);
 
 /// The controller's settings for a trial: the spec's, with the calibration and the 2D cameras'

@@ -19,7 +19,7 @@
 #include <vector>
 
 #include "scenarios/scenario.hpp"
-#include "sim/billet_surface.hpp"
+#include "sim/scene.hpp"
 #include "sim/twin.hpp"
 #include "trial.hpp"
 
@@ -76,11 +76,7 @@ int main(int argc, char** argv) {
   const std::vector<double> alphas = {0.0, 0.25, 0.5, 1.0};
   std::vector<std::vector<double>> errors(alphas.size());
   for (int trial = 0; trial < trials; ++trial) {
-    // The rollers as runTrial lays them for one billet.
-    bm::sim::TwinConfig cfg = spec.line.twin;
-    const double train = spec.billet.length_m + spec.gap_m;
-    cfg.line.first_roller_y_m = std::min(cfg.line.first_roller_y_m, spec.head_start_y_m - train - 2.0);
-    cfg.line.last_roller_y_m = std::max(cfg.line.last_roller_y_m, cfg.line.chalk_y_m + train + spec.billet.length_m);
+    const bm::sim::TwinConfig cfg = bm::app::trialLineConfig(spec).twin;  // the rollers as a trial lays them
     bm::sim::Twin twin(cfg, sc.seed * 1000 + static_cast<std::uint64_t>(trial));
     const int id = twin.addBillet(spec.billet, {}, spec.head_start_y_m);
     const double chalk_y = cfg.line.chalk_y_m;
@@ -100,18 +96,18 @@ int main(int argc, char** argv) {
       j -= j % frame_k;
       const int jp = j - frame_k;
       if (jp < 0) continue;
-      for (const double side : {1.0, -1.0}) {
-        // The face centre under the chalk: a vertical ray at the face's middle (ridge-up, 45 deg).
-        const Eigen::Isometry3d& T = trace[i].pose;
-        const double half = 0.25 * std::sqrt(2.0) * spec.billet.width_m;
-        const Eigen::Vector3d origin_w(T.translation().x() + side * half, chalk_y, T.translation().z() + 0.5);
-        const auto hit = bm::sim::raycastBillet(spec.billet, T.inverse() * origin_w,
-                                                T.linear().transpose() * Eigen::Vector3d(0.0, 0.0, -1.0));
-        if (!hit) continue;
-        const Eigen::Vector3d across = (T.linear() * hit->normal_b).cross(Eigen::Vector3d::UnitY()).normalized();
-        const Eigen::Vector3d truth = T * hit->point_b;
-        const Eigen::Vector3d last = trace[static_cast<std::size_t>(j)].pose * hit->point_b;
-        const Eigen::Vector3d before = trace[static_cast<std::size_t>(jp)].pose * hit->point_b;
+      const bm::sim::BilletGeometry& g = spec.billet;
+      const Eigen::Isometry3d& T = trace[i].pose;
+      for (const bm::sim::BilletFace face : {bm::sim::BilletFace::kA, bm::sim::BilletFace::kB}) {
+        // The face centre of the section under the chalk, and the face's across direction there.
+        const auto point = [&](double across_m) {
+          return bm::sim::deformBilletPoint(g, bm::sim::facePointStraight(g, face, across_m, along));
+        };
+        const Eigen::Vector3d p = point(0.5 * g.width_m);
+        const Eigen::Vector3d across = (T.linear() * (point(0.5 * g.width_m + 1e-3) - point(0.5 * g.width_m - 1e-3))).normalized();
+        const Eigen::Vector3d truth = T * p;
+        const Eigen::Vector3d last = trace[static_cast<std::size_t>(j)].pose * p;
+        const Eigen::Vector3d before = trace[static_cast<std::size_t>(jp)].pose * p;
         const double ahead = (trace[i].t - trace[static_cast<std::size_t>(j)].t) /
                              (trace[static_cast<std::size_t>(j)].t - trace[static_cast<std::size_t>(jp)].t);
         for (std::size_t a = 0; a < alphas.size(); ++a) {

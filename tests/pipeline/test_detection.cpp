@@ -148,10 +148,11 @@ TEST(Detection, DescriptorAtAFrameSeamIsAsGoodAsInsideAFrame) {
   };
   const double half_patch_mm = 0.5 * bm::pipeline::patchSamples(DetectionConfig{}.descriptor) *
                                DetectionConfig{}.descriptor.sample_mm;
-  // Frame k holds [k * step, k * step + 121.6] mm. Step 100: a 21.6 mm overlap, more than the
-  // patch; step 110: 11.6 mm, less.
-  ASSERT_LT(2.0 * half_patch_mm, 21.6);
-  ASSERT_GT(2.0 * half_patch_mm, 11.6);
+  // Frame k holds [k * step, k * step + frame_mm] (121.6 mm). Step 100: a 21.6 mm overlap, more
+  // than the patch; step 110: 11.6 mm, less.
+  const double frame_mm = MtStreamConfig{}.height * MtStreamConfig{}.mm_per_px;
+  ASSERT_LT(2.0 * half_patch_mm, frame_mm - 100.0);
+  ASSERT_GT(2.0 * half_patch_mm, frame_mm - 110.0);
   double seam_sum = 0.0, dense_sum = 0.0;
   int n = 0;
   for (const double step : {100.0, 110.0}) {
