@@ -12,6 +12,13 @@ target_include_directories(billetmark_trial PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(billetmark_trial PUBLIC billetmark::line billetmark::hal_sim billetmark::scenarios)
 billetmark_warnings(billetmark_trial)
 
+# Units of work in forked worker processes (sweep), apart from the executable so that tests link it.
+add_library(billetmark_process_pool process_pool.cpp)
+target_include_directories(billetmark_process_pool PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+find_package(Threads REQUIRED)
+target_link_libraries(billetmark_process_pool PUBLIC Threads::Threads)
+billetmark_warnings(billetmark_process_pool)
+
 add_executable(billetmark
   main.cpp
   cloud_io.cpp
@@ -31,7 +38,7 @@ add_executable(billetmark
 target_compile_definitions(billetmark PRIVATE BILLETMARK_VERSION="${PROJECT_VERSION}"
   BILLETMARK_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/scenarios")
 target_link_libraries(billetmark PRIVATE
-  billetmark::pipeline billetmark::scenarios billetmark::sim billetmark_trial
+  billetmark::pipeline billetmark::scenarios billetmark::sim billetmark_trial billetmark_process_pool
   CLI11::CLI11 nlohmann_json::nlohmann_json
   opencv_core opencv_imgcodecs opencv_imgproc
   ${PCL_LIBRARIES})

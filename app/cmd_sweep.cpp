@@ -8,6 +8,8 @@
 // (shard.json); `merge` checks that the shards belong to one sweep and cover it exactly once,
 // and then writes what the sweep on one machine writes. The tables and plots are always made
 // from units.csv as written, so one machine and a merge give the same files.
+#include <stdlib.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -22,6 +24,7 @@
 
 #include "cli_error.hpp"
 #include "commands.hpp"
+#include "process_pool.hpp"
 #include "run_support.hpp"
 #include "scenarios/scenario.hpp"
 
@@ -135,26 +138,69 @@ std::string num(double v, int digits = 4) {
   return s.str();
 }
 
+/// One row of units.csv, without its line end.
+std::string rowLine(const Row& r) {
+  std::ostringstream out;
+  out << r.unit << "," << r.value_index << "," << csvText(r.value) << "," << r.mode << "," << r.trial << ","
+      << r.seed << "," << csvText(r.status) << "," << r.flaw_id << "," << r.face << "," << r.detected << ","
+      << r.outcome << "," << csvText(r.reason) << "," << r.branch << "," << num(r.mean_dev_mm) << "," << num(r.max_dev_mm) << ","
+      << num(r.covered) << "," << r.fully << "," << r.false_detections << "," << num(r.wall_s, 3);
+  for (double b : r.budget_mm) out << "," << num(b);
+  return out.str();
+}
+
 void writeRows(const fs::path& path, const std::vector<Row>& rows) {
   std::ofstream out(path);
   if (!out) throw CliError("cannot write " + path.string());
   out << rowHeader() << "\n";
-  for (const Row& r : rows) {
-    out << r.unit << "," << r.value_index << "," << csvText(r.value) << "," << r.mode << "," << r.trial << ","
-        << r.seed << "," << csvText(r.status) << "," << r.flaw_id << "," << r.face << "," << r.detected << ","
-        << r.outcome << "," << csvText(r.reason) << "," << r.branch << "," << num(r.mean_dev_mm) << "," << num(r.max_dev_mm) << ","
-        << num(r.covered) << "," << r.fully << "," << r.false_detections << "," << num(r.wall_s, 3);
-    for (double b : r.budget_mm) out << "," << num(b);
-    out << "\n";
-  }
+  for (const Row& r : rows) out << rowLine(r) << "\n";
   if (!out) throw CliError("cannot write " + path.string());
+}
+
+/// A row of units.csv; `where` (file:line) names it in the error when it is malformed.
+Row parseRowLine(const std::string& line, const std::string& where) {
+  const size_t columns = kFixedColumns + budgetTerms().size();
+  std::vector<std::string> c;
+  std::string cell;
+  std::istringstream ls(line);
+  while (std::getline(ls, cell, ',')) c.push_back(cell);
+  if (!line.empty() && line.back() == ',') c.emplace_back();
+  if (c.size() != columns) throw CliError(where + ": expected " + std::to_string(columns) + " columns");
+  try {
+    Row r;
+    r.unit = std::stoi(c[0]);
+    r.value_index = std::stoi(c[1]);
+    r.value = c[2];
+    r.mode = c[3];
+    r.trial = std::stoi(c[4]);
+    r.seed = std::stoull(c[5]);
+    r.status = c[6];
+    r.flaw_id = std::stoi(c[7]);
+    r.face = c[8];
+    r.detected = std::stoi(c[9]);
+    r.outcome = c[10];
+    r.reason = c[11];
+    r.branch = c[12];
+    r.mean_dev_mm = c[13].empty() ? kNaN : std::stod(c[13]);
+    r.max_dev_mm = c[14].empty() ? kNaN : std::stod(c[14]);
+    r.covered = std::stod(c[15]);
+    r.fully = std::stoi(c[16]);
+    r.false_detections = std::stoi(c[17]);
+    r.wall_s = std::stod(c[18]);
+    for (size_t k = 0; k < r.budget_mm.size(); ++k) {
+      const std::string& b = c[kFixedColumns + k];
+      r.budget_mm[k] = b.empty() ? kNaN : std::stod(b);
+    }
+    return r;
+  } catch (const std::exception&) {
+    throw CliError(where + ": malformed row");
+  }
 }
 
 std::vector<Row> readRows(const fs::path& path) {
   std::ifstream in(path);
   if (!in) throw CliError("cannot read " + path.string());
   std::string line;
-  const size_t columns = kFixedColumns + budgetTerms().size();
   if (!std::getline(in, line) || line != rowHeader())
     throw CliError(path.string() + ": not a sweep's units.csv (header differs)");
   std::vector<Row> rows;
@@ -162,45 +208,123 @@ std::vector<Row> readRows(const fs::path& path) {
   while (std::getline(in, line)) {
     ++lineno;
     if (line.empty()) continue;
-    std::vector<std::string> c;
-    std::string cell;
-    std::istringstream ls(line);
-    while (std::getline(ls, cell, ',')) c.push_back(cell);
-    if (!line.empty() && line.back() == ',') c.emplace_back();
-    if (c.size() != columns)
-      throw CliError(path.string() + ":" + std::to_string(lineno) + ": expected " + std::to_string(columns) + " columns");
-    try {
-      Row r;
-      r.unit = std::stoi(c[0]);
-      r.value_index = std::stoi(c[1]);
-      r.value = c[2];
-      r.mode = c[3];
-      r.trial = std::stoi(c[4]);
-      r.seed = std::stoull(c[5]);
-      r.status = c[6];
-      r.flaw_id = std::stoi(c[7]);
-      r.face = c[8];
-      r.detected = std::stoi(c[9]);
-      r.outcome = c[10];
-      r.reason = c[11];
-      r.branch = c[12];
-      r.mean_dev_mm = c[13].empty() ? kNaN : std::stod(c[13]);
-      r.max_dev_mm = c[14].empty() ? kNaN : std::stod(c[14]);
-      r.covered = std::stod(c[15]);
-      r.fully = std::stoi(c[16]);
-      r.false_detections = std::stoi(c[17]);
-      r.wall_s = std::stod(c[18]);
-      for (size_t k = 0; k < r.budget_mm.size(); ++k) {
-        const std::string& b = c[kFixedColumns + k];
-        r.budget_mm[k] = b.empty() ? kNaN : std::stod(b);
-      }
-      rows.push_back(std::move(r));
-    } catch (const std::exception&) {
-      throw CliError(path.string() + ":" + std::to_string(lineno) + ": malformed row");
-    }
+    rows.push_back(parseRowLine(line, path.string() + ":" + std::to_string(lineno)));
   }
   return rows;
 }
+
+/// A unit's rows on their way from its worker process: the lines of units.csv (what the tables
+/// are made from, so nothing the sweep writes differs from rows kept in memory).
+std::string encodeRows(const std::vector<Row>& rows) {
+  std::string out;
+  for (const Row& r : rows) out += rowLine(r) + "\n";
+  return out;
+}
+
+std::vector<Row> decodeRows(const std::string& text) {
+  std::vector<Row> rows;
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) rows.push_back(parseRowLine(line, "a worker's result"));
+  if (rows.empty()) throw CliError("a worker's result holds no row");
+  return rows;
+}
+
+void put(ByteWriter& w, const Eigen::Vector3d& v) {
+  w.put(v.x());
+  w.put(v.y());
+  w.put(v.z());
+}
+void get(ByteReader& r, Eigen::Vector3d& v) {
+  double x = 0, y = 0, z = 0;
+  r.get(x);
+  r.get(y);
+  r.get(z);
+  v = Eigen::Vector3d(x, y, z);
+}
+
+/// The calibration on its way from the worker process that ran it, to the bit.
+std::string encodeCalibration(const CalibrationOutcome& c) {
+  ByteWriter w;
+  w.put(c.error);
+  for (int i = 0; i < 9; ++i) w.put(c.cam3d_to_manip.R.data()[i]);
+  put(w, c.cam3d_to_manip.t);
+  w.put(c.rms_mm);
+  w.put(c.points);
+  w.put(c.placements);
+  w.put(c.flagged);
+  put(w, c.static_a.origin_m);
+  put(w, c.static_a.direction);
+  put(w, c.static_b.origin_m);
+  put(w, c.static_b.direction);
+  w.put(c.static_calibrated);
+  w.put(c.static_rms_a_mm);
+  w.put(c.static_rms_b_mm);
+  w.put(static_cast<std::uint64_t>(c.pairs.size()));
+  for (const pipeline::PointPair& p : c.pairs) {
+    w.put(p.id);
+    put(w, p.p_manip_m);
+    put(w, p.q_cam_m);
+  }
+  w.put(static_cast<std::uint64_t>(c.mt_pairs.size()));
+  for (const pipeline::StaticPair& p : c.mt_pairs) {
+    w.put(p.id);
+    w.put(p.face);
+    w.put(p.x2d_m);
+    put(w, p.p_manip_m);
+  }
+  w.put(c.angle_to_truth_deg);
+  w.put(c.translation_to_truth_mm);
+  return w.take();
+}
+
+CalibrationOutcome decodeCalibration(const std::string& bytes) {
+  ByteReader r(bytes);
+  CalibrationOutcome c;
+  r.get(c.error);
+  double m[9];
+  for (double& x : m) r.get(x);
+  c.cam3d_to_manip.R = Eigen::Map<const Eigen::Matrix3d>(m);
+  get(r, c.cam3d_to_manip.t);
+  r.get(c.rms_mm);
+  r.get(c.points);
+  r.get(c.placements);
+  r.get(c.flagged);
+  get(r, c.static_a.origin_m);
+  get(r, c.static_a.direction);
+  get(r, c.static_b.origin_m);
+  get(r, c.static_b.direction);
+  r.get(c.static_calibrated);
+  r.get(c.static_rms_a_mm);
+  r.get(c.static_rms_b_mm);
+  std::uint64_t n = 0;
+  r.get(n);
+  if (n > bytes.size()) throw std::runtime_error("calibration: pair count longer than the message");
+  c.pairs.resize(n);
+  for (pipeline::PointPair& p : c.pairs) {
+    r.get(p.id);
+    get(r, p.p_manip_m);
+    get(r, p.q_cam_m);
+  }
+  r.get(n);
+  if (n > bytes.size()) throw std::runtime_error("calibration: pair count longer than the message");
+  c.mt_pairs.resize(n);
+  for (pipeline::StaticPair& p : c.mt_pairs) {
+    r.get(p.id);
+    r.get(p.face);
+    r.get(p.x2d_m);
+    get(r, p.p_manip_m);
+  }
+  r.get(c.angle_to_truth_deg);
+  r.get(c.translation_to_truth_mm);
+  if (!r.atEnd()) throw std::runtime_error("calibration: bytes left over in the message");
+  return c;
+}
+
+/// In each worker process: llvmpipe rasterizes in the trial's own thread (LP_NUM_THREADS=0)
+/// unless the user says otherwise. Its rasterizer threads would only wait on each other's
+/// frames here: the processes already keep the cores busy.
+void workerInit() { ::setenv("LP_NUM_THREADS", "0", 0); }
 
 Json planJson(const SweepPlan& p, int units_done) {
   return {{"scenario_file", p.scenario_file}, {"fingerprint", p.fingerprint}, {"param", p.param},
@@ -459,45 +583,59 @@ int sweepCommand(const SweepOptions& o) {
     units.push_back(u);
     needed_values.insert(plan.valueOf(u));
   }
-  const int threads = workerThreads(o.jobs, static_cast<int>(units.size()));
+  const int workers = workerProcesses(o.jobs, static_cast<int>(units.size()));
   std::cerr << "sweep: " << plan.param << " over " << plan.values.size() << " value(s), " << plan.modes.size()
             << " mode(s), " << plan.trials << " trial(s) each: " << units.size() << " of " << plan.units()
-            << " trials in shard " << plan.shard << "/" << plan.shards << ", " << threads << " at a time\n";
+            << " trials in shard " << plan.shard << "/" << plan.shards << ", " << workers << " at a time (worker processes)\n";
 
-  // The calibration of Section 6.1 in the twin, once per value (a value may move the line).
+  // The calibration of Section 6.1 in the twin, once per value (a value may move the line), in
+  // worker processes as the trials are: this process never renders, so it can fork the trials'
+  // workers afterwards with the calibrations in their memory.
   const std::vector<int> vals(needed_values.begin(), needed_values.end());
   Progress progress(static_cast<int>(vals.size() + units.size()));
   int done = 0;
-  const std::vector<CalibrationOutcome> cal_list = runParallel<CalibrationOutcome>(
-      static_cast<int>(vals.size()), o.jobs,
+  const std::vector<CalibrationOutcome> cal_list = runInProcesses<CalibrationOutcome>(
+      static_cast<int>(vals.size()), workerProcesses(o.jobs, static_cast<int>(vals.size())),
       [&](int k) {
         const int v = vals[static_cast<size_t>(k)];
         const auto& sc = scs[static_cast<size_t>(v)];
         return calibrateInTwin(specs[static_cast<size_t>(v)].line, specs[static_cast<size_t>(v)].controller.chalk_offset_m,
                                sc.seed, scenarioCalibration(sc));
       },
+      encodeCalibration, decodeCalibration,
       [&](int k, const CalibrationOutcome&) {
         progress.update(++done, "calibration, " + plan.param + "=" + plan.values[static_cast<size_t>(vals[static_cast<size_t>(k)])]);
+      },
+      workerInit,
+      [&](int, const std::string& message) {
+        CalibrationOutcome c;
+        c.error = "calibration: " + message;
+        return c;
       });
   std::map<int, const CalibrationOutcome*> cal;
   for (size_t k = 0; k < vals.size(); ++k) cal[vals[k]] = &cal_list[k];
 
-  const std::vector<std::vector<Row>> per_unit = runParallel<std::vector<Row>>(
-      static_cast<int>(units.size()), o.jobs,
+  // A unit's row before its trial runs (and all there is of a trial that failed).
+  auto baseRow = [&](int k) {
+    const int u = units[static_cast<size_t>(k)];
+    const int v = plan.valueOf(u), t = plan.trialOf(u);
+    Row base;
+    base.unit = u;
+    base.value_index = v;
+    base.value = plan.values[static_cast<size_t>(v)];
+    base.mode = plan.modes[static_cast<size_t>(plan.modeOf(u))];
+    base.trial = t;
+    base.seed = scs[static_cast<size_t>(v)].seed * 1000 + static_cast<std::uint64_t>(t);
+    return base;
+  };
+  const std::vector<std::vector<Row>> per_unit = runInProcesses<std::vector<Row>>(
+      static_cast<int>(units.size()), workers,
       [&](int k) {
-        const int u = units[static_cast<size_t>(k)];
-        const int v = plan.valueOf(u), t = plan.trialOf(u);
-        const std::string& mode = plan.modes[static_cast<size_t>(plan.modeOf(u))];
-        TrialSpec spec = specs[static_cast<size_t>(v)];
-        line::parseRelocMode(mode, spec.controller.mode);
-        const std::uint64_t seed = scs[static_cast<size_t>(v)].seed * 1000 + static_cast<std::uint64_t>(t);
-        Row base;
-        base.unit = u;
-        base.value_index = v;
-        base.value = plan.values[static_cast<size_t>(v)];
-        base.mode = mode;
-        base.trial = t;
-        base.seed = seed;
+        Row base = baseRow(k);
+        TrialSpec spec = specs[static_cast<size_t>(base.value_index)];
+        line::parseRelocMode(base.mode, spec.controller.mode);
+        const std::uint64_t seed = base.seed;
+        const int v = base.value_index;
         std::vector<Row> rows;
         const TrialResult r = runTrial(spec, *cal.at(v), seed);
         base.wall_s = r.wall_s;
@@ -531,12 +669,19 @@ int sweepCommand(const SweepOptions& o) {
         }
         return rows;
       },
+      encodeRows, decodeRows,
       [&](int k, const std::vector<Row>& rows) {
         const Row& r = rows.front();
         if (r.failed()) std::cerr << "\nsweep: trial " << r.trial << " of " << plan.param << "=" << r.value
                                         << " (" << r.mode << ") failed: " << r.status << "\n";
         progress.update(++done, plan.param + "=" + r.value + " " + r.mode + " trial " + std::to_string(r.trial));
         (void)k;
+      },
+      workerInit,
+      [&](int k, const std::string& message) {  // the trial threw, or its process died
+        Row r = baseRow(k);
+        r.status = "error: " + message;
+        return std::vector<Row>{r};
       });
   std::vector<Row> rows;
   int failed = 0;
@@ -648,7 +793,7 @@ Command addSweepCommand(CLI::App& app) {
                  "be swept)")->required();
   app.add_option("--modes", o->modes, "Relocalization modes, comma-separated")->capture_default_str();
   app.add_option("--trials", o->trials, "Trials per value and mode (default: the scenario's)");
-  app.add_option("--jobs", o->jobs, "Trials run at once (0: one more than the cores)")->capture_default_str();
+  app.add_option("--jobs", o->jobs, "Trials run at once, each in a worker process (0: as many as the cores)")->capture_default_str();
   app.add_option("--shard", o->shard, "Run only part i of N of the trials (a batch array job); "
                  "combine the parts with `billetmark merge`")->capture_default_str();
   app.add_option("--out", o->out_dir, "Output directory")->required();

@@ -185,4 +185,12 @@ int workerThreads(int jobs, int count) {
   return std::max(1, std::min(n, count));
 }
 
+int workerProcesses(int jobs, int count) {
+  // As many as the cores: each process rasterizes in its trial's own thread (LP_NUM_THREADS=0),
+  // so nothing waits on another thread's frames (24 trials on 2 cores: 100.0 s with 2 processes,
+  // 101.7 s with 3).
+  const int n = jobs > 0 ? jobs : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  return std::max(1, std::min(n, count));
+}
+
 }  // namespace billetmark::app

@@ -82,6 +82,8 @@ class Progress {
 
 /// Worker threads for `jobs` (0: one more than the machine's cores), at most `count`.
 int workerThreads(int jobs, int count);
+/// Worker processes for `jobs` (0: as many as the machine's cores), at most `count`, at least 1.
+int workerProcesses(int jobs, int count);
 
 /// Runs job(0) .. job(count - 1) on `threads` threads; result i lands at index i whatever the
 /// order they finish in, so the outcome does not depend on the number of threads. `done(i, r)`

@@ -57,6 +57,9 @@ billetmark_test(test_trial app/test_trial.cpp)
 target_link_libraries(test_trial PRIVATE billetmark_trial billetmark::scenarios)
 target_compile_definitions(test_trial PRIVATE BILLETMARK_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/scenarios")
 
+billetmark_test(test_process_pool app/test_process_pool.cpp)
+target_link_libraries(test_process_pool PRIVATE billetmark_process_pool)
+
 billetmark_test(test_session app/test_session.cpp)
 target_link_libraries(test_session PRIVATE billetmark_trial billetmark::scenarios)
 target_compile_definitions(test_session PRIVATE BILLETMARK_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/scenarios")
