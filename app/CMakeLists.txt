@@ -7,7 +7,7 @@ target_link_libraries(billetmark_line PUBLIC billetmark::hal billetmark::pipelin
 billetmark_warnings(billetmark_line)
 
 # A trial of the line in the twin, and the calibration procedures run in the twin.
-add_library(billetmark_trial trial.cpp)
+add_library(billetmark_trial trial.cpp calibration_codec.cpp)
 target_include_directories(billetmark_trial PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(billetmark_trial PUBLIC billetmark::line billetmark::hal_sim billetmark::scenarios)
 billetmark_warnings(billetmark_trial)

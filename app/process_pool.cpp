@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <mutex>
@@ -134,6 +135,8 @@ void runOnThreads(const ProcessPoolJobs& jobs) {
 }
 
 }  // namespace
+
+void rasterizeInCallingThread() { ::setenv("LP_NUM_THREADS", "0", 0); }
 
 bool singleThreaded() {
   std::ifstream status("/proc/self/status");

@@ -99,6 +99,11 @@ struct ProcessPoolJobs {
   std::function<void(int, const std::string&)> failed;
 };
 
+/// For a worker process that renders (its worker_init): llvmpipe rasterizes in the calling
+/// thread (LP_NUM_THREADS=0) unless the environment already says how. The processes keep the
+/// cores busy; rasterizer threads would only hand each frame over and wait for it.
+void rasterizeInCallingThread();
+
 /// True when this process runs one thread only (fork() then copies all of it).
 bool singleThreaded();
 

@@ -30,7 +30,7 @@ billetmark_warnings(render_dump)
 
 # One default trial end to end (twin, sensors, controller, pipeline), wall and process CPU.
 add_executable(bench_trial bench_trial.cpp)
-target_link_libraries(bench_trial PRIVATE billetmark_trial billetmark::scenarios benchmark::benchmark)
+target_link_libraries(bench_trial PRIVATE billetmark_trial billetmark_process_pool billetmark::scenarios benchmark::benchmark)
 target_compile_definitions(bench_trial PRIVATE BILLETMARK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 billetmark_warnings(bench_trial)
 

@@ -6,9 +6,15 @@
 // trial over every thread (llvmpipe's included): on a 2-core machine that others share, wall time
 // swings with their load, this much less. sweep_200_min_cpu_bound is the 200-trial sweep this
 // CPU time implies on both cores if two trials at a time each paid it on one core: a lower bound.
-// BM_TwoTrialsAtOnce measures that pace instead: two worker threads, as `billetmark sweep` runs
-// them, each with its renderer compiled before the timing (a sweep's worker compiles once for all
-// its trials), run two trials each at once; its sweep_200_min is 200 trials at that pace.
+//
+// The pace of a sweep, two trials at a time on the 2 cores, the same 4 trials both ways:
+//  - BM_TwoTrialsInWorkerProcesses, as `billetmark sweep` runs them: two worker processes
+//    (app/process_pool.hpp), each rasterizing in its trial's thread. The timing includes
+//    starting them and their shader compiles (a sweep pays that once per worker). It runs first:
+//    this process must not have rendered yet when it forks.
+//  - BM_TwoTrialsAtOnce, as `run` and `fig9` run them: two worker threads of this process, each
+//    with its renderer compiled before the timing, sharing llvmpipe's one rasterizer queue.
+// sweep_200_min is 200 trials at that pace; the ratio of the two is what processes gain.
 #include <benchmark/benchmark.h>
 
 #include <atomic>
@@ -19,8 +25,10 @@
 #include <vector>
 #include <string>
 
-#include "trial.hpp"
+#include "calibration_codec.hpp"
+#include "process_pool.hpp"
 #include "scenarios/scenario.hpp"
+#include "trial.hpp"
 
 namespace {
 
@@ -31,6 +39,50 @@ double processCpuS() {
   clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
   return static_cast<double>(ts.tv_sec) + ts.tv_nsec * 1e-9;
 }
+
+void BM_TwoTrialsInWorkerProcesses(benchmark::State& state) {
+  if (!app::singleThreaded()) {
+    state.SkipWithError("this process already renders: run this benchmark first (or alone)");
+    return;
+  }
+  const scenarios::Scenario sc = scenarios::loadScenario(std::string(BILLETMARK_SOURCE_DIR) + "/scenarios/nominal.yaml");
+  const app::TrialSpec spec = app::scenarioTrialSpec(sc);
+  // The calibration in a worker process too, as `sweep` runs it, so that this one never renders.
+  const std::vector<app::CalibrationOutcome> cals = app::runInProcesses<app::CalibrationOutcome>(
+      1, 1,
+      [&](int) {
+        return app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, sc.seed, app::scenarioCalibration(sc));
+      },
+      app::encodeCalibration, app::decodeCalibration, {});
+  const app::CalibrationOutcome& cal = cals.front();
+  if (!cal.error.empty()) {
+    state.SkipWithError(cal.error.c_str());
+    return;
+  }
+  constexpr int kWorkers = 2, kTrials = 4;
+  std::uint64_t seed = sc.seed + 100;  // BM_TwoTrialsAtOnce's trials
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const std::vector<std::string> errors = app::runInProcesses<std::string>(
+        kTrials, kWorkers, [&](int i) { return app::runTrial(spec, cal, seed + static_cast<std::uint64_t>(i)).error; },
+        [](const std::string& e) { return e; }, [](const std::string& e) { return e; }, {},
+        app::rasterizeInCallingThread);
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    seed += kTrials;
+    for (const std::string& e : errors) {
+      if (!e.empty()) {
+        state.SkipWithError(e.c_str());
+        return;
+      }
+    }
+    state.SetIterationTime(wall);
+    const double per_trial = wall / kTrials;
+    state.counters["wall_s_per_trial"] = per_trial;
+    state.counters["sweep_200_min"] = 200.0 * per_trial / 60.0;
+  }
+}
+
+BENCHMARK(BM_TwoTrialsInWorkerProcesses)->Unit(benchmark::kSecond)->UseManualTime()->Iterations(1)->Repetitions(2);
 
 void BM_DefaultTrial(benchmark::State& state) {
   const scenarios::Scenario sc = scenarios::loadScenario(std::string(BILLETMARK_SOURCE_DIR) + "/scenarios/nominal.yaml");

@@ -5,13 +5,16 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 
 #include <unistd.h>
 
+#include "calibration_codec.hpp"
 #include "scenarios/scenario.hpp"
 #include "trial.hpp"
 
@@ -195,3 +198,69 @@ TEST(Session, ALostFrameIsTheCamerasFaultNotACrash) {
   // the frame held them: then the replay reports fewer, and says why above).
   for (const auto& r : rep.records) EXPECT_NE(r.outcome, line::Outcome::kPending);
 }
+
+namespace {
+
+/// Every field set to something no default has (and doubles that do not round in decimal).
+app::CalibrationOutcome everyFieldSet() {
+  app::CalibrationOutcome c;
+  c.error = "calibration: a, \"quoted\"\nmessage";
+  c.cam3d_to_manip.R = Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  c.cam3d_to_manip.t = Eigen::Vector3d(0.1, -1.0 / 3.0, 2.0 / 7.0);
+  c.rms_mm = 0.4567891234;
+  c.points = 61;
+  c.placements = 8;
+  c.flagged = 3;
+  c.static_a = {Eigen::Vector3d(0.11, 0.22, 0.33), Eigen::Vector3d(0.6, 0.0, -0.8)};
+  c.static_b = {Eigen::Vector3d(-0.11, 1e-17, 3e5), Eigen::Vector3d(0.0, 0.8, 0.6)};
+  c.static_calibrated = false;
+  c.static_rms_a_mm = 0.123;
+  c.static_rms_b_mm = 0.321;
+  c.pairs = {{1, {0.1, 0.2, 0.3}, {0.4, 0.5, 0.6}}, {7, {-0.1, -0.2, -0.3}, {1.0 / 3.0, 0.0, -0.0}}};
+  c.mt_pairs = {{2, pipeline::Face::kB, 0.0421, {0.7, 0.8, 0.9}}};
+  c.angle_to_truth_deg = 0.0123;
+  c.translation_to_truth_mm = 0.456;
+  return c;
+}
+
+TEST(CalibrationCodec, RoundTripsEveryFieldToTheBit) {
+  const app::CalibrationOutcome c = everyFieldSet();
+  const app::CalibrationOutcome d = app::decodeCalibration(app::encodeCalibration(c));
+  EXPECT_EQ(d.error, c.error);
+  EXPECT_EQ(d.cam3d_to_manip.R, c.cam3d_to_manip.R);
+  EXPECT_EQ(d.cam3d_to_manip.t, c.cam3d_to_manip.t);
+  EXPECT_EQ(d.rms_mm, c.rms_mm);
+  EXPECT_EQ(d.points, c.points);
+  EXPECT_EQ(d.placements, c.placements);
+  EXPECT_EQ(d.flagged, c.flagged);
+  EXPECT_EQ(d.static_a.origin_m, c.static_a.origin_m);
+  EXPECT_EQ(d.static_a.direction, c.static_a.direction);
+  EXPECT_EQ(d.static_b.origin_m, c.static_b.origin_m);
+  EXPECT_EQ(d.static_b.direction, c.static_b.direction);
+  EXPECT_EQ(d.static_calibrated, c.static_calibrated);
+  EXPECT_EQ(d.static_rms_a_mm, c.static_rms_a_mm);
+  EXPECT_EQ(d.static_rms_b_mm, c.static_rms_b_mm);
+  ASSERT_EQ(d.pairs.size(), c.pairs.size());
+  for (size_t i = 0; i < c.pairs.size(); ++i) {
+    EXPECT_EQ(d.pairs[i].id, c.pairs[i].id);
+    EXPECT_EQ(d.pairs[i].p_manip_m, c.pairs[i].p_manip_m);
+    EXPECT_EQ(d.pairs[i].q_cam_m, c.pairs[i].q_cam_m);
+  }
+  EXPECT_TRUE(std::signbit(d.pairs[1].q_cam_m.z()));
+  ASSERT_EQ(d.mt_pairs.size(), 1u);
+  EXPECT_EQ(d.mt_pairs[0].id, 2);
+  EXPECT_EQ(d.mt_pairs[0].face, pipeline::Face::kB);
+  EXPECT_EQ(d.mt_pairs[0].x2d_m, 0.0421);
+  EXPECT_EQ(d.mt_pairs[0].p_manip_m, c.mt_pairs[0].p_manip_m);
+  EXPECT_EQ(d.angle_to_truth_deg, c.angle_to_truth_deg);
+  EXPECT_EQ(d.translation_to_truth_mm, c.translation_to_truth_mm);
+}
+
+TEST(CalibrationCodec, RefusesATruncatedOrOverlongMessage) {
+  const std::string bytes = app::encodeCalibration(everyFieldSet());
+  for (size_t cut : {size_t{0}, size_t{5}, bytes.size() / 2, bytes.size() - 1})
+    EXPECT_THROW(app::decodeCalibration(bytes.substr(0, cut)), std::runtime_error) << "cut at " << cut;
+  EXPECT_THROW(app::decodeCalibration(bytes + "x"), std::runtime_error);
+}
+
+}  // namespace
