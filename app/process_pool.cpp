@@ -47,6 +47,9 @@ bool readAll(int fd, void* data, size_t n) {
   return true;
 }
 
+/// A result larger than this is a broken message, not a result.
+constexpr std::uint64_t kMaxMessageBytes = std::uint64_t{1} << 32;
+
 struct Worker {
   pid_t pid = -1;
   int to = -1;    ///< parent -> worker: unit indices
@@ -66,7 +69,13 @@ std::string howItEnded(int status) {
 
 /// The worker's side: units until the parent closes its pipe.
 [[noreturn]] void workerLoop(const ProcessPoolJobs& jobs, int in, int out) {
-  if (jobs.worker_init) jobs.worker_init();
+  try {
+    if (jobs.worker_init) jobs.worker_init();
+  } catch (const std::exception& e) {  // its unit is lost with this status; the parent says so
+    std::cerr << "billetmark: worker process setup failed: " << e.what() << "\n";
+    std::cerr.flush();
+    ::_exit(3);
+  }
   std::int32_t unit = 0;
   while (readAll(in, &unit, sizeof unit)) {
     std::int32_t kind = 0;
@@ -156,13 +165,32 @@ void runInProcesses(const ProcessPoolJobs& jobs) {
     return;
   }
 
-  // A worker that dies leaves a closed pipe: writing to it must fail, not kill this process.
-  struct sigaction ignore {}, old_pipe {};
-  ignore.sa_handler = SIG_IGN;
-  sigemptyset(&ignore.sa_mask);
-  sigaction(SIGPIPE, &ignore, &old_pipe);
-
   std::vector<Worker> workers;
+  // A worker that dies leaves a closed pipe: writing to it must fail, not kill this process.
+  // On the way out (an exception here included) SIGPIPE is as it was and no worker is left.
+  struct Cleanup {
+    std::vector<Worker>& workers;
+    struct sigaction old_pipe {};
+    explicit Cleanup(std::vector<Worker>& w) : workers(w) {
+      struct sigaction ignore {};
+      ignore.sa_handler = SIG_IGN;
+      sigemptyset(&ignore.sa_mask);
+      sigaction(SIGPIPE, &ignore, &old_pipe);
+    }
+    ~Cleanup() {
+      for (Worker& w : workers) {
+        if (w.to >= 0) ::close(w.to);
+        if (w.from >= 0) ::close(w.from);
+        if (w.pid > 0) {
+          if (w.unit >= 0) ::kill(w.pid, SIGKILL);  // still working: only after an exception here
+          int status = 0;
+          while (::waitpid(w.pid, &status, 0) < 0 && errno == EINTR) {
+          }
+        }
+      }
+      sigaction(SIGPIPE, &old_pipe, nullptr);
+    }
+  } cleanup(workers);
   int next = 0;
   auto spawn = [&]() {
     int to[2], from[2];
@@ -235,9 +263,10 @@ void runInProcesses(const ProcessPoolJobs& jobs) {
       std::string bytes;
       const bool header = readAll(w.from, &unit, sizeof unit);
       bool got = header && readAll(w.from, &kind, sizeof kind) && readAll(w.from, &size, sizeof size);
+      got = got && unit == w.unit && size <= kMaxMessageBytes;
       if (got) {
         bytes.resize(size);
-        got = readAll(w.from, bytes.data(), size) && unit == w.unit;
+        got = readAll(w.from, bytes.data(), size);
       }
       if (got) {
         w.unit = -1;
@@ -270,14 +299,6 @@ void runInProcesses(const ProcessPoolJobs& jobs) {
       }
     }
   }
-  for (Worker& w : workers) {
-    if (w.pid > 0) {
-      int status = 0;
-      while (::waitpid(w.pid, &status, 0) < 0 && errno == EINTR) {
-      }
-    }
-  }
-  sigaction(SIGPIPE, &old_pipe, nullptr);
 }
 
 }  // namespace billetmark::app

@@ -172,6 +172,23 @@ TEST(ProcessPool, AJobsExceptionReachesTheParentWithItsMessage) {
   EXPECT_EQ(out[5].square, 5);
 }
 
+TEST(ProcessPool, AWorkerWhoseSetupFailsLosesItsUnitWithItsExitStatus) {
+  std::map<int, std::string> lost;
+  ProcessPoolJobs p;
+  p.count = 3;
+  p.processes = 2;
+  p.worker_init = [] { throw std::runtime_error("no renderer"); };
+  p.job = [](int) { return std::string("never"); };
+  int done = 0;
+  p.done = [&](int, std::string&&) { ++done; };
+  p.failed = [&](int i, const std::string& m) { lost[i] = m; };
+  runInProcesses(p);  // ends: each unit gets one worker, and each of those ends
+  EXPECT_EQ(done, 0);
+  ASSERT_EQ(lost.size(), 3u);
+  for (const auto& [i, m] : lost) EXPECT_EQ(m, "worker process exited with status 3") << "unit " << i;
+  EXPECT_TRUE(singleThreaded());
+}
+
 TEST(ProcessPool, WorkerInitRunsInEachWorkerNotInTheParent) {
   ::unsetenv("BILLETMARK_POOL_TEST");
   ProcessPoolJobs p;
