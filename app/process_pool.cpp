@@ -100,11 +100,10 @@ std::string howItEnded(int status) {
   ::_exit(0);
 }
 
-/// Units on threads of this process (it already runs threads, so forking is unsafe).
-void runOnThreads(const ProcessPoolJobs& jobs) {
+/// The pool's units on threads of this process (it already runs threads, so forking is unsafe).
+void runJobsOnThreads(const ProcessPoolJobs& jobs) {
   std::mutex mutex;
-  int next = 0;
-  auto one = [&](int i) {
+  runOnThreads(jobs.count, jobs.processes, [&](int i) {
     std::string bytes, error;
     bool ok = true;
     try {
@@ -121,19 +120,26 @@ void runOnThreads(const ProcessPoolJobs& jobs) {
       jobs.done(i, std::move(bytes));
     else
       jobs.failed(i, error);
-  };
+  });
+}
+
+}  // namespace
+
+void runOnThreads(int count, int threads, const std::function<void(int)>& unit) {
+  std::mutex mutex;
+  int next = 0;
   auto worker = [&] {
     for (;;) {
       int i;
       {
         std::lock_guard<std::mutex> lock(mutex);
-        if (next >= jobs.count) return;
+        if (next >= count) return;
         i = next++;
       }
-      one(i);
+      unit(i);
     }
   };
-  const int n = std::max(1, std::min(jobs.processes, jobs.count));
+  const int n = std::max(1, std::min(threads, count));
   if (n == 1) {
     worker();
     return;
@@ -142,8 +148,6 @@ void runOnThreads(const ProcessPoolJobs& jobs) {
   for (int t = 0; t < n; ++t) pool.emplace_back(worker);
   for (auto& t : pool) t.join();
 }
-
-}  // namespace
 
 void rasterizeInCallingThread() { ::setenv("LP_NUM_THREADS", "0", 0); }
 
@@ -161,7 +165,7 @@ void runInProcesses(const ProcessPoolJobs& jobs) {
   if (!singleThreaded()) {
     std::cerr << "billetmark: this process already runs threads; the " << jobs.count
               << " unit(s) run on threads of it instead of worker processes\n";
-    runOnThreads(jobs);
+    runJobsOnThreads(jobs);
     return;
   }
 

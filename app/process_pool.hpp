@@ -99,6 +99,10 @@ struct ProcessPoolJobs {
   std::function<void(int, const std::string&)> failed;
 };
 
+/// Runs unit(0) .. unit(count - 1) on `threads` threads of this process (on this one alone when
+/// that is 1), each thread taking the next index when it is done. `unit` must not throw.
+void runOnThreads(int count, int threads, const std::function<void(int)>& unit);
+
 /// For a worker process that renders (its worker_init): llvmpipe rasterizes in the calling
 /// thread (LP_NUM_THREADS=0) unless the environment already says how. The processes keep the
 /// cores busy; rasterizer threads would only hand each frame over and wait for it.

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "json_out.hpp"
+#include "process_pool.hpp"
 #include "trial.hpp"
 
 namespace billetmark::scenarios {
@@ -99,34 +100,17 @@ std::vector<R> runParallel(int count, int threads, const std::function<R(int)>& 
   std::vector<R> results(static_cast<size_t>(count > 0 ? count : 0));
   std::vector<std::exception_ptr> errors(results.size());
   std::mutex mutex;
-  int next = 0;
-  auto worker = [&] {
-    for (;;) {
-      int i;
-      {
-        std::lock_guard<std::mutex> lock(mutex);
-        if (next >= count) return;
-        i = next++;
-      }
-      try {
-        R r = job(i);
-        std::lock_guard<std::mutex> lock(mutex);
-        results[static_cast<size_t>(i)] = std::move(r);
-        if (done) done(i, results[static_cast<size_t>(i)]);
-      } catch (...) {
-        std::lock_guard<std::mutex> lock(mutex);
-        errors[static_cast<size_t>(i)] = std::current_exception();
-      }
+  runOnThreads(count, workerThreads(threads, count), [&](int i) {
+    try {
+      R r = job(i);
+      std::lock_guard<std::mutex> lock(mutex);
+      results[static_cast<size_t>(i)] = std::move(r);
+      if (done) done(i, results[static_cast<size_t>(i)]);
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(mutex);
+      errors[static_cast<size_t>(i)] = std::current_exception();
     }
-  };
-  const int n = workerThreads(threads, count);
-  if (n <= 1) {
-    worker();
-  } else {
-    std::vector<std::thread> pool;
-    for (int t = 0; t < n; ++t) pool.emplace_back(worker);
-    for (auto& t : pool) t.join();
-  }
+  });
   for (auto& e : errors)
     if (e) std::rethrow_exception(e);
   return results;
