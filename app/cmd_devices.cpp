@@ -2,7 +2,8 @@
 // the plant (not `sim`) is made by its backend, opened, started and asked once for what the
 // line will ask of it: a frame from each 2D camera (software trigger; saved as PNG with --out),
 // one acquisition of the 3D camera,
-// a count from each encoder, every photo-eye, the manipulator's state (it is never moved). One
+// a count from each encoder, every photo-eye, the manipulator's state and its chalk holder's
+// travel sensor where it has one (it is never moved). One
 // line per device says what came back or why nothing did; the exit code is 0 when every device
 // answered, 5 when one did not.
 #include <algorithm>
@@ -157,6 +158,19 @@ Probe probeManipulator(hal::Manipulator& m) {
     p.ok = *r.value != hal::ManipulatorState::kFault;
     p.detail = std::string("state ") + hal::toString(*r.value) + (r.message.empty() ? "" : " (" + r.message + ")") +
                " (not moved)";
+    // The chalk holder's travel sensor is optional; one that is fitted must answer.
+    const auto c = m.chalk();
+    std::ostringstream d;
+    if (c.status == hal::Status::kUnsupported) {
+      d << ", chalk holder: no sensor (strokes are not checked)";
+    } else if (!c.ok()) {
+      d << ", chalk holder: " << why(m, c.status, c.message);
+      p.ok = false;
+    } else {
+      d << ", chalk holder " << std::fixed << std::setprecision(2) << c.value->compression_m * 1e3 << " mm in"
+        << (c.value->bottomed_out ? " (bottomed out)" : "");
+    }
+    p.detail += d.str();
   });
 }
 

@@ -172,6 +172,7 @@ int lineCommand(const LineOptions& o) {
                      {"reason", r.reason},
                      {"t_press_s", rounded(r.t_press_s, 1e-3)},
                      {"t_lift_s", rounded(r.t_lift_s, 1e-3)},
+                     {"chalk_holder", chalkHolderJson(r)},
                      {"targets_sent", targets}});
     marked += r.outcome == line::Outcome::kMarked || r.outcome == line::Outcome::kMarkedFallback;
     unmarked += r.outcome == line::Outcome::kUnmarked;

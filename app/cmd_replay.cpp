@@ -51,6 +51,7 @@ Json recordJson(const line::FlawRecord& r) {
           {"refresh_note", r.refresh_note},
           {"t_press_s", r.t_press_s},
           {"t_lift_s", r.t_lift_s},
+          {"chalk_holder", chalkHolderJson(r)},
           {"targets_m", targets},
           {"commanded", commanded}};
 }
@@ -68,7 +69,7 @@ Json field(const Json& j, const char* k) { return j.is_object() && j.contains(k)
 std::vector<std::string> differences(const Json& a, const Json& b, double& max_target_mm) {
   std::vector<std::string> d;
   for (const char* k : {"billet", "face", "method", "fusion_branch", "outcome", "reason", "late", "refreshes",
-                        "refresh_note"}) {
+                        "refresh_note", "chalk_holder"}) {
     if (field(a, k).is_null()) continue;
     if (field(a, k) != field(b, k)) d.push_back(std::string(k) + ": " + field(a, k).dump() + " -> " + field(b, k).dump());
   }

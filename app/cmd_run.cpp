@@ -57,6 +57,7 @@ Json flawJson(const FlawResult& f, int trial) {
     j["descriptor_distance"] = rounded(r.descriptor_distance, 1e-4);
     j["has_d2d"] = r.detection.descriptor.has_value();
     j["late"] = r.late;
+    j["chalk_holder"] = chalkHolderJson(r);
     j["refresh_shift_cam_mm"] = vecMm(r.refresh_shift_cam);
     if (r.refreshes > 0) {
       j["refreshes"] = r.refreshes;

@@ -89,6 +89,17 @@ std::string budgetLine(const std::string& face, const std::vector<DeviationBudge
   return out;
 }
 
+Json chalkHolderJson(const line::FlawRecord& r) {
+  if (r.chalk_readings == 0 && r.chalk_read_failures == 0 && r.chalk_note.empty()) return nullptr;
+  Json j = {{"readings", r.chalk_readings},
+            {"on_surface", r.chalk_touching},
+            {"bottomed_out", r.chalk_bottomed},
+            {"read_failures", r.chalk_read_failures}};
+  j["on_surface_fraction"] = r.chalk_readings > 0 ? Json(rounded(static_cast<double>(r.chalk_touching) / r.chalk_readings, 1e-4)) : Json(nullptr);
+  j["note"] = r.chalk_note;
+  return j;
+}
+
 Json summaryJson(const Summary& s, int trials) {
   auto num = [](double v) { return std::isfinite(v) ? Json(rounded(v, 1e-4)) : Json(nullptr); };
   Json j;

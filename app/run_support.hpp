@@ -44,6 +44,9 @@ std::string budgetLine(const std::string& face, const std::vector<DeviationBudge
 Summary summarize(const std::vector<TrialResult>& trials);
 Json summaryJson(const Summary& s, int trials);
 Json calibrationJson(const CalibrationOutcome& c);
+/// What the chalk holder's travel sensor said of a flaw's stroke: readings, on the surface,
+/// bottomed out, failed reads, note (null before the stroke and where nothing was read).
+Json chalkHolderJson(const line::FlawRecord& r);
 
 /// What `billetmark replay` needs to rebuild the controller of a recorded trial.
 struct SessionInfo {

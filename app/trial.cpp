@@ -785,6 +785,8 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.line.trigger_every_mm = s.trigger_every_mm;
   t.line.acquisition_s = s.acquisition_ms * 1e-3;
   t.line.camera3d_fail_probability = s.camera3d_fail_probability;
+  t.line.chalk_sensor = s.chalk_sensor;
+  t.line.chalk_sensor_fail_probability = s.chalk_sensor_fail_probability;
   t.line.camera2d_drop_probability = s.camera2d_drop_probability;
   t.line.camera3d.noise_sigma_m = s.depth_noise_mm * 1e-3;
   t.line.camera3d.intensity_gain = s.intensity_gain;
@@ -817,6 +819,8 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.overdraw_m = s.overdraw_mm * 1e-3;
   t.controller.move_speed_m_s = s.move_speed_m_s;
   t.controller.press_depth_m = s.press_depth_mm * 1e-3;
+  t.controller.chalk_contact_min_m = s.chalk_contact_min_mm * 1e-3;
+  t.controller.chalk_min_contact_fraction = s.chalk_min_contact_fraction;
   t.controller.max_late_start_m = s.max_late_start_mm * 1e-3;
   t.controller.stroke_gap_m = s.stroke_gap_mm * 1e-3;
   t.controller.preposition = s.preposition;

@@ -197,6 +197,7 @@ struct Work {
   bool retarget = false;               ///< a refreshed target not yet moved to
   bool fallback_none = false;
   bool pen_down = false;
+  double chalk_from_m = 0.0;           ///< along the billet: the chalk's holder is read from here
   bool prepositioned = false;          ///< the manipulator was sent over its static target early
 };
 
@@ -279,6 +280,9 @@ std::string ControllerConfig::validate() const {
   if (refresh_twist_min_points < 3) s << "controller.refresh_twist_min_points must be >= 3; ";
   if (!(press_depth_m >= 0.0)) s << "controller.press_depth_m must be >= 0; ";
   if (!(tool_axis_m.norm() > 0.5)) s << "controller.tool_axis_m must be a direction; ";
+  if (!(chalk_contact_min_m >= 0.0)) s << "controller.chalk_contact_min_m must be >= 0; ";
+  if (!(chalk_min_contact_fraction >= 0.0 && chalk_min_contact_fraction <= 1.0))
+    s << "controller.chalk_min_contact_fraction must be in [0, 1]; ";
   std::string out = s.str();
   if (!out.empty()) out.resize(out.size() - 2);
   return out;
@@ -1028,6 +1032,8 @@ struct LineController::Impl {
           }
           if (r.t_result_s > 0 && r.t_result_s > now) r.late = true;
           dev.manipulator->penDown();
+          // The chalk's holder is read from where the chalk lands (a late start lands in the flaw).
+          w.chalk_from_m = std::max(start, *past + lead_m - cfg.chalk_offset_m);
           w.pen_down = true;
           r.t_press_s = now;
           w.stage = Stage::kPressing;
@@ -1047,16 +1053,74 @@ struct LineController::Impl {
             dev.manipulator->moveTo(target, cfg.move_speed_m_s);
           }
         }
+        if (const double along = *past - cfg.chalk_offset_m; along >= w.chalk_from_m && along <= end) readChalk(r);
         if (*past >= end + cfg.chalk_offset_m + cfg.overdraw_m) {
           dev.manipulator->penUp();
           r.t_lift_s = now;
           manipulator_owner = -1;
+          if (const std::string miss = chalkMissed(r); !miss.empty()) {
+            unmark(w, miss);
+            continue;
+          }
           const bool fallback = w.fallback_none || (cfg.mode == RelocMode::kDescriptor && !r.p_sif_cam);
           r.outcome = fallback ? Outcome::kMarkedFallback : Outcome::kMarked;
           w.stage = Stage::kDone;
         }
       }
     }
+  }
+
+  /// The manipulator answered kUnsupported once: it has no chalk holder sensor (not asked again).
+  bool chalk_unsupported = false;
+  std::string chalk_unsupported_why;
+
+  /// One reading of the chalk holder into the flaw's counts.
+  void readChalk(FlawRecord& r) {
+    if (chalk_unsupported) return;
+    const auto c = dev.manipulator->chalk();
+    if (c.status == hal::Status::kUnsupported) {
+      chalk_unsupported = true;
+      chalk_unsupported_why = c.message.empty() ? "the manipulator has no chalk holder sensor" : c.message;
+      return;
+    }
+    if (!c.ok()) {
+      if (r.chalk_read_failures++ == 0) r.chalk_note = std::string("chalk holder: ") + hal::toString(c.status) +
+                                                        (c.message.empty() ? "" : " (" + c.message + ")");
+      return;
+    }
+    ++r.chalk_readings;
+    if (c.value->compression_m >= cfg.chalk_contact_min_m) ++r.chalk_touching;
+    if (c.value->bottomed_out) ++r.chalk_bottomed;
+  }
+
+  /// After the stroke: why the chalk did not draw it (its holder says it was off the surface),
+  /// or "". Readings that could not be taken leave the flaw as marked, with a note and an alarm.
+  std::string chalkMissed(FlawRecord& r) {
+    if (chalk_unsupported && r.chalk_readings == 0 && r.chalk_read_failures == 0) {
+      r.chalk_note = "not measured: " + chalk_unsupported_why;
+      return {};
+    }
+    const int asked = r.chalk_readings + r.chalk_read_failures;
+    if (r.chalk_read_failures > 0) {
+      std::ostringstream a;
+      a << "flaw " << r.id << ": the chalk holder could not be read " << r.chalk_read_failures << " of " << asked
+        << " times during its stroke: " << r.chalk_note;
+      alarms.push_back(a.str());
+    }
+    if (r.chalk_bottomed > 0) {
+      std::ostringstream a;
+      a << "flaw " << r.id << ": the chalk holder bottomed out on " << r.chalk_bottomed << " of " << r.chalk_readings
+        << " readings (the chalk may be broken)";
+      alarms.push_back(a.str());
+    }
+    if (r.chalk_readings == 0) return {};
+    const double on = static_cast<double>(r.chalk_touching) / r.chalk_readings;
+    if (on >= cfg.chalk_min_contact_fraction) return {};
+    std::ostringstream why;
+    why << "the chalk was on the surface for " << r.chalk_touching << " of " << r.chalk_readings
+        << " readings of its holder while the flaw passed under it (at least "
+        << std::lround(cfg.chalk_min_contact_fraction * 100) << "% needed)";
+    return why.str();
   }
 
   double last_e2_t = 0.0;

@@ -120,6 +120,12 @@ struct ControllerConfig {
   double press_depth_m = 0.004;    ///< the chalk's target lies this far into the surface, m
                                    ///< (the compliant holder takes it up)
   Eigen::Vector3d tool_axis_m = -Eigen::Vector3d::UnitZ();  ///< pressing direction in M
+  /// The chalk holder's travel sensor, where the manipulator has one: read at every tick while
+  /// the flaw passes under the chalk. A reading pushed in by at least chalk_contact_min_m is the
+  /// chalk on the surface; a stroke with fewer of its readings on the surface than
+  /// chalk_min_contact_fraction is left unmarked (the chalk did not draw it).
+  double chalk_contact_min_m = 0.0001;
+  double chalk_min_contact_fraction = 0.8;
   std::string sample_dir;           ///< when set: every sample_every-th 2D frame and every 3D
   int sample_every = 10;            ///< frame are written there as PNG (for people to look at)
   std::string validate() const;
@@ -170,6 +176,11 @@ struct FlawRecord {
   bool late = false;             ///< the result came after the deadline
   double t_detected_s = 0.0, t_capture_s = 0.0, t_result_s = 0.0, t_deadline_s = 0.0;
   double t_press_s = 0.0, t_lift_s = 0.0;
+  /// The chalk holder's readings while the flaw passed under the chalk: those read, those with
+  /// the chalk on the surface, those bottomed out, those the manipulator failed to give; and
+  /// why there were none (no sensor) or what went wrong.
+  int chalk_readings = 0, chalk_touching = 0, chalk_bottomed = 0, chalk_read_failures = 0;
+  std::string chalk_note;
   std::vector<StepLatency> latencies;
 };
 

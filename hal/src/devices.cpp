@@ -28,6 +28,7 @@ const char* toString(Status s) {
     case Status::kBusy: return "busy";
     case Status::kInvalidArgument: return "invalid_argument";
     case Status::kDeviceError: return "device_error";
+    case Status::kUnsupported: return "unsupported";
   }
   return "?";
 }

@@ -238,6 +238,7 @@ class ModbusManipulator final : public ModbusDevice<Manipulator> {
   struct Config {
     int command_reg = 0;  ///< holding: x, y, z, speed (float32 pairs, mm, mm/s), command, sequence
     int status_reg = 0;   ///< input: state, sequence taken, fault code
+    int chalk_reg = -1;   ///< input: holder compression (0.01 mm), bottomed out (0/1); -1: none
     bool high_first = true;
   };
   enum Command : std::uint16_t { kMove = 1, kPenDown = 2, kPenUp = 3, kStop = 4 };
@@ -286,6 +287,28 @@ class ModbusManipulator final : public ModbusDevice<Manipulator> {
                                                  name_ + ": state register holds " + std::to_string(st[0]) +
                                                      " (0 idle, 1 moving, 2 fault)");
     }
+  }
+
+  Result<ChalkReading> chalk() override {
+    if (cfg_.chalk_reg < 0) return Manipulator::chalk();
+    std::lock_guard<std::mutex> lock(mu_);
+    std::string why;
+    if (const Status s = ready(why); s != Status::kOk) return Result<ChalkReading>::failure(s, why);
+    std::uint16_t r[2];
+    if (modbus_read_input_registers(conn_.ctx(), cfg_.chalk_reg, 2, r) != 2) {
+      const Status s = conn_.failed(name_ + ": reading chalk registers " + std::to_string(cfg_.chalk_reg) + "-" +
+                                        std::to_string(cfg_.chalk_reg + 1),
+                                    why);
+      return Result<ChalkReading>::failure(s, why);
+    }
+    if (r[1] > 1)
+      return Result<ChalkReading>::failure(Status::kDeviceError, name_ + ": chalk bottomed-out register holds " +
+                                                                     std::to_string(r[1]) + " (0 or 1)");
+    ChalkReading c;
+    c.compression_m = r[0] * 1e-5;
+    c.bottomed_out = r[1] == 1;
+    c.timestamp_s = now();
+    return Result<ChalkReading>::success(c);
   }
 
  private:
@@ -359,6 +382,7 @@ DeviceHandle makeModbus(const BackendContext& ctx, std::string& error) {
     ModbusManipulator::Config c;
     c.command_reg = s.integer("command_register", 0, 65535 - 9, 0);
     c.status_reg = s.integer("status_register", 0, 65535 - 2, 0);
+    c.chalk_reg = s.integer("chalk_register", 0, 65535 - 1, -1);
     c.high_first = s.choice("word_order", {"high_first", "low_first"}) == "high_first";
     s.refuseUnknown("modbus");
     if (s.ok()) dev = std::make_unique<ModbusManipulator>(name, ep, c, ctx.clock);

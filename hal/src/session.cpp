@@ -225,6 +225,14 @@ struct RecManipulator : RecDevice<Manipulator> {
     log.write(t, "state", "", r.status, r.ok() ? std::to_string(static_cast<int>(*r.value)) : "", r.message);
     return r;
   }
+  Result<ChalkReading> chalk() override {
+    const double t = now();
+    Result<ChalkReading> r = in->chalk();
+    const std::string payload =
+        r.ok() ? num(r.value->compression_m) + (r.value->bottomed_out ? " 1 " : " 0 ") + num(r.value->timestamp_s) : "";
+    log.write(t, "chalk", "", r.status, payload, r.message);
+    return r;
+  }
 };
 
 struct RecIo : RecDevice<IoBus> {
@@ -590,6 +598,18 @@ struct ReplayManipulator : ReplayDevice<Manipulator> {
       return Result<ManipulatorState>::failure(Status::kDeviceError, bad(*c));
     return Result<ManipulatorState>::success(static_cast<ManipulatorState>(v));
   }
+  Result<ChalkReading> chalk() override {
+    const Call* c = take("chalk", "");
+    if (!c || c->status != static_cast<int>(Status::kOk)) return failed<ChalkReading>(c);
+    const auto w = words(c->payload);
+    ChalkReading r;
+    long long bottomed = 0;
+    if (w.size() != 3 || !toDouble(w[0], r.compression_m) || !toInt(w[1], bottomed) || bottomed < 0 || bottomed > 1 ||
+        !toDouble(w[2], r.timestamp_s) || !std::isfinite(r.compression_m) || r.compression_m < 0)
+      return Result<ChalkReading>::failure(Status::kDeviceError, bad(*c));
+    r.bottomed_out = bottomed == 1;
+    return Result<ChalkReading>::success(r);
+  }
 };
 
 struct ReplayIo : ReplayDevice<IoBus> {
@@ -697,7 +717,7 @@ std::string readCalls(const std::string& path, ReplayLog& log) {
       return where +
              "expected 8 tab-separated fields: t, call, arguments, status, answer, t after, clock events before, "
              "message";
-    if (st < 0 || st > static_cast<int>(Status::kDeviceError)) return where + "unknown status " + f[3];
+    if (st < 0 || st > static_cast<int>(Status::kUnsupported)) return where + "unknown status " + f[3];
     if (!log.calls.empty() && c.t < log.calls.back().t) return where + "time goes back";
     c.kind = f[1];
     c.args = f[2];

@@ -43,6 +43,9 @@ std::string SimLineConfig::validate() const {
   if (!(camera3d_fail_probability >= 0.0 && camera3d_fail_probability <= 1.0)) {
     s << "sensors.camera3d_fail_probability must be in [0, 1]; ";
   }
+  if (!(chalk_sensor_fail_probability >= 0.0 && chalk_sensor_fail_probability <= 1.0)) {
+    s << "sensors.chalk_sensor_fail_probability must be in [0, 1]; ";
+  }
   if (!(camera2d_drop_probability >= 0.0 && camera2d_drop_probability <= 1.0)) {
     s << "sensors.camera2d_drop_probability must be in [0, 1]; ";
   }
@@ -129,6 +132,7 @@ struct SimLine::Impl {
   double render_s = 0.0;
   std::vector<std::vector<sim::ChalkStroke>> extra_chalk;
   std::mt19937_64 fault_rng;
+  std::mt19937_64 chalk_rng;  ///< the chalk sensor's failures (its own, so nothing else moves)
   MtCameraGeometry geom_a, geom_b;
 
   // ---- clock ----
@@ -293,6 +297,20 @@ struct SimLine::Impl {
       m->twin.stopMotion();
       return Status::kOk;
     }
+    Result<ChalkReading> chalk() override {
+      const Status s = check();
+      if (s != Status::kOk) return Result<ChalkReading>::failure(s, "manipulator not running");
+      if (!m->cfg.chalk_sensor) return Manipulator::chalk();
+      if (m->cfg.chalk_sensor_fail_probability > 0.0 &&
+          std::uniform_real_distribution<double>(0.0, 1.0)(m->chalk_rng) < m->cfg.chalk_sensor_fail_probability)
+        return Result<ChalkReading>::failure(Status::kTimeout, "chalk holder sensor: no answer");
+      const sim::ChalkContact c = m->twin.manipulatorState().chalk;
+      ChalkReading r;
+      r.compression_m = c.touching ? c.compression_m : 0.0;
+      r.bottomed_out = c.bottomed_out;
+      r.timestamp_s = m->twin.timeS();
+      return Result<ChalkReading>::success(r);
+    }
   };
   Manip manip;
 
@@ -325,7 +343,7 @@ struct SimLine::Impl {
   Io io;
 
   Impl(SimLineConfig c, std::uint64_t s)
-      : cfg(std::move(c)), seed(s), twin(cfg.twin, s), fault_rng(s ^ 0xFA17u) {
+      : cfg(std::move(c)), seed(s), twin(cfg.twin, s), fault_rng(s ^ 0xFA17u), chalk_rng(s ^ 0xC4A1Cu) {
     clock.m = this;
     cam_a.m = cam_b.m = this;
     cam_a.face = sim::BilletFace::kA;

@@ -240,12 +240,109 @@ TEST(TrialAccuracy, AFlawWhoseStartPassedTheChalkIsNotChalkedFromMidway) {
   EXPECT_LT(lenient.flaws[1].deviation.covered_fraction, 1.0) << "chalked from midway";
 }
 
+// The chalk holder's travel sensor tells the controller whether the chalk drew. The
+// manipulator's base is knocked after the calibration: 20 mm up along the tool axis, the chalk
+// stops short of the surface (the holder takes up 4 mm of press and travels 15 mm), and the flaw
+// is left unmarked with the holder's word, which the twin's own audit of the chalk confirms; 15 mm
+// down, the holder bottoms out and the operator is told. Where it is not knocked, every reading
+// has the chalk on the surface.
+TEST(TrialAccuracy, AChalkThatNeverReachesTheSurfaceLeavesTheFlawUnmarked) {
+  const app::TrialSpec spec = shortLine("fused");
+  app::CalibrationProcedure one_placement;
+  one_placement.placements = 1;
+  const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 1, one_placement);
+  ASSERT_EQ(cal.error, "");
+  auto knocked = [&](double up_m) {
+    app::TrialSpec k = spec;
+    k.line.twin.manipulator.T_world_M.translation() -= up_m * (k.line.twin.manipulator.T_world_M.linear() *
+                                                               k.line.twin.manipulator.tool_axis_in_m);
+    return app::runTrial(k, cal, 1000);
+  };
+
+  const app::TrialResult ok = knocked(0.0);
+  ASSERT_EQ(ok.error, "");
+  ASSERT_EQ(ok.flaws.size(), 1u);
+  ASSERT_TRUE(ok.flaws[0].record.has_value());
+  const line::FlawRecord& r0 = *ok.flaws[0].record;
+  EXPECT_EQ(ok.flaws[0].outcome, "marked") << ok.flaws[0].reason;
+  EXPECT_GT(r0.chalk_readings, 100) << "read at every tick over the 400 mm flaw";
+  EXPECT_EQ(r0.chalk_touching, r0.chalk_readings);
+  EXPECT_EQ(r0.chalk_bottomed, 0);
+  EXPECT_EQ(r0.chalk_read_failures, 0);
+
+  const app::TrialResult high = knocked(0.020);
+  ASSERT_EQ(high.error, "");
+  ASSERT_EQ(high.flaws.size(), 1u);
+  const app::FlawResult& f = high.flaws[0];
+  ASSERT_TRUE(f.record.has_value());
+  EXPECT_EQ(f.outcome, "unmarked");
+  EXPECT_NE(f.reason.find("the chalk was on the surface for 0 of"), std::string::npos) << f.reason;
+  EXPECT_GT(f.record->chalk_readings, 100);
+  EXPECT_EQ(f.chalk_points, 0) << "the twin's audit: no chalk on the billet";
+  EXPECT_GT(f.chalk_missed_steps, 0);
+  EXPECT_FALSE(f.deviation.fully_covered);
+  EXPECT_TRUE(std::any_of(high.alarms.begin(), high.alarms.end(), [](const std::string& a) {
+    return a.find("unmarked: the chalk was on the surface") != std::string::npos;
+  }));
+
+  const app::TrialResult low = knocked(-0.015);
+  ASSERT_EQ(low.error, "");
+  ASSERT_EQ(low.flaws.size(), 1u);
+  ASSERT_TRUE(low.flaws[0].record.has_value());
+  EXPECT_EQ(low.flaws[0].outcome, "marked") << low.flaws[0].reason;
+  EXPECT_GT(low.flaws[0].record->chalk_bottomed, 0);
+  EXPECT_GT(low.flaws[0].chalk_bottomed_steps, 0) << "the twin's audit agrees";
+  EXPECT_TRUE(std::any_of(low.alarms.begin(), low.alarms.end(), [](const std::string& a) {
+    return a.find("chalk holder bottomed out") != std::string::npos;
+  }));
+}
+
+// A cell without the holder's sensor cannot tell: the knocked manipulator's flaw is reported as
+// marked, and its record says that the chalk was not measured. A sensor that sometimes does not
+// answer leaves the readings it gave to judge by, and the operator is told.
+TEST(TrialAccuracy, WithoutTheChalkHoldersSensorTheStrokeIsNotJudged) {
+  app::CalibrationProcedure one_placement;
+  one_placement.placements = 1;
+  auto run = [&](const std::vector<std::string>& sets, double up_m) {
+    app::TrialSpec spec = shortLine("fused", sets);
+    const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 1, one_placement);
+    EXPECT_EQ(cal.error, "");
+    spec.line.twin.manipulator.T_world_M.translation() -=
+        up_m * (spec.line.twin.manipulator.T_world_M.linear() * spec.line.twin.manipulator.tool_axis_in_m);
+    return app::runTrial(spec, cal, 1000);
+  };
+  const app::TrialResult blind = run({"sensors.chalk_sensor=false"}, 0.020);
+  ASSERT_EQ(blind.error, "");
+  ASSERT_EQ(blind.flaws.size(), 1u);
+  ASSERT_TRUE(blind.flaws[0].record.has_value());
+  EXPECT_EQ(blind.flaws[0].outcome, "marked");
+  EXPECT_EQ(blind.flaws[0].chalk_points, 0) << "the twin knows better";
+  EXPECT_EQ(blind.flaws[0].record->chalk_readings, 0);
+  EXPECT_EQ(blind.flaws[0].record->chalk_note, "not measured: the manipulator has no chalk holder travel sensor");
+
+  const app::TrialResult flaky = run({"sensors.chalk_sensor_fail_probability=0.3"}, 0.0);
+  ASSERT_EQ(flaky.error, "");
+  ASSERT_EQ(flaky.flaws.size(), 1u);
+  ASSERT_TRUE(flaky.flaws[0].record.has_value());
+  const line::FlawRecord& r = *flaky.flaws[0].record;
+  EXPECT_EQ(flaky.flaws[0].outcome, "marked") << flaky.flaws[0].reason;
+  EXPECT_GT(r.chalk_read_failures, 0);
+  EXPECT_GT(r.chalk_readings, r.chalk_read_failures) << "about 30% fail";
+  EXPECT_EQ(r.chalk_touching, r.chalk_readings);
+  EXPECT_NE(r.chalk_note.find("timeout (chalk holder sensor: no answer)"), std::string::npos) << r.chalk_note;
+  EXPECT_TRUE(std::any_of(flaky.alarms.begin(), flaky.alarms.end(), [](const std::string& a) {
+    return a.find("the chalk holder could not be read") != std::string::npos;
+  }));
+}
+
 TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   const std::string nominal = std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml";
   const app::TrialSpec defaults = app::scenarioTrialSpec(scenarios::loadScenario(nominal));
   // Unset, the controller keeps its own defaults and the pen lead is the pen's own time.
   const line::ControllerConfig base;
   EXPECT_DOUBLE_EQ(defaults.controller.overdraw_m, base.overdraw_m);
+  EXPECT_DOUBLE_EQ(defaults.controller.chalk_contact_min_m, base.chalk_contact_min_m);
+  EXPECT_DOUBLE_EQ(defaults.controller.chalk_min_contact_fraction, base.chalk_min_contact_fraction);
   EXPECT_DOUBLE_EQ(defaults.controller.refresh_lead_s, base.refresh_lead_s);
   EXPECT_DOUBLE_EQ(defaults.controller.refresh_crop_half_m, base.refresh_crop_half_m);
   EXPECT_EQ(defaults.controller.line_samples, base.line_samples);
@@ -255,13 +352,16 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
 
   const app::TrialSpec set = app::scenarioTrialSpec(scenarios::loadScenario(
       nominal, {"marking.overdraw_mm=8", "marking.pen_lead_ms=220", "marking.move_speed_m_s=0.6",
-                "marking.press_depth_mm=3", "marking.max_late_start_mm=20", "sensors.acquisition_timeout_ms=1500", "relocalization.line_frames=5",
+                "marking.press_depth_mm=3", "marking.chalk_contact_min_mm=1.5", "marking.chalk_min_contact_fraction=0.6",
+                "marking.max_late_start_mm=20", "sensors.acquisition_timeout_ms=1500", "relocalization.line_frames=5",
                 "refresh.lead_s=3", "refresh.min_s=1.5", "refresh.guard_s=0.5", "refresh.max_shift_mm=6",
                 "refresh.crop_half_mm=200", "detection.edge_search_mm=30", "detection.edge_pair_tolerance_mm=2"}));
   EXPECT_DOUBLE_EQ(set.controller.overdraw_m, 0.008);
   EXPECT_DOUBLE_EQ(set.controller.pen_lead_s, 0.22);
   EXPECT_DOUBLE_EQ(set.controller.move_speed_m_s, 0.6);
   EXPECT_DOUBLE_EQ(set.controller.press_depth_m, 0.003);
+  EXPECT_DOUBLE_EQ(set.controller.chalk_contact_min_m, 0.0015);
+  EXPECT_DOUBLE_EQ(set.controller.chalk_min_contact_fraction, 0.6);
   EXPECT_DOUBLE_EQ(set.controller.max_late_start_m, 0.02);
   EXPECT_DOUBLE_EQ(set.controller.acquisition_timeout_s, 1.5);
   EXPECT_EQ(set.controller.line_samples, 5);
@@ -342,6 +442,8 @@ TEST(TrialSpecFromScenario, ImpossibleMarkingAndRefreshValuesAreRefusedByName) {
   };
   refused("marking.overdraw_mm=-1", "marking.overdraw_mm");
   refused("marking.move_speed_m_s=0", "marking.move_speed_m_s");
+  refused("marking.chalk_min_contact_fraction=1.5", "marking.chalk_min_contact_fraction");
+  refused("marking.chalk_contact_min_mm=-1", "marking.chalk_contact_min_mm");
   refused("relocalization.line_frames=1", "relocalization.line_frames");
   refused("refresh.min_s=4", "refresh.min_s must be < refresh.lead_s");
   // Equal is refused by the scenario's names too (the controller needs lead > min).

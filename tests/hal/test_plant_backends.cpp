@@ -379,6 +379,41 @@ TEST_F(PlantBackends, ModbusManipulatorCommandsTheCellThroughItsRegisterMap) {
   EXPECT_NE(arm.lastError().find("finite target and a speed > 0"), std::string::npos) << arm.lastError();
 }
 
+TEST_F(PlantBackends, ModbusManipulatorReadsTheChalkHoldersTravelWhenTheCellHasTheSensor) {
+  ModbusServer server;
+  const std::string at = "{backend: modbus, address: 127.0.0.1, port: " + std::to_string(server.port());
+  {
+    ASSERT_EQ(assemble("clock: sim\ndevices:\n  manipulator: " + at + "}\n"), "");
+    hal::Manipulator& arm = *d.manipulator;
+    ASSERT_EQ(arm.open(), Status::kOk) << arm.lastError();
+    ASSERT_EQ(arm.start(), Status::kOk);
+    const auto c = arm.chalk();
+    EXPECT_EQ(c.status, Status::kUnsupported) << "no chalk_register: the cell has no travel sensor";
+    EXPECT_NE(c.message.find("no chalk holder travel sensor"), std::string::npos) << c.message;
+    arm.stop();
+    arm.close();
+  }
+  d = {};
+  ASSERT_EQ(assemble("clock: sim\ndevices:\n  manipulator: " + at + ", chalk_register: 10}\n"), "");
+  hal::Manipulator& arm = *d.manipulator;
+  ASSERT_EQ(arm.open(), Status::kOk) << arm.lastError();
+  ASSERT_EQ(arm.start(), Status::kOk);
+  server.setInputRegisters(10, 412, 0);
+  auto c = arm.chalk();
+  ASSERT_TRUE(c.ok()) << c.message;
+  EXPECT_NEAR(c.value->compression_m, 4.12e-3, 1e-12);
+  EXPECT_FALSE(c.value->bottomed_out);
+  server.setInputRegisters(10, 1500, 1);
+  c = arm.chalk();
+  ASSERT_TRUE(c.ok()) << c.message;
+  EXPECT_NEAR(c.value->compression_m, 15e-3, 1e-12);
+  EXPECT_TRUE(c.value->bottomed_out);
+  server.setInputRegisters(10, 0, 3);
+  c = arm.chalk();
+  EXPECT_EQ(c.status, Status::kDeviceError);
+  EXPECT_NE(c.message.find("bottomed-out register holds 3"), std::string::npos) << c.message;
+}
+
 TEST_F(PlantBackends, BadSettingsAreRefusedByName) {
   auto err = [&](const std::string& dev) { return assemble("clock: sim\ndevices:\n  " + dev + "\n"); };
   EXPECT_NE(err("e1: {backend: modbus, register: 0, counts_per_mm: 4}").find("devices.e1 (modbus): address: missing"),

@@ -28,6 +28,7 @@ enum class Status {
   kBusy,             ///< a previous request is still running
   kInvalidArgument,  ///< the request itself is wrong (out of reach, bad parameter)
   kDeviceError,      ///< the device reported a fault (message says which)
+  kUnsupported,      ///< the device has no such function (a sensor it was not fitted with)
 };
 const char* toString(Status s);
 
@@ -140,6 +141,14 @@ class Encoder : public Device {
 enum class ManipulatorState { kIdle, kMoving, kFault };
 const char* toString(ManipulatorState s);
 
+/// The chalk holder's travel sensor: how far the compliant holder is pushed in along the tool
+/// axis. The chalk is on the surface while it is pushed in; 0 when it touches nothing.
+struct ChalkReading {
+  double compression_m = 0.0;
+  bool bottomed_out = false;  ///< pushed in to the end of the holder's travel
+  double timestamp_s = 0.0;
+};
+
 class Manipulator : public Device {
  public:
   /// Straight move of the chalk tip to `target_m` (manipulator frame M, metres) at up to
@@ -150,6 +159,11 @@ class Manipulator : public Device {
   /// Idle, moving or in fault; in fault, the message says why.
   virtual Result<ManipulatorState> state() = 0;
   virtual Status stopMotion() = 0;
+  /// The chalk holder now. A cell without a travel sensor answers kUnsupported (the default):
+  /// the controller then cannot tell a stroke that touched from one that did not.
+  virtual Result<ChalkReading> chalk() {
+    return Result<ChalkReading>::failure(Status::kUnsupported, "the manipulator has no chalk holder travel sensor");
+  }
 };
 
 class IoBus : public Device {

@@ -29,6 +29,10 @@
 //                     move writes all 10 in one request, the others their last two.
 //   status_register   first of 3 input registers read back (0): state (0 idle, 1 moving,
 //                     2 fault), the sequence number of the last command taken, fault code
+//   chalk_register    first of 2 input registers of the chalk holder's travel sensor (unset:
+//                     the cell has none, and the controller cannot tell whether a stroke drew):
+//                     the holder's compression in 0.01 mm (0: touching nothing), and 1 while
+//                     it is bottomed out (else 0)
 //   word_order        of the float32s, as for the encoders (high_first)
 //   A command is refused as busy until the controller has taken the one before (a stop always
 //   goes); until then the state reads moving.

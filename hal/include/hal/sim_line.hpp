@@ -39,6 +39,9 @@ struct SimLineConfig {
   bool camera3d_fails = false;                ///< sensor dropout: every 3D fetch fails
   double camera3d_fail_probability = 0.0;     ///< ... or this share of them
   double camera2d_drop_probability = 0.0;     ///< share of 2D frames lost (blank)
+  bool chalk_sensor = true;                   ///< the chalk holder has a travel sensor (else
+                                              ///< Manipulator::chalk() is unsupported)
+  double chalk_sensor_fail_probability = 0.0;  ///< share of its readings that time out
   double truth_history_every_s = 0.005;       ///< billet poses kept for audits every this, s
   std::string validate() const;
 };

@@ -68,6 +68,8 @@ struct Scenario {
   double acquisition_ms = 700.0;
   double camera3d_fail_probability = 0.0;
   double camera2d_drop_probability = 0.0;
+  bool chalk_sensor = true;           ///< the chalk holder's travel sensor is fitted
+  double chalk_sensor_fail_probability = 0.0;  ///< share of its readings that time out
   double depth_noise_mm = 0.1;
   double intensity_gain = 1.6;        ///< the 3D camera's own light (lighting change)
   double mt_gain_db = 0.0;            ///< the 2D cameras' gain
@@ -92,6 +94,8 @@ struct Scenario {
   double pen_lead_ms = -1.0;          ///< pen down commanded this long before the start; < 0: the pen's own time
   double move_speed_m_s = 0.4;        ///< manipulator speed for moves to a flaw
   double press_depth_mm = 4.0;        ///< target this far into the surface (the holder takes it up)
+  double chalk_contact_min_mm = 0.1;  ///< the holder pushed in this far: the chalk is on the surface
+  double chalk_min_contact_fraction = 0.8;  ///< a stroke on the surface less than this is unmarked
   double max_late_start_mm = 50.0;    ///< a flaw whose start is further past the chalk is left unmarked
   bool preposition = true;            ///< hover over the next flaw's static target while it is relocalized
   double stroke_gap_mm = 50.0;        ///< strokes closer than this along share the chalk (the later is unmarked)
