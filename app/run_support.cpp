@@ -96,6 +96,13 @@ Json chalkHolderJson(const line::FlawRecord& r) {
             {"bottomed_out", r.chalk_bottomed},
             {"read_failures", r.chalk_read_failures}};
   j["on_surface_fraction"] = r.chalk_readings > 0 ? Json(rounded(static_cast<double>(r.chalk_touching) / r.chalk_readings, 1e-4)) : Json(nullptr);
+  if (r.chalk_touching > 0) {
+    j["compression_mm"] = {{"mean", rounded(r.chalk_compression_sum_m / r.chalk_touching * 1e3, 1e-4)},
+                           {"min", rounded(r.chalk_compression_min_m * 1e3, 1e-4)},
+                           {"max", rounded(r.chalk_compression_max_m * 1e3, 1e-4)}};
+  } else {
+    j["compression_mm"] = nullptr;
+  }
   j["note"] = r.chalk_note;
   return j;
 }

@@ -1089,7 +1089,12 @@ struct LineController::Impl {
       return;
     }
     ++r.chalk_readings;
-    if (c.value->compression_m >= cfg.chalk_contact_min_m) ++r.chalk_touching;
+    if (const double x = c.value->compression_m; x >= cfg.chalk_contact_min_m) {
+      r.chalk_compression_min_m = r.chalk_touching == 0 ? x : std::min(r.chalk_compression_min_m, x);
+      r.chalk_compression_max_m = r.chalk_touching == 0 ? x : std::max(r.chalk_compression_max_m, x);
+      r.chalk_compression_sum_m += x;
+      ++r.chalk_touching;
+    }
     if (c.value->bottomed_out) ++r.chalk_bottomed;
   }
 

@@ -180,6 +180,8 @@ struct FlawRecord {
   /// the chalk on the surface, those bottomed out, those the manipulator failed to give; and
   /// why there were none (no sensor) or what went wrong.
   int chalk_readings = 0, chalk_touching = 0, chalk_bottomed = 0, chalk_read_failures = 0;
+  /// The holder's compression over the readings on the surface: sum (for the mean), least, most, m.
+  double chalk_compression_sum_m = 0.0, chalk_compression_min_m = 0.0, chalk_compression_max_m = 0.0;
   std::string chalk_note;
   std::vector<StepLatency> latencies;
 };

@@ -267,6 +267,12 @@ TEST(TrialAccuracy, AChalkThatNeverReachesTheSurfaceLeavesTheFlawUnmarked) {
   EXPECT_EQ(ok.flaws[0].outcome, "marked") << ok.flaws[0].reason;
   EXPECT_GT(r0.chalk_readings, 100) << "read at every tick over the 400 mm flaw";
   EXPECT_EQ(r0.chalk_touching, r0.chalk_readings);
+  // On a quiet line the holder takes up about the press depth (4 mm) all along.
+  const double mean_compression_m = r0.chalk_compression_sum_m / r0.chalk_touching;
+  EXPECT_NEAR(mean_compression_m, spec.controller.press_depth_m, 0.0015);
+  EXPECT_LE(r0.chalk_compression_min_m, mean_compression_m);
+  EXPECT_GE(r0.chalk_compression_max_m, mean_compression_m);
+  EXPECT_LT(r0.chalk_compression_max_m - r0.chalk_compression_min_m, 0.002);
   EXPECT_EQ(r0.chalk_bottomed, 0);
   EXPECT_EQ(r0.chalk_read_failures, 0);
 
