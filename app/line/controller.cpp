@@ -61,17 +61,26 @@ pipeline::PointCloud cloudOf(const hal::Frame3D& frame) {
 }
 
 /// pose_refresh: the billet's frame fitted over a longer band along y_3d than Eqs. 4-5 need,
-/// so that the ridge's direction holds over the 1.8 m to the chalk.
+/// so that the ridge's direction holds over the 1.8 m to the chalk. `cloud` is the 3D frame
+/// decimated by cfg.refresh_pixel_step: the face extraction's pixel counts and spans are scaled
+/// to it.
 std::optional<BilletFrame> refreshFrame(const pipeline::PointCloud& cloud, const ControllerConfig& cfg,
                                         std::string* why = nullptr) {
+  const int s = std::max(1, cfg.refresh_pixel_step);
   pipeline::FaceExtractionConfig fc = cfg.face_extraction;
   fc.crop_y_half_m = cfg.refresh_crop_half_m;
+  fc.normal_step_px = std::max(1, static_cast<int>(std::lround(static_cast<double>(fc.normal_step_px) / s)));
+  fc.min_region_points = std::max(1, fc.min_region_points / (s * s));
+  fc.min_face_inliers = std::max(3, fc.min_face_inliers / (s * s));
+  fc.edge_max_gap_px = std::max(1, fc.edge_max_gap_px / s);
+  fc.min_edge_rows = std::max(3, fc.min_edge_rows / s);
   const pipeline::FaceExtractionResult faces = pipeline::makeFaceExtractor(cfg.face_method, fc)->extract(cloud);
   if (!faces.ok() && why) *why = std::string("face extraction: ") + pipeline::toString(faces.status) + ": " + faces.message;
   std::optional<BilletFrame> f = billetFrame(faces);
   if (f && cfg.refresh_twist) {
     const pipeline::SectionTurnRate turn = pipeline::measureSectionTurnRate(
-        cloud, faces, cfg.refresh_crop_half_m, cfg.refresh_twist_inlier_m, cfg.refresh_twist_min_points);
+        cloud, faces, cfg.refresh_crop_half_m, cfg.refresh_twist_inlier_m,
+        std::max(3, cfg.refresh_twist_min_points / (s * s)));
     if (turn.ok) f->turn_rad_per_m = turn.rad_per_m;
   }
   return f;
@@ -106,7 +115,11 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
     out.cpu_ms = msSince(t0);
     return out;
   }
-  if (cfg.pose_refresh) out.frame = refreshFrame(cloud, cfg);
+  if (cfg.pose_refresh) {
+    // The frame's own cloud as it is when the refresh fits every pixel (no copy of it).
+    out.frame = cfg.refresh_pixel_step > 1 ? refreshFrame(pipeline::decimated(cloud, cfg.refresh_pixel_step), cfg)
+                                           : refreshFrame(cloud, cfg);
+  }
   t1 = threadCpuS();
   const pipeline::FaceFit& fit = faces.face(face);
   const pipeline::ProjectionResult proj = pipeline::projectFlawStart(fit, face, x2d_m, cfg.projection);
@@ -150,7 +163,11 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
 std::optional<BilletFrame> measureFrame(const hal::Frame3D& frame, const ControllerConfig& cfg, double& cpu_ms,
                                         std::string& why) {
   const auto t0 = threadCpuS();
-  const auto f = refreshFrame(cloudOf(frame), cfg, &why);
+  const pipeline::PinholeIntrinsics k{frame.intrinsics.fx_px, frame.intrinsics.fy_px, frame.intrinsics.cx_px,
+                                      frame.intrinsics.cy_px};
+  const auto f = refreshFrame(
+      pipeline::cloudFromZ16(frame.depth, frame.width, frame.height, frame.depth_scale_m, k, cfg.refresh_pixel_step),
+      cfg, &why);
   cpu_ms = msSince(t0);
   return f;
 }
@@ -278,6 +295,7 @@ std::string ControllerConfig::validate() const {
   if (!(refresh_crop_half_m > 0.0)) s << "controller.refresh_crop_half_m must be > 0; ";
   if (!(refresh_twist_inlier_m > 0.0)) s << "controller.refresh_twist_inlier_m must be > 0; ";
   if (refresh_twist_min_points < 3) s << "controller.refresh_twist_min_points must be >= 3; ";
+  if (!(refresh_pixel_step >= 1 && refresh_pixel_step <= 8)) s << "controller.refresh_pixel_step must be in [1, 8]; ";
   if (!(press_depth_m >= 0.0)) s << "controller.press_depth_m must be >= 0; ";
   if (!(tool_axis_m.norm() > 0.5)) s << "controller.tool_axis_m must be a direction; ";
   if (!(chalk_contact_min_m >= 0.0)) s << "controller.chalk_contact_min_m must be >= 0; ";

@@ -117,6 +117,9 @@ struct ControllerConfig {
   bool refresh_track = false;
   double refresh_twist_inlier_m = 0.001;  ///< points this near a face's plane measure the turn
   int refresh_twist_min_points = 2000;    ///< per half-face, or the turn is not measured
+  /// The refresh's frame is fitted on every this-th pixel of every this-th row (the point
+  /// counts above, and the face extraction's, are for full frames and scaled down with it).
+  int refresh_pixel_step = 2;
   double press_depth_m = 0.004;    ///< the chalk's target lies this far into the surface, m
                                    ///< (the compliant holder takes it up)
   Eigen::Vector3d tool_axis_m = -Eigen::Vector3d::UnitZ();  ///< pressing direction in M

@@ -64,6 +64,37 @@ PointCloud cloudFromZ16(const std::vector<std::uint16_t>& depth, int width, int 
   return backProject(width, height, k, [&](std::size_t i) { return static_cast<float>(depth[i]) * scale; });
 }
 
+namespace {
+PinholeIntrinsics scaledIntrinsics(const PinholeIntrinsics& k, int step) {
+  const double s = static_cast<double>(step);
+  return {k.fx_px / s, k.fy_px / s, k.cx_px / s, k.cy_px / s};
+}
+}  // namespace
+
+PointCloud cloudFromZ16(const std::vector<std::uint16_t>& depth, int width, int height, double depth_scale_m,
+                        const PinholeIntrinsics& k, int step) {
+  if (step <= 1) return cloudFromZ16(depth, width, height, depth_scale_m, k);
+  if (width < 0 || height < 0 || depth.size() != static_cast<std::size_t>(width) * static_cast<std::size_t>(height)) return {};
+  const int w = (width + step - 1) / step, h = (height + step - 1) / step;
+  const float scale = static_cast<float>(depth_scale_m);
+  return backProject(w, h, scaledIntrinsics(k, step), [&](std::size_t i) {
+    const std::size_t r = i / static_cast<std::size_t>(w), c = i % static_cast<std::size_t>(w);
+    return static_cast<float>(depth[r * step * static_cast<std::size_t>(width) + c * step]) * scale;
+  });
+}
+
+PointCloud decimated(const PointCloud& cloud, int step) {
+  if (step <= 1 || !cloud.organized()) return cloud;
+  PointCloud out;
+  out.width = (cloud.width + step - 1) / step;
+  out.height = (cloud.height + step - 1) / step;
+  if (cloud.intrinsics) out.intrinsics = scaledIntrinsics(*cloud.intrinsics, step);
+  out.points.reserve(static_cast<std::size_t>(out.width) * static_cast<std::size_t>(out.height));
+  for (int r = 0; r < cloud.height; r += step)
+    for (int c = 0; c < cloud.width; c += step) out.points.push_back(cloud.at(r, c));
+  return out;
+}
+
 std::optional<PinholeIntrinsics> fitIntrinsics(const PointCloud& cloud, double max_rms_px) {
   if (!cloud.organized()) return std::nullopt;
   // Least squares on a regular sample: u = cx + fx (x/z), v = cy + fy (y/z).

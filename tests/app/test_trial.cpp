@@ -351,6 +351,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(defaults.controller.chalk_min_contact_fraction, base.chalk_min_contact_fraction);
   EXPECT_DOUBLE_EQ(defaults.controller.refresh_lead_s, base.refresh_lead_s);
   EXPECT_DOUBLE_EQ(defaults.controller.refresh_crop_half_m, base.refresh_crop_half_m);
+  EXPECT_EQ(defaults.controller.refresh_pixel_step, base.refresh_pixel_step);
   EXPECT_EQ(defaults.controller.line_samples, base.line_samples);
   EXPECT_DOUBLE_EQ(defaults.controller.detection.edge_search_mm, base.detection.edge_search_mm);
   EXPECT_DOUBLE_EQ(defaults.controller.detection.edge_pair_tolerance_mm, base.detection.edge_pair_tolerance_mm);
@@ -361,7 +362,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
                 "marking.press_depth_mm=3", "marking.chalk_contact_min_mm=1.5", "marking.chalk_min_contact_fraction=0.6",
                 "marking.max_late_start_mm=20", "sensors.acquisition_timeout_ms=1500", "relocalization.line_frames=5",
                 "refresh.lead_s=3", "refresh.min_s=1.5", "refresh.guard_s=0.5", "refresh.max_shift_mm=6",
-                "refresh.crop_half_mm=200", "detection.edge_search_mm=30", "detection.edge_pair_tolerance_mm=2"}));
+                "refresh.crop_half_mm=200", "refresh.pixel_step=3", "detection.edge_search_mm=30", "detection.edge_pair_tolerance_mm=2"}));
   EXPECT_DOUBLE_EQ(set.controller.overdraw_m, 0.008);
   EXPECT_DOUBLE_EQ(set.controller.pen_lead_s, 0.22);
   EXPECT_DOUBLE_EQ(set.controller.move_speed_m_s, 0.6);
@@ -376,6 +377,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(set.controller.refresh_guard_s, 0.5);
   EXPECT_DOUBLE_EQ(set.controller.refresh_max_shift_m, 0.006);
   EXPECT_DOUBLE_EQ(set.controller.refresh_crop_half_m, 0.2);
+  EXPECT_EQ(set.controller.refresh_pixel_step, 3);
   EXPECT_DOUBLE_EQ(set.controller.detection.edge_search_mm, 30.0);
   EXPECT_DOUBLE_EQ(set.controller.detection.edge_pair_tolerance_mm, 2.0);
   EXPECT_EQ(set.controller.validate(), "");
@@ -455,6 +457,7 @@ TEST(TrialSpecFromScenario, ImpossibleMarkingAndRefreshValuesAreRefusedByName) {
   // Equal is refused by the scenario's names too (the controller needs lead > min).
   refused("refresh.min_s=2.5", "refresh.min_s must be < refresh.lead_s");
   refused("refresh.crop_half_mm=abc", "refresh.crop_half_mm");
+  refused("refresh.pixel_step=0", "refresh.pixel_step");
 }
 
 // The twin renders with its thread's renderer (one OpenGL context and one set of compiled

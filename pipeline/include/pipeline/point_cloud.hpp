@@ -55,6 +55,16 @@ PointCloud cloudFromDepth(const std::vector<float>& depth_m, int width, int heig
 PointCloud cloudFromZ16(const std::vector<std::uint16_t>& depth, int width, int height,
                         double depth_scale_m, const PinholeIntrinsics& intrinsics);
 
+/// The same from every step-th pixel of every step-th row: a (width + step - 1) / step by
+/// (height + step - 1) / step organized cloud whose intrinsics are those of the image scaled by
+/// 1 / step (its pixel (r, c) is the image's (step r, step c)). step 1: cloudFromZ16.
+PointCloud cloudFromZ16(const std::vector<std::uint16_t>& depth, int width, int height,
+                        double depth_scale_m, const PinholeIntrinsics& intrinsics, int step);
+
+/// Every step-th point of every step-th row of an organized cloud, its intrinsics (if known)
+/// scaled as cloudFromZ16's. An unorganized cloud, or step 1, is returned as it is.
+PointCloud decimated(const PointCloud& cloud, int step);
+
 /// Pinhole intrinsics fitted to an organized cloud by least squares on a sample of its valid
 /// points (v = cy + fy y/z, u = cx + fx x/z). Empty when the cloud does not fit a pinhole model
 /// (RMS above max_rms_px) or has too few valid points.
