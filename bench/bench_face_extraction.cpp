@@ -1,9 +1,12 @@
 // Face extraction + projection on one 1920 x 1200 organized frame: the fast path and the paper's
 // PCL path on the same cloud in the same run, and a one-pass read of the cloud as the floor.
+// Also the pose refresh's fit (faces over +-150 mm along y_3d and the sections' turn) on the full
+// frame and on every second pixel of every second row, as the controller does it.
 // Prints the medians, the ratios and the process's peak RSS.
 #include <benchmark/benchmark.h>
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <map>
@@ -54,11 +57,36 @@ void extractAndProject(benchmark::State& state, pipeline::FaceExtractionMethod m
 }
 
 void BM_Fast(benchmark::State& state) { extractAndProject(state, pipeline::FaceExtractionMethod::kFast); }
+
+/// The refresh's fit with the controller's defaults (crop +-150 mm, twist inliers within 1 mm,
+/// 2000 points per half-face on a full frame), on the cloud decimated by `step` (in the timing).
+void refreshFit(benchmark::State& state, int step) {
+  const pipeline::PointCloud& full = benchCloud();
+  pipeline::FaceExtractionConfig fc = pipeline::FaceExtractionConfig{}.decimatedBy(step);
+  fc.crop_y_half_m = 0.15;
+  const auto extractor = pipeline::makeFaceExtractor(pipeline::FaceExtractionMethod::kFast, fc);
+  for (auto _ : state) {
+    const pipeline::PointCloud small = step > 1 ? pipeline::decimated(full, step) : pipeline::PointCloud{};
+    const pipeline::PointCloud& cloud = step > 1 ? small : full;
+    const pipeline::FaceExtractionResult r = extractor->extract(cloud);
+    if (!r.ok()) {
+      state.SkipWithError(r.message.c_str());
+      return;
+    }
+    const pipeline::SectionTurnRate t =
+        pipeline::measureSectionTurnRate(cloud, r, 0.15, 0.001, std::max(3, 2000 / (step * step)));
+    benchmark::DoNotOptimize(t.rad_per_m);
+  }
+}
+void BM_RefreshFitFullFrame(benchmark::State& state) { refreshFit(state, 1); }
+void BM_RefreshFitEverySecondPixel(benchmark::State& state) { refreshFit(state, 2); }
 void BM_Paper(benchmark::State& state) { extractAndProject(state, pipeline::FaceExtractionMethod::kPaper); }
 
 BENCHMARK(BM_OnePassRead)->Unit(benchmark::kMillisecond)->Repetitions(15)->ReportAggregatesOnly(true);
 BENCHMARK(BM_Fast)->Unit(benchmark::kMillisecond)->Repetitions(15)->ReportAggregatesOnly(true);
 BENCHMARK(BM_Paper)->Unit(benchmark::kMillisecond)->Iterations(1)->Repetitions(5)->ReportAggregatesOnly(true);
+BENCHMARK(BM_RefreshFitFullFrame)->Unit(benchmark::kMillisecond)->Repetitions(7)->ReportAggregatesOnly(true);
+BENCHMARK(BM_RefreshFitEverySecondPixel)->Unit(benchmark::kMillisecond)->Repetitions(7)->ReportAggregatesOnly(true);
 
 /// Console output as usual, plus the medians kept for the ratios.
 }  // namespace
@@ -76,6 +104,9 @@ int main(int argc, char** argv) {
   std::printf("median_ms one_pass_read=%.3f fast=%.3f paper=%.3f\n", floor, fast, paper);
   if (fast > 0.0) std::printf("ratio paper/fast=%.1f\n", paper / fast);
   if (floor > 0.0) std::printf("ratio fast/one_pass_read=%.2f\n", fast / floor);
+  const double rf = reporter.median_ms["BM_RefreshFitFullFrame"], rh = reporter.median_ms["BM_RefreshFitEverySecondPixel"];
+  std::printf("median_ms refresh_fit full_frame=%.3f every_second_pixel=%.3f\n", rf, rh);
+  if (rh > 0.0) std::printf("ratio refresh_fit full_frame/every_second_pixel=%.1f\n", rf / rh);
   std::printf("peak_rss_mb=%.1f (whole process: frame render, both paths)\n", bench::peakRssMb());
   return 0;
 }

@@ -67,13 +67,8 @@ pipeline::PointCloud cloudOf(const hal::Frame3D& frame) {
 std::optional<BilletFrame> refreshFrame(const pipeline::PointCloud& cloud, const ControllerConfig& cfg,
                                         std::string* why = nullptr) {
   const int s = std::max(1, cfg.refresh_pixel_step);
-  pipeline::FaceExtractionConfig fc = cfg.face_extraction;
+  pipeline::FaceExtractionConfig fc = cfg.face_extraction.decimatedBy(s);
   fc.crop_y_half_m = cfg.refresh_crop_half_m;
-  fc.normal_step_px = std::max(1, static_cast<int>(std::lround(static_cast<double>(fc.normal_step_px) / s)));
-  fc.min_region_points = std::max(1, fc.min_region_points / (s * s));
-  fc.min_face_inliers = std::max(3, fc.min_face_inliers / (s * s));
-  fc.edge_max_gap_px = std::max(1, fc.edge_max_gap_px / s);
-  fc.min_edge_rows = std::max(3, fc.min_edge_rows / s);
   const pipeline::FaceExtractionResult faces = pipeline::makeFaceExtractor(cfg.face_method, fc)->extract(cloud);
   if (!faces.ok() && why) *why = std::string("face extraction: ") + pipeline::toString(faces.status) + ": " + faces.message;
   std::optional<BilletFrame> f = billetFrame(faces);

@@ -45,6 +45,18 @@ double FaceExtractionResult::totalMs() const {
   return t;
 }
 
+FaceExtractionConfig FaceExtractionConfig::decimatedBy(int step) const {
+  FaceExtractionConfig c = *this;
+  if (step <= 1) return c;
+  const int area = step * step;
+  c.normal_step_px = std::max(1, static_cast<int>(std::lround(static_cast<double>(normal_step_px) / step)));
+  c.min_region_points = std::max(1, min_region_points / area);
+  c.min_face_inliers = std::max(3, min_face_inliers / area);
+  c.edge_max_gap_px = std::max(1, edge_max_gap_px / step);
+  c.min_edge_rows = std::max(3, min_edge_rows / step);
+  return c;
+}
+
 std::string FaceExtractionConfig::validate() const {
   auto bad = [](double v) { return !std::isfinite(v); };
   if (bad(crop_x_min_m) || bad(crop_x_max_m) || !(crop_x_max_m > crop_x_min_m))

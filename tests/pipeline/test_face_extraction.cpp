@@ -136,6 +136,41 @@ TEST(FaceExtraction, FastAgreesWithPaper) {
   EXPECT_LE(worst, 0.2);
 }
 
+// The pose refresh fits a cloud decimated by 2 (every second pixel and row) with the settings
+// scaled to it: the billet's pose comes out as from the full cloud, over the pose range.
+TEST(FaceExtraction, EverySecondPixelGivesTheFullFramesPose) {
+  const sim::AnalyticSceneConfig scene = testScene();
+  const pipeline::FaceExtractionConfig c;
+  const auto full = pipeline::makeFaceExtractor(FaceExtractionMethod::kFast, c);
+  const auto half = pipeline::makeFaceExtractor(FaceExtractionMethod::kFast, c.decimatedBy(2));
+  double ridge_mm = 0.0, centre_mm = 0.0, normal_deg = 0.0, roll_deg = 0.0;
+  std::uint64_t seed = 700;
+  for (const auto& pose : randomPoses(8, 23)) {
+    const sim::AnalyticCloud frame = sim::renderAnalyticCloud(scene, pose, ++seed);
+    const pipeline::PointCloud cloud = toCloud(frame.frame);
+    const auto a = full->extract(cloud);
+    const auto b = half->extract(pipeline::decimated(cloud, 2));
+    ASSERT_TRUE(a.ok()) << a.message;
+    ASSERT_TRUE(b.ok()) << b.message;
+    ridge_mm = std::max(ridge_mm, (a.pose.ridge_at_y0 - b.pose.ridge_at_y0).norm() * 1e3);
+    centre_mm = std::max(centre_mm, (a.pose.centre_at_y0 - b.pose.centre_at_y0).norm() * 1e3);
+    normal_deg = std::max({normal_deg, angleDeg(a.a.plane.normal, b.a.plane.normal),
+                           angleDeg(a.b.plane.normal, b.b.plane.normal)});
+    roll_deg = std::max(roll_deg, std::abs(a.pose.roll_rad - b.pose.roll_rad) / kDeg);
+  }
+  std::printf("every second pixel against every pixel: ridge %.4f mm, centre %.4f mm, normals %.4f deg, roll %.4f deg\n",
+              ridge_mm, centre_mm, normal_deg, roll_deg);
+  // Measured: 0.004 mm, 0.002 mm, 0.008 deg, 0.001 deg.
+  EXPECT_LE(ridge_mm, 0.02);
+  EXPECT_LE(centre_mm, 0.02);
+  EXPECT_LE(normal_deg, 0.03);
+  EXPECT_LE(roll_deg, 0.01);
+  const pipeline::FaceExtractionConfig same = c.decimatedBy(1);
+  EXPECT_EQ(same.min_face_inliers, c.min_face_inliers);
+  EXPECT_EQ(c.decimatedBy(2).min_face_inliers, c.min_face_inliers / 4);
+  EXPECT_EQ(c.decimatedBy(2).validate(), "");
+}
+
 // Without sensor effects the fast path recovers the exact geometry to a fraction of a pixel.
 TEST(FaceExtraction, ExactFrameNominalPose) {
   const sim::AnalyticSceneConfig scene = sim::withoutSensorEffects(testScene());

@@ -67,6 +67,10 @@ struct FaceExtractionConfig {
                                     ///< the median because mixed pixels only shorten a row
 
   std::string validate() const;     ///< empty when valid, else the first field that is wrong
+
+  /// The same settings for a cloud decimated by `step` (pipeline::decimated): pixel spans
+  /// divided by it and point counts by its square, none below what the steps need.
+  FaceExtractionConfig decimatedBy(int step) const;
 };
 
 enum class FaceExtractionStatus {
