@@ -54,10 +54,11 @@ std::optional<BilletFrame> billetFrame(const pipeline::FaceExtractionResult& fac
   return f;
 }
 
-pipeline::PointCloud cloudOf(const hal::Frame3D& frame) {
+/// The frame's cloud, from every step-th pixel of every step-th row.
+pipeline::PointCloud cloudOf(const hal::Frame3D& frame, int step = 1) {
   const pipeline::PinholeIntrinsics k{frame.intrinsics.fx_px, frame.intrinsics.fy_px, frame.intrinsics.cx_px,
                                       frame.intrinsics.cy_px};
-  return pipeline::cloudFromZ16(frame.depth, frame.width, frame.height, frame.depth_scale_m, k);
+  return pipeline::cloudFromZ16(frame.depth, frame.width, frame.height, frame.depth_scale_m, k, step);
 }
 
 /// pose_refresh: the billet's frame fitted over a longer band along y_3d than Eqs. 4-5 need,
@@ -158,11 +159,7 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
 std::optional<BilletFrame> measureFrame(const hal::Frame3D& frame, const ControllerConfig& cfg, double& cpu_ms,
                                         std::string& why) {
   const auto t0 = threadCpuS();
-  const pipeline::PinholeIntrinsics k{frame.intrinsics.fx_px, frame.intrinsics.fy_px, frame.intrinsics.cx_px,
-                                      frame.intrinsics.cy_px};
-  const auto f = refreshFrame(
-      pipeline::cloudFromZ16(frame.depth, frame.width, frame.height, frame.depth_scale_m, k, cfg.refresh_pixel_step),
-      cfg, &why);
+  const auto f = refreshFrame(cloudOf(frame, cfg.refresh_pixel_step), cfg, &why);
   cpu_ms = msSince(t0);
   return f;
 }
@@ -1071,7 +1068,7 @@ struct LineController::Impl {
           dev.manipulator->penUp();
           r.t_lift_s = now;
           manipulator_owner = -1;
-          if (const std::string miss = chalkMissed(r); !miss.empty()) {
+          if (const std::string miss = judgeStroke(r); !miss.empty()) {
             unmark(w, miss);
             continue;
           }
@@ -1111,9 +1108,10 @@ struct LineController::Impl {
     if (c.value->bottomed_out) ++r.chalk_bottomed;
   }
 
-  /// After the stroke: why the chalk did not draw it (its holder says it was off the surface),
-  /// or "". Readings that could not be taken leave the flaw as marked, with a note and an alarm.
-  std::string chalkMissed(FlawRecord& r) {
+  /// After the stroke, from the holder's readings: why the chalk did not draw it (it was off the
+  /// surface), or "". Raises the alarms for a holder that bottomed out or could not be read
+  /// (those leave the flaw as marked), and notes a manipulator without the sensor.
+  std::string judgeStroke(FlawRecord& r) {
     if (chalk_unsupported && r.chalk_readings == 0 && r.chalk_read_failures == 0) {
       r.chalk_note = "not measured: " + chalk_unsupported_why;
       return {};
