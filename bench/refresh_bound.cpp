@@ -8,7 +8,11 @@
 // chalk between its true position and the one so predicted, on both faces, over the middle of the
 // billet (1 m from either end). Trials use the seeds `billetmark run` gives them.
 //
-//   refresh_bound SCENARIO [--trials N] [--frame-s S] [--latency-s S]
+//   refresh_bound SCENARIO [--trials N] [--frame-s S] [--latency-s S] [--trace FILE]
+//
+// --trace writes the first trial's samples as CSV: time, the billet's head and tail along the
+// line, the rollers under it, the roll of the section under the chalk (its face A's across
+// direction against the world's X) and the error of the held pose on face A.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -34,7 +38,7 @@ struct Sample {
 };
 
 int usage(const char* why) {
-  std::fprintf(stderr, "refresh_bound: %s\nusage: refresh_bound SCENARIO [--trials N] [--frame-s S] [--latency-s S]\n", why);
+  std::fprintf(stderr, "refresh_bound: %s\nusage: refresh_bound SCENARIO [--trials N] [--frame-s S] [--latency-s S] [--trace FILE]\n", why);
   return 2;
 }
 
@@ -44,6 +48,8 @@ int main(int argc, char** argv) {
   if (argc < 2) return usage("no scenario");
   int trials = 4;
   double frame_s = 0.7, latency_s = 0.95;
+  std::string trace_path;
+  double event_offset_m = 0.16;
   for (int i = 2; i < argc; ++i) {
     const bool has_value = i + 1 < argc;
     if (!std::strcmp(argv[i], "--trials") && has_value) {
@@ -52,6 +58,10 @@ int main(int argc, char** argv) {
       frame_s = std::atof(argv[++i]);
     } else if (!std::strcmp(argv[i], "--latency-s") && has_value) {
       latency_s = std::atof(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--event-offset-m") && has_value) {
+      event_offset_m = std::atof(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--trace") && has_value) {
+      trace_path = argv[++i];
     } else {
       return usage((std::string("unknown or incomplete option ") + argv[i]).c_str());
     }
@@ -75,6 +85,13 @@ int main(int argc, char** argv) {
   const int latency_k = static_cast<int>(std::lround(latency_s / kSampleS));
   const std::vector<double> alphas = {0.0, 0.25, 0.5, 1.0};
   std::vector<std::vector<double>> errors(alphas.size());
+  std::vector<double> timed_errors;  // held, frames timed to the rollers coming on and off
+  std::FILE* trace_out = nullptr;
+  if (!trace_path.empty()) {
+    trace_out = std::fopen(trace_path.c_str(), "w");
+    if (!trace_out) return usage(("cannot write " + trace_path).c_str());
+    std::fprintf(trace_out, "t_s,head_y_m,tail_y_m,rollers_under,section_roll_deg,held_error_a_mm\n");
+  }
   for (int trial = 0; trial < trials; ++trial) {
     const bm::sim::TwinConfig cfg = bm::app::trialLineConfig(spec).twin;  // the rollers as a trial lays them
     bm::sim::Twin twin(cfg, sc.seed * 1000 + static_cast<std::uint64_t>(trial));
@@ -87,6 +104,40 @@ int main(int argc, char** argv) {
       twin.stepFor(kSampleS);
       trace.push_back({twin.timeS(), twin.billetPose(id), twin.billetTravel(id)});
       if (spec.head_start_y_m + trace.back().travel_m - spec.billet.length_m > chalk_y + 0.5) break;
+    }
+    // The billet's support changes: its head or tail event_offset_m past a roller. Frames back to
+    // back, except that a frame which would straddle a change waits for it.
+    std::vector<int> events;
+    for (const bm::sim::RollerTruth& r : twin.rollers()) {
+      for (const double end_offset : {0.0, -spec.billet.length_m}) {
+        for (std::size_t i = 0; i < trace.size(); ++i) {
+          if (spec.head_start_y_m + trace[i].travel_m + end_offset >= r.y_m + event_offset_m) {
+            if (i > 0) events.push_back(static_cast<int>(i));
+            break;
+          }
+        }
+      }
+    }
+    std::sort(events.begin(), events.end());
+    std::vector<int> known_frame(trace.size(), -1);  // per sample: the latest timed frame known
+    {
+      std::vector<int> starts;
+      for (int st = 0; st < static_cast<int>(trace.size());) {
+        for (const int e : events) {
+          if (e > st && e < st + frame_k) {
+            st = e;
+            break;
+          }
+        }
+        starts.push_back(st);
+        st += frame_k;
+      }
+      std::size_t k = 0;
+      int latest = -1;
+      for (std::size_t i = 0; i < trace.size(); ++i) {
+        while (k < starts.size() && starts[k] + latency_k <= static_cast<int>(i)) latest = starts[k++];
+        known_frame[i] = latest;
+      }
     }
     for (std::size_t i = 0; i < trace.size(); ++i) {
       const double along = spec.head_start_y_m + trace[i].travel_m - chalk_y;  // section under the chalk
@@ -114,13 +165,26 @@ int main(int argc, char** argv) {
           const Eigen::Vector3d predicted = last + alphas[a] * ahead * (last - before);
           errors[a].push_back((truth - predicted).dot(across));
         }
+        if (known_frame[i] >= 0) {
+          timed_errors.push_back((truth - trace[static_cast<std::size_t>(known_frame[i])].pose * p).dot(across));
+        }
+        if (trace_out && trial == 0 && face == bm::sim::BilletFace::kA) {
+          const double head_y = spec.head_start_y_m + trace[i].travel_m;
+          const double tail_y = head_y - g.length_m;
+          int under = 0;
+          for (const bm::sim::RollerTruth& r : twin.rollers()) under += (r.y_m >= tail_y && r.y_m <= head_y) ? 1 : 0;
+          std::fprintf(trace_out, "%.3f,%.4f,%.4f,%d,%.4f,%.4f\n", trace[i].t, head_y, tail_y, under,
+                       std::atan2(across.z(), across.x()) * 180.0 / M_PI, 1e3 * (truth - last).dot(across));
+        }
       }
     }
   }
+  if (trace_out) std::fclose(trace_out);
   std::printf("%s: %d trial(s), a 3D frame every %.2f s, its pose known %.2f s after it\n", argv[1], trials, frame_s,
               latency_s);
   std::printf("%-34s %8s %10s %10s %10s\n", "chalk's pose", "points", "rms mm", "p95 mm", "max mm");
-  for (std::size_t a = 0; a < alphas.size(); ++a) {
+  errors.push_back(timed_errors);
+  for (std::size_t a = 0; a < errors.size(); ++a) {
     std::vector<double> mag;
     double ss = 0.0;
     for (const double e : errors[a]) {
@@ -133,7 +197,9 @@ int main(int argc, char** argv) {
     }
     std::sort(mag.begin(), mag.end());
     char label[64];
-    if (alphas[a] == 0.0) {
+    if (a == alphas.size()) {
+      std::snprintf(label, sizeof label, "held, frames timed to the rollers");
+    } else if (alphas[a] == 0.0) {
       std::snprintf(label, sizeof label, "the latest, held");
     } else {
       std::snprintf(label, sizeof label, "extrapolated, %.0f%% of the velocity", 100.0 * alphas[a]);

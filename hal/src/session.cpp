@@ -584,6 +584,7 @@ struct ReplayEncoder : ReplayDevice<Encoder> {
 };
 
 struct ReplayManipulator : ReplayDevice<Manipulator> {
+  std::optional<bool> recorded_chalk;  ///< whether the recording has chalk calls (looked up once)
   Status moveTo(const Eigen::Vector3d& p, double speed) override {
     return status("moveTo", num(p.x()) + " " + num(p.y()) + " " + num(p.z()) + " " + num(speed));
   }
@@ -599,6 +600,15 @@ struct ReplayManipulator : ReplayDevice<Manipulator> {
     return Result<ManipulatorState>::success(static_cast<ManipulatorState>(v));
   }
   Result<ChalkReading> chalk() override {
+    // A session recorded before the chalk holder's sensor was read has no chalk call at all: its
+    // manipulator answers as one without the sensor did, and the replay keeps to the recording.
+    if (!recorded_chalk) {
+      recorded_chalk = std::any_of(log.calls.begin(), log.calls.end(), [](const Call& k) { return k.kind == "chalk"; });
+    }
+    if (!*recorded_chalk) {
+      last_error = "replay: the recording has no chalk holder readings (recorded before they were read)";
+      return Result<ChalkReading>::failure(Status::kUnsupported, last_error);
+    }
     const Call* c = take("chalk", "");
     if (!c || c->status != static_cast<int>(Status::kOk)) return failed<ChalkReading>(c);
     const auto w = words(c->payload);

@@ -148,6 +148,36 @@ TEST(Session, AChangedControllerIsCaughtAtTheFirstCallItChanges) {
   }
 }
 
+// A session recorded before the controller read the chalk holder's sensor has no chalk calls:
+// its manipulator replays as one without the sensor, and the rest of the recording still holds.
+TEST(Session, ASessionRecordedWithoutChalkReadingsReplaysAsACellWithoutTheSensor) {
+  const Recorded& rec = recorded();
+  ASSERT_EQ(rec.result.error, "");
+  for (const auto& r : rec.result.records) ASSERT_GT(r.chalk_readings, 0) << "the twin's holder was read";
+  const std::string dir = copyOf(rec.dir, "billetmark_session_no_chalk");
+  auto calls = linesOf(fs::path(dir) / "calls_manipulator.tsv");
+  const size_t before = calls.size();
+  calls.erase(std::remove_if(calls.begin(), calls.end(),
+                             [](const std::string& l) { return l.find("\tchalk\t") != std::string::npos; }),
+              calls.end());
+  ASSERT_LT(calls.size(), before) << "the recording had chalk calls to take out";
+  writeLines(fs::path(dir) / "calls_manipulator.tsv", calls);
+
+  const app::ReplayResult rep = app::replayTrial(sessionLine(), calibration(), dir, endOf(rec));
+  ASSERT_EQ(rep.error, "");
+  EXPECT_EQ(rep.calls_diverged, 0) << (rep.divergences.empty() ? "" : rep.divergences.front());
+  EXPECT_TRUE(rep.unreplayed.empty()) << rep.unreplayed.front();
+  ASSERT_EQ(rep.records.size(), rec.result.records.size());
+  for (size_t i = 0; i < rep.records.size(); ++i) {
+    const line::FlawRecord& b = rep.records[i];
+    EXPECT_EQ(b.outcome, rec.result.records[i].outcome) << b.reason;
+    EXPECT_EQ(b.t_press_s, rec.result.records[i].t_press_s);
+    EXPECT_EQ(b.chalk_readings, 0);
+    EXPECT_EQ(b.chalk_read_failures, 0) << "not a sensor that failed: there is none";
+    EXPECT_EQ(b.chalk_note.rfind("not measured", 0), 0u) << b.chalk_note;
+  }
+}
+
 TEST(Session, ASessionThatIsNotWholeIsRefusedByName) {
   const Recorded& rec = recorded();
   ASSERT_EQ(rec.result.error, "");
