@@ -73,7 +73,9 @@ target_link_libraries(test_registry PRIVATE billetmark::hal_sim billetmark::scen
 
 billetmark_test(test_plant_backends hal/test_plant_backends.cpp)
 target_link_libraries(test_plant_backends PRIVATE billetmark::hal_sim billetmark_trial billetmark::scenarios PkgConfig::MODBUS)
-target_compile_definitions(test_plant_backends PRIVATE BILLETMARK_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/scenarios")
+target_compile_definitions(test_plant_backends PRIVATE BILLETMARK_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/scenarios"
+                                                   BILLETMARK_CLI="$<TARGET_FILE:billetmark>")
+add_dependencies(test_plant_backends billetmark)
 
 billetmark_test(test_scenario scenarios/test_scenario.cpp)
 target_link_libraries(test_scenario PRIVATE billetmark::scenarios)

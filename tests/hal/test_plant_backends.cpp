@@ -5,6 +5,7 @@
 #include <modbus/modbus.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -16,6 +17,8 @@
 #include <mutex>
 #include <string>
 #include <thread>
+#include <tuple>
+#include <utility>
 
 #include "hal/plant_backends.hpp"
 #include "hal/session.hpp"
@@ -412,6 +415,61 @@ TEST_F(PlantBackends, ModbusManipulatorReadsTheChalkHoldersTravelWhenTheCellHasT
   c = arm.chalk();
   EXPECT_EQ(c.status, Status::kDeviceError);
   EXPECT_NE(c.message.find("bottomed-out register holds 3"), std::string::npos) << c.message;
+}
+
+namespace {
+/// `billetmark devices --site` on `site_text`, as a commissioning engineer runs it: its exit code
+/// and what it printed.
+std::pair<int, std::string> devicesCheck(const std::string& site_text) {
+  const std::string dir =
+      (std::filesystem::path(testing::TempDir()) / ("billetmark_devices_" + std::to_string(::getpid()))).string();
+  std::filesystem::create_directories(dir);
+  const std::string site = dir + "/site.yaml";
+  {
+    std::FILE* f = std::fopen(site.c_str(), "w");
+    if (!f) return {-1, "cannot write " + site};
+    std::fputs(site_text.c_str(), f);
+    std::fclose(f);
+  }
+  const std::string cmd = std::string(BILLETMARK_CLI) + " devices --site " + site + " --timeout-s 1 2>&1";
+  std::FILE* p = ::popen(cmd.c_str(), "r");
+  if (!p) return {-1, "cannot run " + cmd};
+  std::string out;
+  char buf[512];
+  while (std::fgets(buf, sizeof buf, p)) out += buf;
+  const int status = ::pclose(p);
+  std::filesystem::remove_all(dir);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+}  // namespace
+
+// The check a commissioning engineer runs before the first shift shows the chalk holder's
+// reading, says when there is no sensor, and fails on a sensor that answers nonsense.
+TEST_F(PlantBackends, TheDevicesCheckShowsTheChalkHoldersReading) {
+  ModbusServer server;
+  const std::string site = "site: cell\nclock: sim\ndevices:\n  manipulator: {backend: modbus, address: 127.0.0.1, port: " +
+                           std::to_string(server.port());
+  server.setInputRegisters(10, 412, 0);
+  auto [code, out] = devicesCheck(site + ", chalk_register: 10}\n");
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_NE(out.find("manipulator modbus  ok"), std::string::npos) << out;
+  EXPECT_NE(out.find("chalk holder 4.12 mm in"), std::string::npos) << out;
+  EXPECT_NE(out.find("1 plant device(s) probed, 0 failed"), std::string::npos) << out;
+
+  server.setInputRegisters(10, 1500, 1);
+  std::tie(code, out) = devicesCheck(site + ", chalk_register: 10}\n");
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_NE(out.find("chalk holder 15.00 mm in (bottomed out)"), std::string::npos) << out;
+
+  std::tie(code, out) = devicesCheck(site + "}\n");
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_NE(out.find("chalk holder: no sensor (strokes are not checked)"), std::string::npos) << out;
+
+  server.setInputRegisters(10, 0, 7);
+  std::tie(code, out) = devicesCheck(site + ", chalk_register: 10}\n");
+  EXPECT_EQ(code, 5) << out;
+  EXPECT_NE(out.find("FAILED"), std::string::npos) << out;
+  EXPECT_NE(out.find("bottomed-out register holds 7"), std::string::npos) << out;
 }
 
 TEST_F(PlantBackends, BadSettingsAreRefusedByName) {
