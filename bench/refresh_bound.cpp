@@ -8,7 +8,12 @@
 // chalk between its true position and the one so predicted, on both faces, over the middle of the
 // billet (1 m from either end). Trials use the seeds `billetmark run` gives them.
 //
-//   refresh_bound SCENARIO [--trials N] [--frame-s S] [--latency-s S] [--trace FILE]
+// The last row times the frames to the billet's support changes instead: back to back, except
+// that a frame which would straddle the moment the head or the tail is --event-offset-m past a
+// roller (0.16: where the twin's billet rocks, read off --trace) waits for it.
+//
+//   refresh_bound SCENARIO [--trials N] [--frame-s S] [--latency-s S] [--event-offset-m M]
+//                 [--trace FILE]
 //
 // --trace writes the first trial's samples as CSV: time, the billet's head and tail along the
 // line, the rollers under it, the roll of the section under the chalk (its face A's across
@@ -38,7 +43,7 @@ struct Sample {
 };
 
 int usage(const char* why) {
-  std::fprintf(stderr, "refresh_bound: %s\nusage: refresh_bound SCENARIO [--trials N] [--frame-s S] [--latency-s S] [--trace FILE]\n", why);
+  std::fprintf(stderr, "refresh_bound: %s\nusage: refresh_bound SCENARIO [--trials N] [--frame-s S] [--latency-s S] [--event-offset-m M] [--trace FILE]\n", why);
   return 2;
 }
 
