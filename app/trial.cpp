@@ -851,6 +851,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.refresh_twist_inlier_m = s.refresh_twist_inlier_mm * 1e-3;
   t.controller.refresh_twist_min_points = s.refresh_twist_min_points;
   t.controller.refresh_pixel_step = s.refresh_pixel_step;
+  t.controller.refresh_latency_quantum_s = s.refresh_quantum_ms * 1e-3;
   t.controller.tool_axis_m = t.line.twin.manipulator.tool_axis_in_m;
   // Glow along the rounded corners reaches onto the face: the edge margin covers the radius.
   t.controller.detection.edge_margin_mm = s.corner_radius_mm + 2.5;

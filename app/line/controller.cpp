@@ -287,6 +287,7 @@ std::string ControllerConfig::validate() const {
   if (!(refresh_crop_half_m > 0.0)) s << "controller.refresh_crop_half_m must be > 0; ";
   if (!(refresh_twist_inlier_m > 0.0)) s << "controller.refresh_twist_inlier_m must be > 0; ";
   if (refresh_twist_min_points < 3) s << "controller.refresh_twist_min_points must be >= 3; ";
+  if (!(refresh_latency_quantum_s >= 0.0)) s << "controller.refresh_latency_quantum_s must be >= 0; ";
   if (!(refresh_pixel_step >= 1 && refresh_pixel_step <= 8)) s << "controller.refresh_pixel_step must be in [1, 8]; ";
   if (!(press_depth_m >= 0.0)) s << "controller.press_depth_m must be >= 0; ";
   if (!(tool_axis_m.norm() > 0.5)) s << "controller.tool_axis_m must be a direction; ";
@@ -561,12 +562,14 @@ struct LineController::Impl {
     for (auto& t : targets_m) t += cfg.press_depth_m * cfg.tool_axis_m.normalized();
   }
 
-  /// When a result computed now may be used (the latency model).
-  double latencyFor(double cpu_ms) const {
+  /// When a result computed now may be used (the latency model), its CPU time rounded up to
+  /// `quantum_s` (the relocalization's, latency_quantum_s, unless said).
+  double latencyFor(double cpu_ms) const { return latencyFor(cpu_ms, cfg.latency_quantum_s); }
+  double latencyFor(double cpu_ms, double quantum_s) const {
     double latency_s = 0.0;
     if (cfg.latency == LatencyModel::kMeasured) {
       latency_s = cpu_ms * 1e-3;
-      const double q = cfg.latency_quantum_s > 0.0 ? std::max(cfg.latency_quantum_s, cfg.tick_s) : 0.0;
+      const double q = quantum_s > 0.0 ? std::max(quantum_s, cfg.tick_s) : 0.0;
       if (q > 0.0) latency_s = std::ceil(latency_s / q - 1e-9) * q;
     }
     if (cfg.latency == LatencyModel::kFixed) latency_s = cfg.fixed_latency_s;
@@ -687,7 +690,8 @@ struct LineController::Impl {
       const std::optional<BilletFrame> frame = measureFrame(*f.value, cfg, cpu_ms, why);
       r.latencies.push_back({"refresh", cpu_ms});
       if (frame) {
-        const Work::PendingRefresh pr{*frame, w.refresh_trigger_past_m, w.refresh_trigger_s, now + latencyFor(cpu_ms)};
+        const Work::PendingRefresh pr{*frame, w.refresh_trigger_past_m, w.refresh_trigger_s,
+                                      now + latencyFor(cpu_ms, cfg.refresh_latency_quantum_s)};
         w.refresh_pending.push_back(pr);
         if (cfg.refresh_track) shareFrame(w, pr);
       } else if (r.refreshes == 0) {

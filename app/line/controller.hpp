@@ -120,6 +120,10 @@ struct ControllerConfig {
   /// The refresh's frame is fitted on every this-th pixel of every this-th row (the point
   /// counts above, and the face extraction's, are for full frames and scaled down with it).
   int refresh_pixel_step = 2;
+  /// kMeasured: a refresh frame's fit is rounded up to a multiple of this instead of
+  /// latency_quantum_s. The fit takes about 10 ms (at most about 45 ms seen, two trials at once
+  /// on two cores), so 0.1 s keeps twice that as margin; 0.25 s added 0.24 s to every refresh.
+  double refresh_latency_quantum_s = 0.1;
   double press_depth_m = 0.004;    ///< the chalk's target lies this far into the surface, m
                                    ///< (the compliant holder takes it up)
   Eigen::Vector3d tool_axis_m = -Eigen::Vector3d::UnitZ();  ///< pressing direction in M

@@ -239,6 +239,7 @@ const std::map<std::string, Field>& schema() {
       {"refresh.twist_inlier_mm", number(&Scenario::refresh_twist_inlier_mm, 0.05, 20)},
       {"refresh.twist_min_points", integer(&Scenario::refresh_twist_min_points, 3, 10000000)},
       {"refresh.pixel_step", integer(&Scenario::refresh_pixel_step, 1, 8)},
+      {"refresh.quantum_ms", number(&Scenario::refresh_quantum_ms, 0, 10000)},
       {"calibration.points", integer(&Scenario::calibration_points, 4, 40)},
       {"calibration.picking_error_mm", number(&Scenario::picking_error_mm, 0, 100)},
       {"calibration.static_picking_error_mm", number(&Scenario::static_picking_error_mm, 0, 100)},

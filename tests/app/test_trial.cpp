@@ -352,6 +352,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(defaults.controller.refresh_lead_s, base.refresh_lead_s);
   EXPECT_DOUBLE_EQ(defaults.controller.refresh_crop_half_m, base.refresh_crop_half_m);
   EXPECT_EQ(defaults.controller.refresh_pixel_step, base.refresh_pixel_step);
+  EXPECT_DOUBLE_EQ(defaults.controller.refresh_latency_quantum_s, base.refresh_latency_quantum_s);
   EXPECT_EQ(defaults.controller.line_samples, base.line_samples);
   EXPECT_DOUBLE_EQ(defaults.controller.detection.edge_search_mm, base.detection.edge_search_mm);
   EXPECT_DOUBLE_EQ(defaults.controller.detection.edge_pair_tolerance_mm, base.detection.edge_pair_tolerance_mm);
@@ -362,7 +363,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
                 "marking.press_depth_mm=3", "marking.chalk_contact_min_mm=1.5", "marking.chalk_min_contact_fraction=0.6",
                 "marking.max_late_start_mm=20", "sensors.acquisition_timeout_ms=1500", "relocalization.line_frames=5",
                 "refresh.lead_s=3", "refresh.min_s=1.5", "refresh.guard_s=0.5", "refresh.max_shift_mm=6",
-                "refresh.crop_half_mm=200", "refresh.pixel_step=3", "detection.edge_search_mm=30", "detection.edge_pair_tolerance_mm=2"}));
+                "refresh.crop_half_mm=200", "refresh.pixel_step=3", "refresh.quantum_ms=50", "detection.edge_search_mm=30", "detection.edge_pair_tolerance_mm=2"}));
   EXPECT_DOUBLE_EQ(set.controller.overdraw_m, 0.008);
   EXPECT_DOUBLE_EQ(set.controller.pen_lead_s, 0.22);
   EXPECT_DOUBLE_EQ(set.controller.move_speed_m_s, 0.6);
@@ -378,6 +379,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(set.controller.refresh_max_shift_m, 0.006);
   EXPECT_DOUBLE_EQ(set.controller.refresh_crop_half_m, 0.2);
   EXPECT_EQ(set.controller.refresh_pixel_step, 3);
+  EXPECT_DOUBLE_EQ(set.controller.refresh_latency_quantum_s, 0.05);
   EXPECT_DOUBLE_EQ(set.controller.detection.edge_search_mm, 30.0);
   EXPECT_DOUBLE_EQ(set.controller.detection.edge_pair_tolerance_mm, 2.0);
   EXPECT_EQ(set.controller.validate(), "");
@@ -684,6 +686,38 @@ TEST(TrialRefresh, TrackingSendsTheArmRefreshedTargetsUntilTheStrokeEnds) {
     EXPECT_LT(t.deviation.mean_abs_dev_m, o.deviation.mean_abs_dev_m + 0.2e-3) << "flaw " << k;
     EXPECT_LT(t.deviation.mean_abs_dev_m, 0.6e-3) << "flaw " << k;
   }
+}
+
+// The latency model charges a refresh frame's fit its CPU time rounded up to the refresh's own
+// quantum (refresh.quantum_ms), not to the relocalization's 250 ms: a refreshed target is sent
+// the acquisition plus a whole number of quanta after its frame was triggered.
+TEST(TrialRefresh, ARefreshFitIsChargedInQuantaOfItsOwn) {
+  auto firstDelay = [](double quantum_ms) {
+    app::TrialSpec spec = shortLine("fused", {"billet.twist_deg_per_m=0.75", "line.pose_refresh=true", "refresh.track=true",
+                                              "refresh.quantum_ms=" + std::to_string(quantum_ms)});
+    EXPECT_DOUBLE_EQ(spec.controller.latency_quantum_s, 0.25) << "the relocalization's quantum is another";
+    const app::TrialResult r = calibrateAndRun(spec);
+    EXPECT_EQ(r.error, "");
+    double least = 1e9;
+    int refreshed = 0;
+    for (const app::FlawResult& f : r.flaws) {
+      if (!f.record) continue;
+      for (const auto& c : f.record->commanded) {
+        if (!c.frame_s) continue;
+        ++refreshed;
+        least = std::min(least, c.t_s - *c.frame_s);
+      }
+    }
+    EXPECT_GE(refreshed, 2);
+    // Beyond the acquisition: whole quanta, to within the loop's tick and the frame's fetch.
+    const double q = quantum_ms * 1e-3, tick = spec.controller.tick_s;
+    const double quanta = (least - spec.line.acquisition_s) / q;
+    EXPECT_GE(quanta, 1.0 - 1e-9) << least;
+    EXPECT_NEAR(quanta, std::round(quanta), 2 * tick / q) << least;
+    return least;
+  };
+  const double fine = firstDelay(100.0), coarse = firstDelay(250.0);
+  EXPECT_LT(fine, coarse) << "a finer quantum makes the refreshed target sooner";
 }
 
 // A twisted billet's sections lie rolled at the detection station, so each face is tilted

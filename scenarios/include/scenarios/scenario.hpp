@@ -114,6 +114,7 @@ struct Scenario {
   bool refresh_track = false;         ///< refresh frames until the stroke ends, each one moving the chalk
   double refresh_twist_inlier_mm = 1.0;  ///< points this near a face's plane measure the turn
   int refresh_twist_min_points = 2000;   ///< per half-face, or the turn is not measured
+  double refresh_quantum_ms = 100.0;     ///< the refresh fit's measured latency rounded up to this
   int refresh_pixel_step = 2;            ///< the refresh fits every this-th pixel and row
   // calibration (Section 6.1 in the twin)
   int calibration_points = 8;
