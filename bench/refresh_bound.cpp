@@ -1,8 +1,9 @@
 // What the billet's motion after a 3D frame leaves at the chalk, from the twin's truth alone (no
 // sensors, no controller): the bound on the pose refresh's tracking (`refresh.track`).
 //
-// The 3D camera takes frames back to back, one every --frame-s; a frame's pose is known
-// --latency-s after it was taken (acquisition and fit). At every instant the chalk uses the latest
+// The 3D camera takes frames back to back, one every --frame-s (0.7); a frame's pose is known
+// --latency-s after it was taken (0.8: the acquisition and the fit in its 100 ms quantum, as the
+// controller charges it by default). At every instant the chalk uses the latest
 // known pose, either held as it was or extrapolated from the last two (a fraction alpha of the
 // velocity they give). The error is the across-face displacement of the face centre under the
 // chalk between its true position and the one so predicted, on both faces, over the middle of the
@@ -52,7 +53,7 @@ int usage(const char* why) {
 int main(int argc, char** argv) {
   if (argc < 2) return usage("no scenario");
   int trials = 4;
-  double frame_s = 0.7, latency_s = 0.95;
+  double frame_s = 0.7, latency_s = 0.8;
   std::string trace_path;
   double event_offset_m = 0.16;
   for (int i = 2; i < argc; ++i) {
