@@ -68,7 +68,9 @@ int runSim(const SimOptions& o) {
   twin.addBillet(g, flaws, head0);
   const double speed = std::max(1e-3, spec.line.twin.line.roller_surface_speed_m_s);
   std::cerr << "sim: running the twin to " << o.at_m << " m of travel (" << o.at_m / speed << " s)\n";
-  while (twin.billetTravel(0) < o.at_m && twin.timeS() < o.at_m / speed * 2 + 10) twin.stepFor(0.05);
+  while (twin.billetTravel(0) < o.at_m && twin.timeS() < o.at_m / speed * 2 + 10 && twin.physicsFault().empty())
+    twin.stepFor(0.05);
+  if (!twin.physicsFault().empty()) throw CliError(twin.physicsFault());
 
   std::vector<std::string> written;
   auto check = [&](const std::string& e, const fs::path& p) {

@@ -615,6 +615,12 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
     res.error = run_err;
     return res;
   }
+  // A trial whose billet fell through the table or was thrown off it measured nothing: its
+  // flaws would read as missed by the 2D cameras.
+  if (const std::string& fault = twin.physicsFault(); !fault.empty()) {
+    res.error = fault;
+    return res;
+  }
   if (recorder) {
     const std::string rec_err = recorder->finish();
     if (!rec_err.empty()) {

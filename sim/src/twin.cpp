@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <sstream>
 #include <stdexcept>
 #include <utility>
 
@@ -182,6 +183,7 @@ struct Twin::Impl {
   std::vector<Encoder> encoders;
   Manipulator manip;
   std::vector<ChalkStrokeRecord> strokes;
+  std::string physics_fault;  // the first billet seen off the roller table, "" while none is
 
   Impl(const TwinConfig& c, std::uint64_t s);
   ~Impl();
@@ -212,6 +214,7 @@ struct Twin::Impl {
   void updateChalk();
   void closeStroke();
   void recordPushHistory();
+  void checkBillets();
   void doStep();
 };
 
@@ -594,6 +597,27 @@ void Twin::Impl::doStep() {
   updateManipulator();
   updateChalk();
   recordPushHistory();
+  checkBillets();
+}
+
+void Twin::Impl::checkBillets() {
+  if (!physics_fault.empty()) return;
+  for (const auto& b : billets) {
+    // A billet whose centre lies over the roller table rests in its grooves: its centre within
+    // a width of the pass line's axis. Beyond the table's ends it may tip off, as on the plant.
+    const btVector3 c = b->body->getCenterOfMassPosition();
+    const double w = b->info.geometry.width_m;
+    const bool finite = std::isfinite(c.x()) && std::isfinite(c.y()) && std::isfinite(c.z());
+    if (finite && (c.y() < config.line.first_roller_y_m || c.y() > config.line.last_roller_y_m)) continue;
+    const double dz = c.z() - config.line.pass_line_z_m;
+    if (finite && std::abs(c.x()) < w && dz > -w && dz < 2.0 * w) continue;
+    std::ostringstream m;
+    m << "the twin's billet " << b->id << " left the roller table at t = " << time_s << " s: its centre is at (x "
+      << c.x() << ", y " << c.y() << ", z " << dz << " m from the pass line); the physics diverged (a billet's "
+      << "bow, twist or the perturbations beyond what the contact model holds?)";
+    physics_fault = m.str();
+    return;
+  }
 }
 
 // ---- Twin ------------------------------------------------------------------------------------
@@ -662,6 +686,9 @@ int Twin::addBillet(const BilletGeometry& geometry, std::vector<FlawLine> flaws,
     T_W_B.translation() = c - T_W_B.linear() * c;
     lift += geometry.width_m * std::sin(std::abs(pre_roll));
   }
+  // A bowed billet's sections sit up to the bow off the chord across a groove: on a 90-degree
+  // groove each mm across takes a mm of lift to clear the wall, so it starts that much higher.
+  lift += std::abs(geometry.bow_m);
   T_W_B.translation() += Eigen::Vector3d(0.0, head_y_m, im.config.line.pass_line_z_m + ridge_above_apex + lift +
                                                             im.config.physics.initial_clearance_m);
   const btTransform T_W_body = toBt(T_W_B) * b->info.T_body_B.inverse();
@@ -713,6 +740,8 @@ Eigen::Vector3d Twin::billetPointWorld(int id, const Eigen::Vector3d& p_b) const
 }
 
 void Twin::step() { impl_->doStep(); }
+
+const std::string& Twin::physicsFault() const { return impl_->physics_fault; }
 
 void Twin::setRollerSurfaceSpeed(double speed_m_s) {
   if (!std::isfinite(speed_m_s) || speed_m_s < 0.0)

@@ -137,6 +137,13 @@ TEST(TrialAccuracy, A3dCameraThatNeverDeliversFallsBackToTheStaticCalibration) {
   EXPECT_GT(f.chalk_points, 0) << "the flaw is still chalked";
 }
 
+// A billet thrown off the table measured nothing: the trial fails by name, instead of
+// reporting its flaw as missed by the 2D cameras.
+TEST(TrialAccuracy, ABilletThrownOffTheTableFailsTheTrial) {
+  const app::TrialResult r = calibrateAndRun(shortLine("fused", {"perturbations.push_force_sigma_n=[100000, 0, 0]"}));
+  EXPECT_NE(r.error.find("left the roller table"), std::string::npos) << r.error;
+}
+
 TEST(TrialAccuracy, ALongFlawIsReportedWithoutDuplicatesBesideIt) {
   // A 12.8 m line on a 14 m billet. Where its brightness dips for longer than the dash bridge it
   // is reported in pieces, one after the other; a short track seen beside it (a second peak

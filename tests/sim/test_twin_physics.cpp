@@ -196,6 +196,31 @@ TEST(TwinPhysics, BentAndTwistedBilletRidesOnItsOwnSurface) {
   EXPECT_NEAR((start_b - deformBilletPoint(g, facePointStraight(g, f.face, f.across_m, f.start_m))).norm(), 0.0, 1e-9);
 }
 
+TEST(TwinPhysics, ABilletBowedWithinMillTolerancesSettlesIntoTheGrooves) {
+  // 15 mm over 14 m (about 1 mm/m; mills allow several mm per metre). Seated on the chord, the
+  // middle sections started 10 mm into a groove's wall and the billet fell through the table.
+  Twin twin(TwinConfig{}, 1);
+  BilletGeometry g = billetOfLength(14.0);
+  g.bow_m = 0.015;
+  const int id = twin.addBillet(g, {}, 6.0);
+  twin.stepFor(5.0);
+  EXPECT_EQ(twin.physicsFault(), "");
+  EXPECT_NEAR(twin.billetVelocity(id).linear_m_s.y(), 0.2, 0.005);
+  const Eigen::Isometry3d T = twin.billetPose(id);
+  EXPECT_LT(std::abs(T.translation().x()), g.bow_m);
+  EXPECT_NEAR(T.translation().z(), nominalRidgeZ(twin.config(), g), 0.01);
+}
+
+TEST(TwinPhysics, ABilletThrownOffTheTableIsAPhysicsFault) {
+  TwinConfig c;
+  c.perturbations.push_force_sigma_n = Eigen::Vector3d(2e5, 0.0, 0.0);  // far beyond any brush
+  Twin twin(c, 3);
+  twin.addBillet(billetOfLength(8.0), {}, 8.0);
+  EXPECT_EQ(twin.physicsFault(), "");
+  for (int i = 0; i < 200 && twin.physicsFault().empty(); ++i) twin.stepFor(0.05);
+  EXPECT_NE(twin.physicsFault().find("billet 0 left the roller table"), std::string::npos) << twin.physicsFault();
+}
+
 /// Pose trajectory of a perturbed run, as raw bytes.
 std::vector<double> trajectory(std::uint64_t seed) {
   TwinConfig c;

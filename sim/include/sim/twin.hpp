@@ -188,6 +188,9 @@ class Twin {
   // ---- time ------------------------------------------------------------------------------------
   /// Advances one physics step of config.physics.time_step_s.
   void step();
+  /// "" while every billet over the roller table rests in its grooves; otherwise why not, from
+  /// the first step one was seen off it (fallen through, thrown off, not finite). It stays set.
+  const std::string& physicsFault() const;
   /// Changes the rollers' surface speed from now on (the line stopping or starting; the
   /// eccentricities keep their phase). Throws std::invalid_argument for a negative or
   /// non-finite speed.
