@@ -220,6 +220,10 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
     hal::SimLine mark(rest, seed);
     sim::Twin& tm = mark.twin();
     const int b = placeCalibrationBillet(tm, g, head_mark, speed, proc.approach_m);
+    if (!tm.physicsFault().empty()) {
+      out.error = "calibration: " + tm.physicsFault();
+      return out;
+    }
     std::vector<Dot> dots;
     for (int i = 0; i < proc.points; ++i) {
       Dot d;
@@ -254,6 +258,10 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
     //    became brighter when it was drawn, its 3D point from the depth around it.
     hal::SimLine cap(rest, seed);
     const int bc = placeCalibrationBillet(cap.twin(), g, head_mark - chalk_offset_m, speed, proc.approach_m);
+    if (!cap.twin().physicsFault().empty()) {
+      out.error = "calibration: " + cap.twin().physicsFault();
+      return out;
+    }
     render::DepthCapture prev = cap.capture3d(seed);
     for (const Dot& d : dots) {
       cap.addChalk(bc, d.stroke);
@@ -307,6 +315,10 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
       hal::SimLine det(rest, seed);
       const int bd = det.twin().addBillet(g, {}, geo.row0_y_m + d.along_m - 0.05);
       det.twin().stepFor(0.3);
+      if (!det.twin().physicsFault().empty()) {
+        out.error = "calibration: " + det.twin().physicsFault();
+        return out;
+      }
       const render::MtImage before = det.capture2d(face, seed);
       det.addChalk(bd, d.stroke);
       const render::MtImage after = det.capture2d(face, seed);

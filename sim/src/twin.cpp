@@ -613,8 +613,8 @@ void Twin::Impl::checkBillets() {
     if (finite && std::abs(c.x()) < w && dz > -w && dz < 2.0 * w) continue;
     std::ostringstream m;
     m << "the twin's billet " << b->id << " left the roller table at t = " << time_s << " s: its centre is at (x "
-      << c.x() << ", y " << c.y() << ", z " << dz << " m from the pass line); the physics diverged (a billet's "
-      << "bow, twist or the perturbations beyond what the contact model holds?)";
+      << c.x() << ", y " << c.y() << ", z " << dz << " m from the pass line): thrown off or fallen through, the scenario's "
+      << "bow, twist or perturbations go beyond what the groove contact holds";
     physics_fault = m.str();
     return;
   }
