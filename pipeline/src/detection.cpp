@@ -424,7 +424,13 @@ struct FlawDetector::Impl {
       const bool same_width = edges_valid && std::abs((b - a) - (edge_col_max - edge_col_min)) <=
                                                  cfg.edge_step_tolerance_mm / cam.mm_per_px;
       const bool seen_before = std::isfinite(last_found_centre) && std::abs(own - last_found_centre) <= tol;
-      const bool step = !near_medians && !near_last_own && (same_width || seen_before);
+      // A step that also turns the billet (its head kicked across by a groove) changes the face's
+      // width as seen, but moves both edges the same way by more than the tolerance; a misread
+      // pair (a bright line taken for one edge) leaves one of them where it was.
+      const double move_lo = a - edge_col_min, move_hi = b - edge_col_max;
+      const bool both_moved = edges_valid && std::abs(move_lo) > tol && std::abs(move_hi) > tol &&
+                              (move_lo > 0.0) == (move_hi > 0.0);
+      const bool step = !near_medians && !near_last_own && (same_width || seen_before || both_moved);
       last_found_centre = own;
       if (step) {
         edge_hist_min.clear();

@@ -386,6 +386,7 @@ struct HandStream {
   bool glow = false;           ///< corner glow at both edges
   int shift_from_frame = -1;   ///< from this frame on, the billet lies shift_mm further across
   double shift_mm = 0.0;
+  double width_seen_after_mm = 60.0;  ///< and its face looks this wide (turned: foreshortened)
 
   DetectionCameraConfig camera() const {
     DetectionCameraConfig cam;
@@ -404,14 +405,16 @@ struct HandStream {
     cv::RNG rng(7);
     std::vector<DetectedFlaw> found;
     for (int k = 0; k * kStep < cam.billet_length_mm; ++k) {
-      const double shift = shift_from_frame >= 0 && k >= shift_from_frame ? shift_mm : 0.0;
+      const bool after = shift_from_frame >= 0 && k >= shift_from_frame;
+      const double shift = after ? shift_mm : 0.0;
+      const double scale = after ? 60.0 / width_seen_after_mm : 1.0;  // face mm per image mm
       cv::Mat img(kH, kW, CV_8UC1);
       for (int r = 0; r < kH; ++r) {
         const double along = k * kStep + r * kMmPerPx;
         const bool on = along >= line_start && along <= line_start + line_length;
         const bool bump = on && along <= bump_until_mm;
         for (int c = 0; c < kW; ++c) {
-          const double x = (c - cam.x_origin_px) * kMmPerPx - shift;  // on the face
+          const double x = ((c - cam.x_origin_px) * kMmPerPx - shift) * scale;  // on the face
           const double u = x - line_x;
           double v = (x >= 0.0 && x <= 60.0 ? 30.0 : 10.0) + rng.gaussian(2.0);
           if (glow) v += 60.0 * (std::exp(-0.5 * std::pow(x / 1.2, 2)) + std::exp(-0.5 * std::pow((x - 60.0) / 1.2, 2)));
@@ -482,6 +485,39 @@ TEST(Detection, ALineStaysOneWhenTheBilletIsPushedAcrossBetweenFrames) {
     const auto& frames = d.frames();
     ASSERT_GT(frames.size(), 4u);
     EXPECT_NEAR(frames[4].edge_lo_px - frames[3].edge_lo_px, shift / HandStream::kMmPerPx, 2.0) << "push " << shift;
+  }
+}
+
+// A bowed billet's head kicked across by the next groove moves the face 8 mm in one frame and
+// turns it, so that it looks 3 mm narrower: both edges move the same way, by more than the pair
+// tolerance, and the step is followed in that frame. Before, a pair of another width than the
+// tracked edges' was taken for a misread edge until the next frame found it too: the frame of
+// the step kept the old edges, a line starting in it was read 8 mm across from its place (or
+// split, its first piece too short), and the corners' glow was read as lines on the face.
+TEST(Detection, AStepThatAlsoTurnsTheFaceIsFollowedInItsFrame) {
+  for (const double shift : {8.0, -8.0}) {
+    HandStream s;
+    s.glow = true;
+    s.line_x = 26.0;
+    s.line_start = 170.0;  // in frame 4 (160-200 mm), the step's
+    s.line_length = 100.0;
+    s.shift_from_frame = 4;
+    s.shift_mm = shift;
+    s.width_seen_after_mm = 57.0;
+    DetectionConfig cfg;
+    cfg.track_face_edges = true;
+    FlawDetector d(Face::kA, s.camera(), cfg);
+    const std::vector<DetectedFlaw> found = s.run(d);
+    ASSERT_EQ(found.size(), 1u) << "step " << shift << " mm";
+    // x_2d from the face's centre as seen, at the calibrated scale: 30 - 4 * 57 / 60.
+    EXPECT_NEAR(found[0].x2d_mm, 30.0 - 4.0 * 57.0 / 60.0, 0.2) << "step " << shift << " mm";
+    EXPECT_NEAR(found[0].start_mm, s.line_start, 1.0) << "step " << shift << " mm";
+    EXPECT_NEAR(found[0].length_mm, s.line_length, 2.0) << "step " << shift << " mm";
+    const auto& frames = d.frames();
+    ASSERT_GT(frames.size(), 4u);
+    // The step's own frame has the new edges (the glow's peak, blurred by the face's own edge,
+    // lies within half a mm of its place).
+    EXPECT_NEAR(frames[4].edge_lo_px - frames[3].edge_lo_px, shift / HandStream::kMmPerPx, 5.0) << "step " << shift;
   }
 }
 
