@@ -206,6 +206,12 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
     sim::ChalkStroke stroke;
   };
   std::vector<Dot> first_dots;  // the first placement's, for the static 2D calibration
+  // A calibration billet thrown off the table or fallen through it fails the calibration by name.
+  auto leftTable = [&out](const sim::Twin& t) {
+    if (t.physicsFault().empty()) return false;
+    out.error = "calibration: " + t.physicsFault();
+    return true;
+  };
   std::vector<pipeline::PointPair> pairs;
   std::mt19937_64 rng(seed ^ 0xCA11u);
   std::normal_distribution<double> pick(0.0, proc.picking_error_m);
@@ -220,10 +226,7 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
     hal::SimLine mark(rest, seed);
     sim::Twin& tm = mark.twin();
     const int b = placeCalibrationBillet(tm, g, head_mark, speed, proc.approach_m);
-    if (!tm.physicsFault().empty()) {
-      out.error = "calibration: " + tm.physicsFault();
-      return out;
-    }
+    if (leftTable(tm)) return out;
     std::vector<Dot> dots;
     for (int i = 0; i < proc.points; ++i) {
       Dot d;
@@ -258,10 +261,7 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
     //    became brighter when it was drawn, its 3D point from the depth around it.
     hal::SimLine cap(rest, seed);
     const int bc = placeCalibrationBillet(cap.twin(), g, head_mark - chalk_offset_m, speed, proc.approach_m);
-    if (!cap.twin().physicsFault().empty()) {
-      out.error = "calibration: " + cap.twin().physicsFault();
-      return out;
-    }
+    if (leftTable(cap.twin())) return out;
     render::DepthCapture prev = cap.capture3d(seed);
     for (const Dot& d : dots) {
       cap.addChalk(bc, d.stroke);
@@ -315,10 +315,7 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
       hal::SimLine det(rest, seed);
       const int bd = det.twin().addBillet(g, {}, geo.row0_y_m + d.along_m - 0.05);
       det.twin().stepFor(0.3);
-      if (!det.twin().physicsFault().empty()) {
-        out.error = "calibration: " + det.twin().physicsFault();
-        return out;
-      }
+      if (leftTable(det.twin())) return out;
       const render::MtImage before = det.capture2d(face, seed);
       det.addChalk(bd, d.stroke);
       const render::MtImage after = det.capture2d(face, seed);
