@@ -134,11 +134,17 @@ std::vector<std::string> checkExpect(const scenarios::ScenarioExpect& e, const S
   std::vector<std::string> broken;
   auto frac = [&](int n) { return s.flaws ? static_cast<double>(n) / s.flaws : 0.0; };
   auto fail = [&](const std::string& what) { broken.push_back(what); };
+  // No flaw chalked: there is no deviation, and a bound on it is broken by that.
+  const std::string none_chalked = ": no flaw was chalked, so there is no deviation to bound";
   if (e.p95_dev_mm_max && !(s.p95_dev_mm <= *e.p95_dev_mm_max)) {
-    fail("p95_dev_mm " + std::to_string(s.p95_dev_mm) + " > " + std::to_string(*e.p95_dev_mm_max));
+    fail(std::isfinite(s.p95_dev_mm)
+             ? "p95_dev_mm " + std::to_string(s.p95_dev_mm) + " > " + std::to_string(*e.p95_dev_mm_max)
+             : "p95_dev_mm" + none_chalked);
   }
   if (e.mean_dev_mm_max && !(s.mean_dev_mm <= *e.mean_dev_mm_max)) {
-    fail("mean_dev_mm " + std::to_string(s.mean_dev_mm) + " > " + std::to_string(*e.mean_dev_mm_max));
+    fail(std::isfinite(s.mean_dev_mm)
+             ? "mean_dev_mm " + std::to_string(s.mean_dev_mm) + " > " + std::to_string(*e.mean_dev_mm_max)
+             : "mean_dev_mm" + none_chalked);
   }
   if (e.fully_covered_min && frac(s.fully) < *e.fully_covered_min) {
     fail("fully_covered " + std::to_string(frac(s.fully)) + " < " + std::to_string(*e.fully_covered_min));
@@ -398,8 +404,12 @@ int runCommand(const RunOptions& o) {
   if (s.detected > 0 && std::isfinite(s.mean_dev_mm)) gnuplot((dir / "deviation.gp").string());
   std::cout << "scenario " << sc.name << " (" << sc.mode << "), " << trials << " trial(s), " << s.flaws << " flaw(s): "
             << s.marked << " marked, " << s.fallback << " marked_fallback, " << s.unmarked << " unmarked; "
-            << s.fully << " fully covered; mean |d| " << std::fixed << std::setprecision(3) << s.mean_dev_mm
-            << " mm, p95 " << s.p95_dev_mm << " mm, max " << s.max_dev_mm << " mm\n";
+            << s.fully << " fully covered; " << std::fixed << std::setprecision(3);
+  if (std::isfinite(s.mean_dev_mm))
+    std::cout << "mean |d| " << s.mean_dev_mm << " mm, p95 " << s.p95_dev_mm
+              << " mm, max " << s.max_dev_mm << " mm\n";
+  else
+    std::cout << "no flaw chalked, no deviation\n";
   std::cout << "calibration in the twin: " << cal.points << " dots at " << cal.placements << " placements, RMS "
             << cal.rms_mm << " mm\n";
   if (!s.budgets.empty()) {

@@ -15,6 +15,7 @@
 #include "render/billet_surface.hpp"
 #include "render/vtk_export.hpp"
 #include "scenarios/scenario.hpp"
+#include "sim/twin_config.hpp"
 
 namespace billetmark::app {
 namespace {
@@ -114,6 +115,10 @@ std::string TrialSpec::validate() const {
     s << "billet.length_m " << billet.length_m << " is shorter than three roller pitches (" << 3.0 * pitch
       << " m): it would tip between the rollers; ";
   }
+  // The twin's own limits on the billet (its bow, twist, width against the groove): refused here,
+  // before the calibration or any trial makes a billet, with the scenario's origin.
+  const std::string g = sim::validateBillet(billet, line.twin.line);
+  if (!g.empty()) s << g << "; ";
   if (flaws.empty() && random_flaws < 0) s << "flaws.count must be >= 0; ";
   if (!(flaw_min_length_m > 0.0 && flaw_max_length_m >= flaw_min_length_m)) s << "flaws.length range invalid; ";
   if (!(flaw_max_length_m < billet.length_m - 0.2)) s << "flaws.max_length_m must fit on the billet; ";
@@ -216,6 +221,7 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
   std::mt19937_64 rng(seed ^ 0xCA11u);
   std::normal_distribution<double> pick(0.0, proc.picking_error_m);
   int made = 0;
+  std::string last_miss;  // why the last dot that could not be made was not, for the error
   for (int k = 0; k < proc.placements; ++k) {
     // The billet's head 1 m past the chalk, and further downstream at each placement; the dots
     // stay under the chalk, so they sit further back on the billet (CalibrationProcedure).
@@ -237,8 +243,9 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
                   (proc.points > 1 ? kDotSpanM * (static_cast<double>(i) / (proc.points - 1) - 0.5) : 0.0);
       const Eigen::Vector3d p_b = sim::deformBilletPoint(g, sim::facePointStraight(g, d.face, d.across_m, d.along_m));
       const Eigen::Vector3d aim_m = T_wm.inverse() * tm.billetPointWorld(b, p_b);
-      if (!tm.moveTo(aim_m + 0.004 * axis, 0.3).empty()) {
+      if (const std::string why = tm.moveTo(aim_m + 0.004 * axis, 0.3); !why.empty()) {
         tm.clearFault();  // a dot out of reach is skipped; the next may be made
+        last_miss = "dot " + std::to_string(i + 1) + ": " + why;
         continue;
       }
       waitIdle(tm, 10.0);
@@ -249,7 +256,10 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
       const Eigen::Vector3d contact_w = st.chalk.point_world;
       tm.penUp();
       tm.stepFor(pen_time + 0.1);
-      if (!touching || tm.chalkStrokes().empty()) continue;
+      if (!touching || tm.chalkStrokes().empty()) {
+        last_miss = "dot " + std::to_string(i + 1) + ": the chalk did not touch the billet";
+        continue;
+      }
       d.p_manip = T_wm.inverse() * contact_w;  // what the robot reports of its own tool tip
       d.stroke = tm.chalkStrokes().back().stroke;
       if (d.stroke.points.empty()) continue;
@@ -278,14 +288,18 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
     if (k == 0) first_dots = std::move(dots);
   }
   if (made < 4) {
-    out.error = "calibration: only " + std::to_string(made) + " chalk dots could be made";
+    out.error = "calibration: only " + std::to_string(made) + " chalk dots could be made (at least 4 needed" +
+                (last_miss.empty() ? std::string(")") : "; the last one missed, " + last_miss + ")");
     return out;
   }
   const pipeline::CalibrationResult cr = pipeline::calibrate(pairs, {}, true);
   out.pairs = pairs;
   const pipeline::RigidFit& fit = cr.without_outliers ? *cr.without_outliers : cr.all_pairs;
   if (!fit.ok()) {
-    out.error = "calibration: " + fit.message;
+    out.error = "calibration: " + fit.message + " (" + std::to_string(made) + " chalk dots made, " +
+                std::to_string(pairs.size()) +
+                " found in the 3D camera's intensity and depth: calibration.dot_min_increase, dot_depth_gate_mm and "
+                "dot_residual_gate_mm set what counts)";
     return out;
   }
   out.cam3d_to_manip = fit.T_manip_cam3d;
@@ -310,8 +324,10 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
     const render::MtCameraConfig& mc = face == sim::BilletFace::kA ? rest.camera_a : rest.camera_b;
     const hal::MtCameraGeometry geo = hal::mtCameraGeometry(mc, face, rest.layout);
     std::vector<std::pair<double, Eigen::Vector3d>> obs;  // (x2d m, p_M)
+    int on_face = 0;
     for (const Dot& d : first_dots) {
       if (d.face != face) continue;
+      ++on_face;
       hal::SimLine det(rest, seed);
       const int bd = det.twin().addBillet(g, {}, geo.row0_y_m + d.along_m - 0.05);
       det.twin().stepFor(0.3);
@@ -328,7 +344,10 @@ CalibrationOutcome calibrateInTwin(const hal::SimLineConfig& line, double chalk_
     }
     line::StaticFaceCalibration& sc = face == sim::BilletFace::kA ? out.static_a : out.static_b;
     if (obs.size() < 2) {
-      out.error = std::string("static 2D calibration of face ") + sim::toString(face) + ": too few dots seen";
+      out.error = std::string("static 2D calibration of face ") + sim::toString(face) + ": only " +
+                  std::to_string(obs.size()) + " of its " + std::to_string(on_face) +
+                  " chalk dots found in its MT camera's frame (2 needed; " +
+                  "calibration.dot_min_increase sets what brightening counts as a dot)";
       return out;
     }
     std::vector<double> xs;
@@ -830,6 +849,9 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.pose_refresh = s.pose_refresh;
   t.controller.chalk_offset_m = s.chalk_offset_m;
   t.line.twin.line.chalk_y_m = t.line.camera3d.T_world_camera.translation().y() + s.chalk_offset_m;
+  // The manipulator stands at the chalk station: it moves with line.chalk_offset_m, or every
+  // calibration dot and every flaw lies outside its workspace.
+  t.line.twin.manipulator.T_world_M.translation().y() += t.line.twin.line.chalk_y_m - sim::LineConfig{}.chalk_y_m;
   t.controller.pen_lead_s = s.pen_lead_ms >= 0.0 ? s.pen_lead_ms * 1e-3 : t.line.twin.manipulator.pen_time_s;
   t.controller.overdraw_m = s.overdraw_mm * 1e-3;
   t.controller.move_speed_m_s = s.move_speed_m_s;
@@ -880,6 +902,13 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.detection.edge_glow_inset_mm = (1.0 - 1.0 / std::sqrt(2.0)) * s.corner_radius_mm;
   t.controller.projection.outer_edge_inset_m = (2.0 - std::sqrt(2.0)) * s.corner_radius_mm * 1e-3;
   t.controller.projection.face_width_m = s.billet_width_mm * 1e-3;
+  t.controller.face_extraction.billet_width_m = s.billet_width_mm * 1e-3;
+  t.controller.face_extraction.corner_radius_m = s.corner_radius_mm * 1e-3;
+  // The table carries a billet past the chalk, wherever line.chalk_offset_m puts it (trialLineConfig
+  // extends it further for a train of billets).
+  t.line.twin.line.last_roller_y_m =
+      std::max(t.line.twin.line.last_roller_y_m, t.line.twin.line.chalk_y_m + t.billet.length_m + t.line.twin.line.roller_pitch_m);
+  t.line.layout.last_roller_y_m = t.line.twin.line.last_roller_y_m;
   return t;
 }
 

@@ -57,6 +57,12 @@ FaceExtractionConfig FaceExtractionConfig::decimatedBy(int step) const {
   return c;
 }
 
+double FaceExtractionConfig::expectedFaceWidth() const {
+  const double r = corner_radius_m, d = ransac_distance_m;
+  if (!(r > d)) return billet_width_m;
+  return billet_width_m - r + std::sqrt(2.0 * r * d - d * d);
+}
+
 std::string FaceExtractionConfig::validate() const {
   auto bad = [](double v) { return !std::isfinite(v); };
   if (bad(crop_x_min_m) || bad(crop_x_max_m) || !(crop_x_max_m > crop_x_min_m))
@@ -65,6 +71,8 @@ std::string FaceExtractionConfig::validate() const {
   if (!(crop_z_min_m > 0.0) || bad(crop_z_max_m) || !(crop_z_max_m > crop_z_min_m))
     return "crop_z_min_m must be > 0 and below crop_z_max_m";
   if (!(billet_width_m > 0.0) || bad(billet_width_m)) return "billet_width_m must be > 0";
+  if (!(corner_radius_m >= 0.0) || !(corner_radius_m < 0.25 * billet_width_m))
+    return "corner_radius_m must be in [0, billet_width_m / 4)";
   if (bad(nominal_ridge_x_m) || bad(nominal_ridge_z_m) || bad(nominal_roll_rad))
     return "nominal_ridge_x_m, nominal_ridge_z_m and nominal_roll_rad must be finite";
   if (normal_step_px < 1 || normal_step_px > 20) return "normal_step_px must be in [1, 20]";
@@ -327,12 +335,17 @@ bool finishFaces(const PointCloud& cloud, const std::vector<int>& inliers_a,
     fit.x_min_m = fit.edge_min_at_y0.x();
     fit.x_max_m = fit.edge_max_at_y0.x();
     fit.width_x_m = fit.x_max_m - fit.x_min_m;
-    const double rel = fit.width_m / c.billet_width_m - 1.0;
+    const double expected = c.expectedFaceWidth();
+    const double rel = fit.width_m / expected - 1.0;
     if (std::abs(rel) > c.face_width_tolerance)
       return fail(r, FaceExtractionStatus::kFaceOccluded,
                   std::string("face ") + toString(face) + " measures " + fmt(fit.width_m * 1e3) +
-                      " mm across, the billet is " + fmt(c.billet_width_m * 1e3) +
-                      " mm: part of the face is hidden or another surface joined it");
+                      " mm across, the billet is " + fmt(c.billet_width_m * 1e3) + " mm" +
+                      (expected != c.billet_width_m
+                           ? " (" + fmt(expected * 1e3) + " mm to where its " + fmt(c.corner_radius_m * 1e3) +
+                                 " mm corner leaves the plane)"
+                           : std::string()) +
+                      ": part of the face is hidden or another surface joined it");
   }
 
   // Pose: the faces' bisector gives roll, the ridge direction yaw; the centre axis sits L/2

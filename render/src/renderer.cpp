@@ -1576,9 +1576,11 @@ void Renderer::Impl::renderMt(const SceneState& scene, const MtCameraConfig& cam
       for (int c = 0; c < 3; ++c) {
         bool facing = false;
         const double mid = std::clamp(0.5 * (view.lo + view.hi), 0.0, g.length_m);
+        // A sharp corner (r = 0) is looked at from its two faces' sides.
+        const double reach = std::max(g.corner_radius_m, 1e-6);
         for (const double t : {-1.0, 0.0, 1.0}) {
           Eigen::Vector3d n;
-          const Eigen::Vector3d p = detail::billetPointWorld(b, c * g.width_m + t * g.corner_radius_m, mid, &n);
+          const Eigen::Vector3d p = detail::billetPointWorld(b, c * g.width_m + t * reach, mid, &n);
           facing = facing || n.dot(cam_pos - p) > 0.0;
         }
         if (!facing) continue;

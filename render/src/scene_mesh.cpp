@@ -62,8 +62,12 @@ std::vector<std::vector<double>> sectionStrips(const sim::BilletGeometry& g, dou
   const int n_corner = std::max(2, corner_segments);
   // Bottom corner's second half, then flat/corner alternately, then the bottom's first half.
   if (r > 0.0) arc(-L, -L + r, std::max(1, n_corner / 2));
+  // Sharp corners (r = 0): a flat strip's far end would be evaluated on the next side, with that
+  // side's normal, and its shading and the 3D camera's dropouts would blend across the whole face.
+  // It ends a hair short of the corner instead.
+  const double sharp_end = r > 0.0 ? 0.0 : 1e-9;
   for (int k = -1; k < 3; ++k) {
-    arc(k * L + r, (k + 1) * L - r, n_flat);
+    arc(k * L + r, (k + 1) * L - r - sharp_end, n_flat);
     if (k < 2 && r > 0.0) arc((k + 1) * L - r, (k + 1) * L + r, n_corner);
   }
   if (r > 0.0) arc(3 * L - r, 3 * L, std::max(1, n_corner / 2));

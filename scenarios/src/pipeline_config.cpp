@@ -32,6 +32,7 @@ std::vector<Binding> faceBindings(pipeline::FaceExtractionConfig& c) {
       {"crop_z_min_mm", &c.crop_z_min_m, nullptr, kMm},
       {"crop_z_max_mm", &c.crop_z_max_m, nullptr, kMm},
       {"billet_width_mm", &c.billet_width_m, nullptr, kMm},
+      {"corner_radius_mm", &c.corner_radius_m, nullptr, kMm},
       {"nominal_ridge_x_mm", &c.nominal_ridge_x_m, nullptr, kMm},
       {"nominal_ridge_z_mm", &c.nominal_ridge_z_m, nullptr, kMm},
       {"nominal_roll_deg", &c.nominal_roll_rad, nullptr, kDeg},

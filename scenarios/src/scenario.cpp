@@ -7,6 +7,7 @@
 #include <fstream>
 #include <functional>
 #include <map>
+#include <optional>
 #include <sstream>
 
 #include "scenarios/config_error.hpp"
@@ -75,7 +76,10 @@ Leaves resolve(const std::string& text, const std::string& origin, int depth) {
 }
 
 struct Field {
-  std::function<void(Scenario&, const Leaf&, const std::string&)> set;
+  using Setter = std::function<void(Scenario&, const Leaf&, const std::string&)>;
+  Field(Setter s, std::optional<NumericKey> r = std::nullopt) : set(std::move(s)), range(std::move(r)) {}
+  Setter set;
+  std::optional<NumericKey> range;  ///< number() and integer() keys: their accepted range
 };
 
 double toNumber(const Leaf& l, const std::string& key) {
@@ -90,14 +94,15 @@ double toNumber(const Leaf& l, const std::string& key) {
 
 Field number(double Scenario::*m, double lo, double hi) {
   return {[=](Scenario& s, const Leaf& l, const std::string& key) {
-    const double v = toNumber(l, key);
-    if (v < lo || v > hi) {
-      std::ostringstream msg;
-      msg << where(l, key) << ": " << v << " is out of range [" << lo << ", " << hi << "]";
-      throw ConfigError(msg.str());
-    }
-    s.*m = v;
-  }};
+            const double v = toNumber(l, key);
+            if (v < lo || v > hi) {
+              std::ostringstream msg;
+              msg << where(l, key) << ": " << v << " is out of range [" << lo << ", " << hi << "]";
+              throw ConfigError(msg.str());
+            }
+            s.*m = v;
+          },
+          NumericKey{"", lo, hi, false}};
 }
 
 Field integer(int Scenario::*m, int lo, int hi) {
@@ -108,7 +113,8 @@ Field integer(int Scenario::*m, int lo, int hi) {
                         std::to_string(hi) + "]");
     }
     s.*m = static_cast<int>(v);
-  }};
+  },
+          NumericKey{"", static_cast<double>(lo), static_cast<double>(hi), true}};
 }
 
 Field choice(std::string Scenario::*m, std::vector<std::string> allowed) {
@@ -174,7 +180,7 @@ const std::map<std::string, Field>& schema() {
       {"billet.length_m", number(&Scenario::billet_length_m, 3.0, 20.0)},
       {"billet.count", integer(&Scenario::billets, 1, 20)},
       {"billet.gap_m", number(&Scenario::gap_m, 0.05, 20.0)},
-      {"billet.bow_mm", number(&Scenario::bow_mm, -100, 100)},
+      {"billet.bow_mm", number(&Scenario::bow_mm, -50, 50)},
       {"billet.twist_deg_per_m", number(&Scenario::twist_deg_per_m, -5, 5)},
       {"billet.corner_radius_mm", number(&Scenario::corner_radius_mm, 0, 20)},
       {"billet.width_mm", number(&Scenario::billet_width_mm, 80, 250)},
@@ -309,6 +315,17 @@ Scenario loadScenario(const std::string& path, const std::vector<std::string>& o
 Scenario parseScenario(const std::string& yaml, const std::string& origin,
                        const std::vector<std::string>& overrides) {
   return build(resolve(yaml, origin, 0), origin, overrides);
+}
+
+std::vector<NumericKey> numericKeys() {
+  std::vector<NumericKey> out;
+  for (const auto& [key, field] : schema()) {
+    if (!field.range) continue;
+    NumericKey k = *field.range;
+    k.key = key;
+    out.push_back(k);
+  }
+  return out;
 }
 
 }  // namespace billetmark::scenarios

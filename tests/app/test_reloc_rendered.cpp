@@ -158,5 +158,30 @@ TEST(RenderedRelocalization, TheSectionsTurnAlongATwistedBilletIsMeasuredInOneFr
   }
 }
 
+// Billets with sharp corners and with corners rounded far beyond the nominal 4 mm: the faces are
+// found and Eq. 5 places the start on the flaw. Before, a sharp corner's flat strips took the next
+// face's normal at their far end, the render blended the shading and the dropouts across the whole
+// face, and the face measured 126 mm (refused as occluded); a 15 or 20 mm corner measured 129 or
+// 125 mm against a check that expected 140 mm whatever the corner.
+TEST(RenderedRelocalization, SharpAndWellRoundedCornersAreFoundAndProjected) {
+  const std::string nominal = std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml";
+  const std::vector<double> xs{15, 70, 125};
+  for (const char* r : {"0", "4", "15", "20"}) {
+    SCOPED_TRACE(std::string("billet.corner_radius_mm=") + r);
+    const app::TrialSpec spec = app::scenarioTrialSpec(
+        scenarios::loadScenario(nominal, {std::string("billet.corner_radius_mm=") + r}));
+    double worst = 0.0;
+    size_t n = 0;
+    for (auto face : {sim::BilletFace::kA, sim::BilletFace::kB}) {
+      const std::vector<double> errs = projectionErrors(spec, face, PoseOffset{}, xs, 1);
+      n += errs.size();
+      for (double e : errs) worst = std::max(worst, std::abs(e));
+    }
+    std::printf("  corner radius %s mm: worst across-face error %.3f mm\n", r, worst);
+    EXPECT_EQ(n, 2 * xs.size());
+    EXPECT_LT(worst, 0.15);
+  }
+}
+
 }  // namespace
 }  // namespace billetmark

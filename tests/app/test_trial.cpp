@@ -6,7 +6,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <iomanip>
 #include <limits>
+#include <sstream>
 #include <thread>
 
 #include "scenarios/config_error.hpp"
@@ -829,4 +831,46 @@ TEST(DeviationBudget, AMiscalibrationShowsAsTheCalibrationTerm) {
   EXPECT_NEAR(gb.transport_mm, ga.transport_mm, 0.05);
   // The chalk really went there: the signed deviation moved by as much.
   EXPECT_NEAR((b.flaws[0].deviation.mean_dev_m - a.flaws[0].deviation.mean_dev_m) * 1e3, std::sqrt(2.0), 0.1);
+}
+
+// Every numeric scenario key at either end of the range its files accept: the scenario is either
+// refused by name before anything runs (a cross-key check, or TrialSpec::validate, which `run`,
+// `sweep`, `sim`, `marks`, `line` and `replay` call), or the twin takes its line and its billet.
+// Never an exception from inside the twin (before, billet.bow_mm 80 was in the scenario's range
+// and the twin threw on it: "internal error", exit 70).
+TEST(TrialSpecFromScenario, EveryNumericKeyAtEitherEndIsRefusedByNameOrTakenByTheTwin) {
+  const std::string nominal = std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml";
+  const std::vector<scenarios::NumericKey> keys = scenarios::numericKeys();
+  ASSERT_GT(keys.size(), 50u);
+  int refused = 0, taken = 0;
+  for (const scenarios::NumericKey& k : keys) {
+    for (double v : {k.lo, k.hi}) {
+      std::ostringstream set;
+      set << k.key << "=" << std::setprecision(17) << v;
+      SCOPED_TRACE(set.str());
+      app::TrialSpec spec;
+      try {
+        spec = app::scenarioTrialSpec(scenarios::loadScenario(nominal, {set.str()}));
+      } catch (const scenarios::ConfigError& e) {
+        EXPECT_NE(std::string(e.what()).find("nominal.yaml"), std::string::npos) << e.what();
+        ++refused;
+        continue;
+      }
+      if (!spec.validate().empty()) {
+        ++refused;
+        continue;
+      }
+      EXPECT_NO_THROW({
+        hal::SimLine line(app::trialLineConfig(spec), 1);
+        const int b = line.twin().addBillet(spec.billet, {}, spec.head_start_y_m);
+        line.twin().stepFor(0.05);
+        EXPECT_EQ(line.twin().physicsFault(), "");
+        EXPECT_GE(b, 0);
+      });
+      ++taken;
+    }
+  }
+  // Most ends are real settings the twin runs; a few are refused by a rule across keys.
+  EXPECT_GT(taken, refused);
+  EXPECT_GT(refused, 0);
 }

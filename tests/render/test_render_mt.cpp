@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "render/renderer.hpp"
@@ -218,13 +220,17 @@ TEST(MtEffects, EachFalseIndicationSwitchChangesOnlyItsIndications) {
   }
 }
 
+/// The frame of scene `s` with the corner glow and without it (seed 9).
+std::pair<MtImage, MtImage> withAndWithoutGlow(const SceneState& s, const MtCameraConfig& c) {
+  SceneState off = s;
+  off.billets[0].mt.corner_glow_enabled = false;
+  return {renderer().render(s, c, 9), renderer().render(off, c, 9)};
+}
+
 TEST(MtEffects, CornerGlowSwitchChangesOnlyTheFaceEdges) {
   const SceneState s = testing::lineScene();
   const MtCameraConfig c = defaultMtCamera(sim::BilletFace::kA, testing::sampleLine());
-  const MtImage base = renderer().render(s, c, 9);
-  SceneState off = s;
-  off.billets[0].mt.corner_glow_enabled = false;
-  const MtImage other = renderer().render(off, c, 9);
+  const auto [base, other] = withAndWithoutGlow(s, c);
   ASSERT_EQ(base.error, "");
   ASSERT_EQ(other.error, "");
   // The face's edges (across 0 and 140 mm) are about 746 px either side of the principal point.
@@ -239,6 +245,34 @@ TEST(MtEffects, CornerGlowSwitchChangesOnlyTheFaceEdges) {
   const int v = base.height / 2;
   const int u_edge = static_cast<int>(c.intrinsics.cx_px + half_face_px) - 20;
   EXPECT_GT(base.at(u_edge, v), other.at(u_edge, v) + 15);
+}
+
+// Both corners bounding each face glow, the ridge too, on a sharp-cornered billet as on the
+// nominal one. Before, a sharp ridge was looked at from one face only, so camera A or B saw it
+// turned away and drew no glow there: the detector lost that edge and read x_2d 1.2 mm off near it.
+TEST(MtEffects, BothEdgesOfEachFaceGlowOnSharpAndRoundedCorners) {
+  for (const double r : {0.0, 0.004}) {
+    for (const sim::BilletFace face : {sim::BilletFace::kA, sim::BilletFace::kB}) {
+      SCOPED_TRACE(std::string("corner radius ") + std::to_string(r * 1e3) + " mm, face " + sim::toString(face));
+      SceneState s = testing::lineScene();
+      s.billets[0].geometry.corner_radius_m = r;
+      const MtCameraConfig c = defaultMtCamera(face, testing::sampleLine());
+      const auto [base, other] = withAndWithoutGlow(s, c);
+      ASSERT_EQ(base.error, "");
+      ASSERT_EQ(other.error, "");
+      const double half_face_px = 0.070 / 0.0938e-3;
+      const int v = base.height / 2;
+      for (const int side : {-1, 1}) {
+        int brightest = 0;
+        for (int k = -40; k <= 5; ++k) {
+          const int u = static_cast<int>(c.intrinsics.cx_px + side * (half_face_px + k));
+          if (u < 0 || u >= base.width) continue;
+          brightest = std::max(brightest, static_cast<int>(base.at(u, v)) - static_cast<int>(other.at(u, v)));
+        }
+        EXPECT_GT(brightest, 15) << "side " << side;
+      }
+    }
+  }
 }
 
 TEST(MtEffects, SensorSwitches) {

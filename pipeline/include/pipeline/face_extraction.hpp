@@ -30,6 +30,8 @@ struct FaceExtractionConfig {
 
   // The billet and where the camera expects it.
   double billet_width_m = 0.140;    ///< face width L of the square billet (m)
+  double corner_radius_m = 0.0;     ///< the billet's corner radius r: a face's plane ends short of
+                                    ///< the sharp corner, which the width check expects (m)
   double nominal_ridge_x_m = 0.0;   ///< ridge x_3d at y_3d = 0 with the billet at nominal (m)
   double nominal_ridge_z_m = 0.55;  ///< ridge depth at y_3d = 0 with the billet at nominal (m)
   double nominal_roll_rad = 0.0;    ///< billet roll seen by the camera at nominal (mounting) (rad)
@@ -67,6 +69,11 @@ struct FaceExtractionConfig {
                                     ///< the median because mixed pixels only shorten a row
 
   std::string validate() const;     ///< empty when valid, else the first field that is wrong
+
+  /// The face width the outer-edge walk should measure, from the planes' sharp ridge to the last
+  /// point within ransac_distance_m of the plane: L - r + sqrt(2 r d - d^2) on corners of radius
+  /// r (the rounding leaves the plane by d there), L on sharp ones.
+  double expectedFaceWidth() const;
 
   /// The same settings for a cloud decimated by `step` (pipeline::decimated): pixel spans
   /// divided by it and point counts by its square, none below what the steps need.

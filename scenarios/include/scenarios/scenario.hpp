@@ -141,6 +141,16 @@ struct Scenario {
   ScenarioExpect expect;
 };
 
+/// A numeric scenario key and the range its files and --set accept.
+struct NumericKey {
+  std::string key;
+  double lo = 0.0, hi = 0.0;
+  bool integer = false;
+};
+
+/// Every numeric key of the schema (number or integer; expect.* bounds are not ranged), by name.
+std::vector<NumericKey> numericKeys();
+
 /// Loads a scenario, applying `overrides` ("key.path=value", YAML scalars) after `base:`.
 Scenario loadScenario(const std::string& path, const std::vector<std::string>& overrides = {});
 Scenario parseScenario(const std::string& yaml, const std::string& origin,
