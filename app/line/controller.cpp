@@ -7,6 +7,7 @@
 #include <Eigen/Geometry>
 #include <future>
 #include <memory>
+#include <iomanip>
 #include <sstream>
 #include <cstdio>
 #include <cstdlib>
@@ -171,6 +172,12 @@ struct BilletTrack {
   std::int64_t e1_head = 0;
   std::optional<std::int64_t> e1_tail;
   std::optional<std::int64_t> e2_head;
+  /// The tail past encoder E2 (the 3D station's photo-eye fell): E2's count then, when, and the
+  /// speed it measured last. From there the billet's travel is the line speed's (a flaw within
+  /// line.chalk_offset_m of the tail still has the chalk to reach; E2 rolls on nothing, or on the
+  /// next billet, after the gap).
+  std::optional<std::int64_t> e2_tail;
+  double e2_tail_s = 0.0, e2_tail_speed_m_s = 0.0;
   std::unique_ptr<pipeline::FlawDetector> det_a, det_b;
   bool detection_finished = false;
 };
@@ -334,6 +341,9 @@ struct LineController::Impl {
   /// Head of billet b past the 3D camera's plane y_3d = 0, m (nullopt before it got there).
   std::optional<double> pastCamera3d(const BilletTrack& b, std::int64_t e2) const {
     if (!b.e2_head) return std::nullopt;
+    if (b.e2_tail)
+      return static_cast<double>(*b.e2_tail - *b.e2_head) / cpmE2() +
+             b.e2_tail_speed_m_s * std::max(0.0, dev.clock->nowS() - b.e2_tail_s) - cfg.camera3d_offset_m;
     return static_cast<double>(e2 - *b.e2_head) / cpmE2() - cfg.camera3d_offset_m;
   }
 
@@ -542,6 +552,18 @@ struct LineController::Impl {
           for (auto& b : billets) {
             if (!b.e2_head) {
               b.e2_head = *c;
+              break;
+            }
+          }
+        }
+      }
+      if (!now && eye_camera3d) {
+        if (auto c = readCount(dev.e2)) {
+          for (auto& b : billets) {
+            if (b.e2_head && !b.e2_tail) {
+              b.e2_tail = *c;
+              b.e2_tail_s = dev.clock->nowS();
+              b.e2_tail_speed_m_s = speed_m_s;
               break;
             }
           }
@@ -1076,7 +1098,17 @@ struct LineController::Impl {
             unmark(w, miss);
             continue;
           }
-          const bool fallback = w.fallback_none || (cfg.mode == RelocMode::kDescriptor && !r.p_sif_cam);
+          bool fallback = w.fallback_none || (cfg.mode == RelocMode::kDescriptor && !r.p_sif_cam);
+          if (b->e2_tail) {
+            // Part of the stroke placed by the line speed, not by an encoder: a degraded tracking.
+            fallback = true;
+            std::ostringstream why;
+            why << std::fixed << std::setprecision(0) << "the billet's tail left encoder E2 "
+                << (*past - (static_cast<double>(*b->e2_tail - *b->e2_head) / cpmE2() - cfg.camera3d_offset_m)) * 1e3
+                << " mm before the stroke ended: tracked from there by the line speed ("
+                << std::setprecision(3) << b->e2_tail_speed_m_s << " m/s)";
+            r.reason = r.reason.empty() ? why.str() : r.reason + "; " + why.str();
+          }
           r.outcome = fallback ? Outcome::kMarkedFallback : Outcome::kMarked;
           w.stage = Stage::kDone;
         }
@@ -1149,6 +1181,14 @@ struct LineController::Impl {
   double lineSpeed() const { return speed_m_s; }
 
   void updateSpeed(double now, std::int64_t e2) {
+    // No billet under E2 once a tail has left it (between billets, after the last): its count
+    // stands still, the line does not; the speed measured last holds.
+    const bool a_tail_left = std::any_of(billets.begin(), billets.end(), [](const BilletTrack& b) { return b.e2_tail.has_value(); });
+    if (!eye_camera3d && a_tail_left && last_e2_t > 0.0) {
+      last_e2_t = now;
+      last_e2 = e2;
+      return;
+    }
     if (now - last_e2_t >= 0.1) {
       if (last_e2_t > 0.0) speed_m_s = static_cast<double>(e2 - last_e2) / cpmE2() / (now - last_e2_t);
       last_e2_t = now;

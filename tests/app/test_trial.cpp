@@ -85,6 +85,33 @@ TEST(TrialAccuracy, LineModeChalksAlongTheMeasuredLine) {
   EXPECT_TRUE(r.false_detections.empty());
 }
 
+// A flaw whose end lies within the chalk offset of the tail: the tail leaves encoder E2 (at the
+// 3D camera) before the stroke ends, and E2 then rolls on nothing. Before, the billet's travel
+// froze with E2's count, the stroke never ended and the flaw was left "the run ended before the
+// flaw was marked" (on a line of billets E2 would have counted the next billet's travel, and the
+// gap not at all). It is now tracked from the tail on by the line speed E2 measured last, marked,
+// and said to be a fallback, with how far it was carried so.
+TEST(TrialAccuracy, AFlawNearTheTailIsCarriedPastEncoderE2ByTheLineSpeed) {
+  app::TrialSpec spec = shortLine("fused");
+  spec.flaws[0].start_m = 4.2;  // its end 1.4 m before the tail, the chalk 1.8 m past E2
+  const app::TrialResult r = calibrateAndRun(spec);
+  ASSERT_EQ(r.error, "");
+  ASSERT_EQ(r.flaws.size(), 1u);
+  const app::FlawResult& f = r.flaws[0];
+  ASSERT_TRUE(f.record.has_value()) << "not detected";
+  EXPECT_EQ(f.outcome, "marked_fallback") << f.reason;
+  EXPECT_NE(f.reason.find("tail left encoder E2"), std::string::npos) << f.reason;
+  EXPECT_EQ(f.record->method, "fused");
+  EXPECT_TRUE(f.deviation.fully_covered) << f.deviation.covered_fraction;
+  EXPECT_LT(f.deviation.mean_abs_dev_m, 0.0005);
+  // And the same flaw 2 m further up the billet, its stroke done before the tail reaches E2.
+  spec.flaws[0].start_m = 2.2;
+  const app::TrialResult before = calibrateAndRun(spec);
+  ASSERT_EQ(before.error, "");
+  ASSERT_EQ(before.flaws.size(), 1u);
+  EXPECT_EQ(before.flaws[0].outcome, "marked") << before.flaws[0].reason;
+}
+
 TEST(TrialDescriptor, MatchesTheTwinsFramesAroundEveryFlawStart) {
   // Eqs. 2-3 on what the twin renders: D_2d from the MT camera's frame under UV (the particle
   // line, its halo, the texture at the 2D camera's 0.09 mm pixel) against the 3D camera's
