@@ -118,7 +118,7 @@ std::string TrialSpec::validate() const {
   // The twin's own limits on the billet (its bow, twist, width against the groove): refused here,
   // before the calibration or any trial makes a billet, with the scenario's origin.
   const std::string g = sim::validateBillet(billet, line.twin.line);
-  if (!g.empty()) s << g << "; ";
+  if (!g.empty()) s << "the twin cannot build this billet (" << g << "); ";
   if (flaws.empty() && random_flaws < 0) s << "flaws.count must be >= 0; ";
   if (!(flaw_min_length_m > 0.0 && flaw_max_length_m >= flaw_min_length_m)) s << "flaws.length range invalid; ";
   if (!(flaw_max_length_m < billet.length_m - 0.2)) s << "flaws.max_length_m must fit on the billet; ";
