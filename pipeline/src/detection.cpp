@@ -373,8 +373,11 @@ struct FlawDetector::Impl {
     const double tol = cfg.edge_pair_tolerance_mm / cam.mm_per_px;
     const double ca = nominalCol(cam.face_min_x2d_mm + inset), cb = nominalCol(cam.face_max_x2d_mm - inset);
     const double sep = cb - ca;
-    const int a_lo = std::max(0, static_cast<int>(std::floor(ca - search)));
-    const int a_hi = std::min(W - 1, static_cast<int>(std::ceil(ca + search)));
+    // Around where the camera was calibrated and around the tracked edges: a billet whose face
+    // has wandered across the view (a bowed billet's sections) is looked for where it is.
+    const double ta = edges_valid ? edge_col_min : ca, tb = edges_valid ? edge_col_max : cb;
+    const int a_lo = std::max(0, static_cast<int>(std::floor(std::min(ca, ta) - search)));
+    const int a_hi = std::min(W - 1, static_cast<int>(std::ceil(std::max(ca, ta) + search)));
     double best = -1.0;
     int ba = -1, bb = -1;
     for (int c = a_lo; c <= a_hi; ++c) {
@@ -392,7 +395,9 @@ struct FlawDetector::Impl {
       }
     }
     // Each a distinct peak: above 1.3 times the mean of the profile within +-search/2 of it.
+    // A column at the image border is no peak: the face may run on beyond it.
     auto distinct = [&](int c) {
+      if (c <= half || c >= W - 1 - half) return false;
       const int r = std::max(2, static_cast<int>(0.5 * search));
       const int lo = std::max(0, c - r), hi = std::min(W - 1, c + r);
       const double mean = (edge_prefix[static_cast<size_t>(hi) + 1] - edge_prefix[static_cast<size_t>(lo)]) / (hi - lo + 1);
@@ -400,11 +405,56 @@ struct FlawDetector::Impl {
     };
     const double nominal_centre = 0.5 * (ca + cb);
     double centre = edges_valid ? 0.5 * (edge_col_min + edge_col_max) : nominal_centre;
-    const bool found = ba >= 0 && distinct(ba) && distinct(bb) &&
-                       std::abs(bb - ba) > 0.5 * (cam.face_max_x2d_mm - cam.face_min_x2d_mm) / cam.mm_per_px;
+    const bool pair_found = ba >= 0 && distinct(ba) && distinct(bb) &&
+                            std::abs(bb - ba) > 0.5 * (cam.face_max_x2d_mm - cam.face_min_x2d_mm) / cam.mm_per_px;
+    // One edge in view: a step that carried the other edge past the image border (a bowed
+    // billet's head kicked across the camera's view). A distinct peak whose partner, one tracked
+    // face width away, lies beyond the border stands for the pair, at the tracked width.
+    // Such an edge has the face on its inner side and the background, darker, on the other
+    // (a bright line on the face has face on both): the mean level 2-5 mm either side of it.
+    auto faceOn = [&](int c, int inward) {
+      const int m1 = static_cast<int>(std::lround(2.0 / cam.mm_per_px)), m2 = static_cast<int>(std::lround(5.0 / cam.mm_per_px));
+      auto mean = [&](int from, int to) {
+        const int lo = std::max(0, std::min(from, to)), hi = std::min(W - 1, std::max(from, to));
+        if (hi - lo < m1) return std::numeric_limits<double>::quiet_NaN();
+        return (edge_prefix[static_cast<size_t>(hi) + 1] - edge_prefix[static_cast<size_t>(lo)]) / (hi - lo + 1);
+      };
+      const double in = mean(c + inward * m1, c + inward * m2), out = mean(c - inward * m1, c - inward * m2);
+      return std::isfinite(in) && std::isfinite(out) && in > 1.5 * out;
+    };
+    double single_a = 0.0, single_b = 0.0;
+    bool best_single_found = false, single_seen_is_a = false;
+    if (!pair_found && edges_valid) {
+      // The face-min edge's partner lies `width` columns from it (negative with flipped columns).
+      const double width = edge_col_max - edge_col_min;
+      const int inward = width > 0.0 ? 1 : -1;
+      auto outOfView = [&](double col) { return col < 0.0 || col > W - 1; };
+      double best1 = -1.0;
+      for (int c = a_lo; c <= a_hi; ++c) {
+        if (outOfView(c + width) && distinct(c) && smooth(c) > best1 && faceOn(c, inward)) {
+          best1 = smooth(c);
+          single_a = c;
+          single_b = c + width;
+          best_single_found = single_seen_is_a = true;
+        }
+      }
+      const int d_lo = std::max(0, static_cast<int>(std::floor(std::min(cb, tb) - search)));
+      const int d_hi = std::min(W - 1, static_cast<int>(std::ceil(std::max(cb, tb) + search)));
+      for (int d = d_lo; d <= d_hi; ++d) {
+        if (outOfView(d - width) && distinct(d) && smooth(d) > best1 && faceOn(d, -inward)) {
+          best1 = smooth(d);
+          single_a = d - width;
+          single_b = d;
+          best_single_found = true;
+          single_seen_is_a = false;
+        }
+      }
+    }
+    const bool single = best_single_found;
+    const bool found = pair_found || single;
     if (!found) last_found_centre = std::numeric_limits<double>::quiet_NaN();
     if (found) {
-      const double a = ba, b = bb;
+      const double a = pair_found ? ba : single_a, b = pair_found ? bb : single_b;
       // The pair to a fraction of a pixel (a parabola through each peak and its neighbours).
       auto refined = [&](int c) {
         if (c <= 0 || c >= W - 1) return static_cast<double>(c);
@@ -421,12 +471,13 @@ struct FlawDetector::Impl {
       const double own = 0.5 * (a + b);
       const bool near_medians = !edges_valid || std::abs(own - centre) <= tol;
       const bool near_last_own = std::isfinite(last_own_centre) && std::abs(own - last_own_centre) <= tol;
-      const bool same_width = edges_valid && std::abs((b - a) - (edge_col_max - edge_col_min)) <=
+      const bool same_width = pair_found && edges_valid && std::abs((b - a) - (edge_col_max - edge_col_min)) <=
                                                  cfg.edge_step_tolerance_mm / cam.mm_per_px;
       const bool seen_before = std::isfinite(last_found_centre) && std::abs(own - last_found_centre) <= tol;
       // A step that also turns the billet (its head kicked across by a groove) changes the face's
       // width as seen, but moves both edges the same way by more than the tolerance; a misread
       // pair (a bright line taken for one edge) leaves one of them where it was.
+      // (With one edge in view its partner moves with it: a step when it moved that far.)
       const double move_lo = a - edge_col_min, move_hi = b - edge_col_max;
       const bool both_moved = edges_valid && std::abs(move_lo) > tol && std::abs(move_hi) > tol &&
                               (move_lo > 0.0) == (move_hi > 0.0);
@@ -439,8 +490,16 @@ struct FlawDetector::Impl {
       if (near_medians || near_last_own || step) {
         centre = own;
         last_own_centre = own;
-        frame_edge_lo = std::min(refined(ba), refined(bb));
-        frame_edge_hi = std::max(refined(ba), refined(bb));
+        if (pair_found) {
+          frame_edge_lo = std::min(refined(ba), refined(bb));
+          frame_edge_hi = std::max(refined(ba), refined(bb));
+        } else {
+          // The edge in view to a fraction of a pixel, the other at the tracked width from it.
+          const double seen = single_seen_is_a ? refined(static_cast<int>(a)) : refined(static_cast<int>(b));
+          const double other = single_seen_is_a ? seen + (b - a) : seen - (b - a);
+          frame_edge_lo = std::min(seen, other);
+          frame_edge_hi = std::max(seen, other);
+        }
       }
       edge_hist_min.push_back(a);
       edge_hist_max.push_back(b);

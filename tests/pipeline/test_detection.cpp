@@ -457,6 +457,24 @@ TEST(Detection, AMaximumOnTheHalosFlankIsNotAPeakBesideTheLine) {
   }
 }
 
+/// Runs `s` with the face's edges tracked: one flaw, at x2d within x_tol, starting and as long as
+/// drawn, and the step's own frame has the edges moved by the step (within edge_tol_px).
+void expectOneFlawThroughTheStep(const HandStream& s, double x2d, double x_tol, double edge_tol_px) {
+  DetectionConfig cfg;
+  cfg.track_face_edges = true;
+  FlawDetector d(Face::kA, s.camera(), cfg);
+  const std::vector<DetectedFlaw> found = s.run(d);
+  ASSERT_EQ(found.size(), 1u);
+  EXPECT_NEAR(found[0].x2d_mm, x2d, x_tol);
+  EXPECT_NEAR(found[0].start_mm, s.line_start, 1.0);
+  EXPECT_NEAR(found[0].length_mm, s.line_length, 2.0);
+  const auto& frames = d.frames();
+  const int k = s.shift_from_frame;
+  ASSERT_GT(static_cast<int>(frames.size()), k);
+  EXPECT_NEAR(frames[static_cast<size_t>(k)].edge_lo_px - frames[static_cast<size_t>(k - 1)].edge_lo_px,
+              s.shift_mm / HandStream::kMmPerPx, edge_tol_px);
+}
+
 // The cleaning section's brushes push the billet across while it is still under the 2D cameras:
 // from one frame to the next a line moves across the image with its face. Tracked on the face
 // (the frame's corner glow gives its shift), it stays one line at its place on the face. Before,
@@ -474,17 +492,8 @@ TEST(Detection, ALineStaysOneWhenTheBilletIsPushedAcrossBetweenFrames) {
     s.line_length = 200.0;
     s.shift_from_frame = 4;  // frames 3 and 4 meet at 160 mm, on the line
     s.shift_mm = shift;
-    DetectionConfig cfg;
-    cfg.track_face_edges = true;
-    FlawDetector d(Face::kA, s.camera(), cfg);
-    const std::vector<DetectedFlaw> found = s.run(d);
-    ASSERT_EQ(found.size(), 1u) << "push " << shift << " mm";
-    EXPECT_NEAR(found[0].x2d_mm, s.line_x, 0.15) << "push " << shift << " mm";
-    EXPECT_NEAR(found[0].start_mm, s.line_start, 1.0) << "push " << shift << " mm";
-    EXPECT_NEAR(found[0].length_mm, s.line_length, 2.0) << "push " << shift << " mm";
-    const auto& frames = d.frames();
-    ASSERT_GT(frames.size(), 4u);
-    EXPECT_NEAR(frames[4].edge_lo_px - frames[3].edge_lo_px, shift / HandStream::kMmPerPx, 2.0) << "push " << shift;
+    SCOPED_TRACE("push " + std::to_string(shift) + " mm");
+    expectOneFlawThroughTheStep(s, s.line_x, 0.15, 2.0);
   }
 }
 
@@ -504,20 +513,32 @@ TEST(Detection, AStepThatAlsoTurnsTheFaceIsFollowedInItsFrame) {
     s.shift_from_frame = 4;
     s.shift_mm = shift;
     s.width_seen_after_mm = 57.0;
-    DetectionConfig cfg;
-    cfg.track_face_edges = true;
-    FlawDetector d(Face::kA, s.camera(), cfg);
-    const std::vector<DetectedFlaw> found = s.run(d);
-    ASSERT_EQ(found.size(), 1u) << "step " << shift << " mm";
-    // x_2d from the face's centre as seen, at the calibrated scale: 30 - 4 * 57 / 60.
-    EXPECT_NEAR(found[0].x2d_mm, 30.0 - 4.0 * 57.0 / 60.0, 0.2) << "step " << shift << " mm";
-    EXPECT_NEAR(found[0].start_mm, s.line_start, 1.0) << "step " << shift << " mm";
-    EXPECT_NEAR(found[0].length_mm, s.line_length, 2.0) << "step " << shift << " mm";
-    const auto& frames = d.frames();
-    ASSERT_GT(frames.size(), 4u);
-    // The step's own frame has the new edges (the glow's peak, blurred by the face's own edge,
-    // lies within half a mm of its place).
-    EXPECT_NEAR(frames[4].edge_lo_px - frames[3].edge_lo_px, shift / HandStream::kMmPerPx, 5.0) << "step " << shift;
+    SCOPED_TRACE("step " + std::to_string(shift) + " mm");
+    // x_2d from the face's centre as seen, at the calibrated scale: 30 - 4 * 57 / 60. The step's
+    // own frame has the new edges (the glow's peak, blurred by the face's own edge, lies within
+    // half a mm of its place).
+    expectOneFlawThroughTheStep(s, 30.0 - 4.0 * 57.0 / 60.0, 0.2, 5.0);
+  }
+}
+
+// A step that carries the face's far edge out of the image (a bowed billet's head kicked across
+// the camera's view by 18 mm, more than the edge search's reach around where the camera was
+// calibrated once the tracked edges had wandered): the edge still in view, with its partner one
+// tracked width beyond the border, is the pair. Before, the image border's column was taken for
+// the far edge's glow, or no pair was found at all and the old edges were kept: a line starting
+// in that frame was read 18 mm across from its place and split, and the corners' glow was read
+// as lines (at 20 mm of bow, one flaw missed and 2 false detections of it on one trial).
+TEST(Detection, AStepThatTakesTheFarEdgeOutOfViewIsFollowedByTheEdgeInView) {
+  for (const double shift : {18.0, -18.0}) {
+    HandStream s;
+    s.glow = true;
+    s.line_x = shift > 0 ? 26.0 : 40.0;  // in view after the step either way
+    s.line_start = 170.0;                // in frame 4 (160-200 mm), the step's
+    s.line_length = 100.0;
+    s.shift_from_frame = 4;
+    s.shift_mm = shift;
+    SCOPED_TRACE("step " + std::to_string(shift) + " mm");
+    expectOneFlawThroughTheStep(s, s.line_x, 0.2, 5.0);
   }
 }
 
