@@ -320,6 +320,7 @@ struct LineController::Impl {
     bool said_no_count = false;  ///< a frame came without its latched encoder count
   } watch_a, watch_b;
   bool eye_detection = false, eye_camera3d = false;
+  bool a_tail_left_e2 = false;  ///< some billet's tail has left E2 (BilletTrack::e2_tail)
   int next_billet = 0, next_flaw = 1;
   bool camera3d_busy = false;
   size_t camera3d_owner = 0;
@@ -341,10 +342,12 @@ struct LineController::Impl {
   /// Head of billet b past the 3D camera's plane y_3d = 0, m (nullopt before it got there).
   std::optional<double> pastCamera3d(const BilletTrack& b, std::int64_t e2) const {
     if (!b.e2_head) return std::nullopt;
-    if (b.e2_tail)
-      return static_cast<double>(*b.e2_tail - *b.e2_head) / cpmE2() +
-             b.e2_tail_speed_m_s * std::max(0.0, dev.clock->nowS() - b.e2_tail_s) - cfg.camera3d_offset_m;
+    if (b.e2_tail) return pastCamera3dAtTail(b) + b.e2_tail_speed_m_s * std::max(0.0, dev.clock->nowS() - b.e2_tail_s);
     return static_cast<double>(e2 - *b.e2_head) / cpmE2() - cfg.camera3d_offset_m;
+  }
+  /// Head of billet b past the 3D camera's plane when its tail left E2 (b.e2_head and e2_tail set).
+  double pastCamera3dAtTail(const BilletTrack& b) const {
+    return static_cast<double>(*b.e2_tail - *b.e2_head) / cpmE2() - cfg.camera3d_offset_m;
   }
 
   BilletTrack* billetByIndex(int index) {
@@ -564,6 +567,7 @@ struct LineController::Impl {
               b.e2_tail = *c;
               b.e2_tail_s = dev.clock->nowS();
               b.e2_tail_speed_m_s = speed_m_s;
+              a_tail_left_e2 = true;
               break;
             }
           }
@@ -1104,7 +1108,7 @@ struct LineController::Impl {
             fallback = true;
             std::ostringstream why;
             why << std::fixed << std::setprecision(0) << "the billet's tail left encoder E2 "
-                << (*past - (static_cast<double>(*b->e2_tail - *b->e2_head) / cpmE2() - cfg.camera3d_offset_m)) * 1e3
+                << (*past - pastCamera3dAtTail(*b)) * 1e3
                 << " mm before the stroke ended: tracked from there by the line speed ("
                 << std::setprecision(3) << b->e2_tail_speed_m_s << " m/s)";
             r.reason = r.reason.empty() ? why.str() : r.reason + "; " + why.str();
@@ -1183,8 +1187,7 @@ struct LineController::Impl {
   void updateSpeed(double now, std::int64_t e2) {
     // No billet under E2 once a tail has left it (between billets, after the last): its count
     // stands still, the line does not; the speed measured last holds.
-    const bool a_tail_left = std::any_of(billets.begin(), billets.end(), [](const BilletTrack& b) { return b.e2_tail.has_value(); });
-    if (!eye_camera3d && a_tail_left && last_e2_t > 0.0) {
+    if (!eye_camera3d && a_tail_left_e2 && last_e2_t > 0.0) {
       last_e2_t = now;
       last_e2 = e2;
       return;

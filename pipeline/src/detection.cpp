@@ -450,8 +450,7 @@ struct FlawDetector::Impl {
         }
       }
     }
-    const bool single = best_single_found;
-    const bool found = pair_found || single;
+    const bool found = pair_found || best_single_found;
     if (!found) last_found_centre = std::numeric_limits<double>::quiet_NaN();
     if (found) {
       const double a = pair_found ? ba : single_a, b = pair_found ? bb : single_b;
