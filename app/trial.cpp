@@ -899,6 +899,10 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.detection.edge_search_mm = s.edge_search_mm;
   t.controller.detection.edge_pair_tolerance_mm = s.edge_pair_tolerance_mm;
   t.controller.detection.edge_step_tolerance_mm = s.edge_step_tolerance_mm;
+  t.controller.detection.edge_peak_ratio = s.edge_peak_ratio;
+  t.controller.detection.edge_single_band_near_mm = s.edge_single_band_near_mm;
+  t.controller.detection.edge_single_band_far_mm = s.edge_single_band_far_mm;
+  t.controller.detection.edge_single_face_ratio = s.edge_single_face_ratio;
   t.controller.detection.edge_glow_inset_mm = (1.0 - 1.0 / std::sqrt(2.0)) * s.corner_radius_mm;
   t.controller.projection.outer_edge_inset_m = (2.0 - std::sqrt(2.0)) * s.corner_radius_mm * 1e-3;
   t.controller.projection.face_width_m = s.billet_width_mm * 1e-3;

@@ -272,6 +272,11 @@ std::string DetectionConfig::validate() const {
   if (!(edge_pair_tolerance_mm >= 0.0)) s << "detection.edge_pair_tolerance_mm must be >= 0; ";
   if (!(edge_glow_inset_mm >= 0.0)) s << "detection.edge_glow_inset_mm must be >= 0; ";
   if (!(edge_step_tolerance_mm >= 0.0)) s << "detection.edge_step_tolerance_mm must be >= 0; ";
+  if (!(edge_peak_ratio >= 1.0)) s << "detection.edge_peak_ratio must be >= 1; ";
+  if (!(edge_single_band_near_mm >= 0.0 && edge_single_band_far_mm > edge_single_band_near_mm)) {
+    s << "detection.edge_single_band_near_mm must be >= 0 and below detection.edge_single_band_far_mm; ";
+  }
+  if (!(edge_single_face_ratio >= 1.0)) s << "detection.edge_single_face_ratio must be >= 1; ";
   const std::string d = descriptor.validate();
   if (!d.empty()) s << d << "; ";
   return joinProblems(s);
@@ -394,14 +399,15 @@ struct FlawDetector::Impl {
         }
       }
     }
-    // Each a distinct peak: above 1.3 times the mean of the profile within +-search/2 of it.
+    // Each a distinct peak: above edge_peak_ratio (1.3) times the mean of the profile within
+    // +-search/2 of it.
     // A column at the image border is no peak: the face may run on beyond it.
     auto distinct = [&](int c) {
       if (c <= half || c >= W - 1 - half) return false;
       const int r = std::max(2, static_cast<int>(0.5 * search));
       const int lo = std::max(0, c - r), hi = std::min(W - 1, c + r);
       const double mean = (edge_prefix[static_cast<size_t>(hi) + 1] - edge_prefix[static_cast<size_t>(lo)]) / (hi - lo + 1);
-      return smooth(c) > 1.3 * mean;
+      return smooth(c) > cfg.edge_peak_ratio * mean;
     };
     const double nominal_centre = 0.5 * (ca + cb);
     double centre = edges_valid ? 0.5 * (edge_col_min + edge_col_max) : nominal_centre;
@@ -411,16 +417,18 @@ struct FlawDetector::Impl {
     // billet's head kicked across the camera's view). A distinct peak whose partner, one tracked
     // face width away, lies beyond the border stands for the pair, at the tracked width.
     // Such an edge has the face on its inner side and the background, darker, on the other
-    // (a bright line on the face has face on both): the mean level 2-5 mm either side of it.
+    // (a bright line on the face has face on both): the mean level 2-5 mm either side of it
+    // (edge_single_band_*), the inner edge_single_face_ratio (1.5) times the outer.
     auto faceOn = [&](int c, int inward) {
-      const int m1 = static_cast<int>(std::lround(2.0 / cam.mm_per_px)), m2 = static_cast<int>(std::lround(5.0 / cam.mm_per_px));
+      const int m1 = std::max(1, static_cast<int>(std::lround(cfg.edge_single_band_near_mm / cam.mm_per_px)));
+      const int m2 = std::max(m1 + 1, static_cast<int>(std::lround(cfg.edge_single_band_far_mm / cam.mm_per_px)));
       auto mean = [&](int from, int to) {
         const int lo = std::max(0, std::min(from, to)), hi = std::min(W - 1, std::max(from, to));
         if (hi - lo < m1) return std::numeric_limits<double>::quiet_NaN();
         return (edge_prefix[static_cast<size_t>(hi) + 1] - edge_prefix[static_cast<size_t>(lo)]) / (hi - lo + 1);
       };
       const double in = mean(c + inward * m1, c + inward * m2), out = mean(c - inward * m1, c - inward * m2);
-      return std::isfinite(in) && std::isfinite(out) && in > 1.5 * out;
+      return std::isfinite(in) && std::isfinite(out) && in > cfg.edge_single_face_ratio * out;
     };
     double single_a = 0.0, single_b = 0.0;
     bool best_single_found = false, single_seen_is_a = false;

@@ -387,19 +387,25 @@ struct HandStream {
   int shift_from_frame = -1;   ///< from this frame on, the billet lies shift_mm further across
   double shift_mm = 0.0;
   double width_seen_after_mm = 60.0;  ///< and its face looks this wide (turned: foreshortened)
+  bool flipped = false;  ///< the camera mounted the other way round: x_2d grows toward column 0
 
   DetectionCameraConfig camera() const {
     DetectionCameraConfig cam;
     cam.width_px = kW;
     cam.height_px = kH;
     cam.mm_per_px = cam.mm_per_px_along = kMmPerPx;
-    cam.x_origin_px = 150.0;
+    cam.x_origin_px = kOriginPx;
     cam.counts_per_mm = 1.0;
     cam.face_min_x2d_mm = 0.0;
     cam.face_max_x2d_mm = 60.0;
     cam.billet_length_mm = 300.0;
+    if (flipped) {
+      cam.flip_columns = true;
+      cam.x_origin_px = kW - 1 - kOriginPx;
+    }
     return cam;
   }
+  static constexpr double kOriginPx = 150.0;  ///< x_2d = 0's column, unflipped
   std::vector<DetectedFlaw> run(FlawDetector& d) const {
     const DetectionCameraConfig cam = camera();
     cv::RNG rng(7);
@@ -414,7 +420,7 @@ struct HandStream {
         const bool on = along >= line_start && along <= line_start + line_length;
         const bool bump = on && along <= bump_until_mm;
         for (int c = 0; c < kW; ++c) {
-          const double x = ((c - cam.x_origin_px) * kMmPerPx - shift) * scale;  // on the face
+          const double x = ((c - kOriginPx) * kMmPerPx - shift) * scale;  // on the face (unflipped)
           const double u = x - line_x;
           double v = (x >= 0.0 && x <= 60.0 ? 30.0 : 10.0) + rng.gaussian(2.0);
           if (glow) v += 60.0 * (std::exp(-0.5 * std::pow(x / 1.2, 2)) + std::exp(-0.5 * std::pow((x - 60.0) / 1.2, 2)));
@@ -426,6 +432,7 @@ struct HandStream {
           img.at<std::uint8_t>(r, c) = cv::saturate_cast<std::uint8_t>(v);
         }
       }
+      if (flipped) cv::flip(img, img, 1);  // columns only: rows keep running toward the tail
       d.push(img, static_cast<std::int64_t>(k * kStep));
       for (auto& f : d.takeFlaws()) found.push_back(std::move(f));
     }
@@ -471,7 +478,9 @@ void expectOneFlawThroughTheStep(const HandStream& s, double x2d, double x_tol, 
   const auto& frames = d.frames();
   const int k = s.shift_from_frame;
   ASSERT_GT(static_cast<int>(frames.size()), k);
-  EXPECT_NEAR(frames[static_cast<size_t>(k)].edge_lo_px - frames[static_cast<size_t>(k - 1)].edge_lo_px,
+  // The x_2d = 0 edge is the low column, or the high one when flipped (x_2d grows toward column 0).
+  const auto origin_edge = [&s](const bm::pipeline::FrameReport& f) { return s.flipped ? -f.edge_hi_px : f.edge_lo_px; };
+  EXPECT_NEAR(origin_edge(frames[static_cast<size_t>(k)]) - origin_edge(frames[static_cast<size_t>(k - 1)]),
               s.shift_mm / HandStream::kMmPerPx, edge_tol_px);
 }
 
@@ -484,15 +493,17 @@ void expectOneFlawThroughTheStep(const HandStream& s, double x2d, double x_tol, 
 // is the face's. Before, the frame of the step kept the old edges for as many frames as their
 // medians took to follow, and the line split.
 TEST(Detection, ALineStaysOneWhenTheBilletIsPushedAcrossBetweenFrames) {
+  for (const bool flipped : {false, true})
   for (const double shift : {1.5, -2.0, 7.0, -6.0}) {
     HandStream s;
+    s.flipped = flipped;
     s.glow = true;
     s.line_x = 22.0;
     s.line_start = 60.0;
     s.line_length = 200.0;
     s.shift_from_frame = 4;  // frames 3 and 4 meet at 160 mm, on the line
     s.shift_mm = shift;
-    SCOPED_TRACE("push " + std::to_string(shift) + " mm");
+    SCOPED_TRACE("push " + std::to_string(shift) + " mm" + (flipped ? ", camera flipped" : ""));
     expectOneFlawThroughTheStep(s, s.line_x, 0.15, 2.0);
   }
 }
@@ -529,15 +540,17 @@ TEST(Detection, AStepThatAlsoTurnsTheFaceIsFollowedInItsFrame) {
 // in that frame was read 18 mm across from its place and split, and the corners' glow was read
 // as lines (at 20 mm of bow, one flaw missed and 2 false detections of it on one trial).
 TEST(Detection, AStepThatTakesTheFarEdgeOutOfViewIsFollowedByTheEdgeInView) {
+  for (const bool flipped : {false, true})
   for (const double shift : {18.0, -18.0}) {
     HandStream s;
+    s.flipped = flipped;
     s.glow = true;
     s.line_x = shift > 0 ? 26.0 : 40.0;  // in view after the step either way
     s.line_start = 170.0;                // in frame 4 (160-200 mm), the step's
     s.line_length = 100.0;
     s.shift_from_frame = 4;
     s.shift_mm = shift;
-    SCOPED_TRACE("step " + std::to_string(shift) + " mm");
+    SCOPED_TRACE("step " + std::to_string(shift) + " mm" + (flipped ? ", camera flipped" : ""));
     expectOneFlawThroughTheStep(s, s.line_x, 0.2, 5.0);
   }
 }

@@ -80,6 +80,13 @@ struct DetectionConfig {
   double edge_step_tolerance_mm = 0.5; ///< a pair further than edge_pair_tolerance_mm from where
                                        ///< the edges were is a step of the billet (taken at
                                        ///< once) when its width is theirs within this
+  double edge_peak_ratio = 1.3;        ///< a corner's glow is a distinct peak: this many times the
+                                       ///< mean level within half the search distance of it
+  double edge_single_band_near_mm = 2.0;  ///< one edge in view (its partner past the border) must
+  double edge_single_band_far_mm = 5.0;   ///< have the face on its inner side: the mean level this
+                                          ///< near to this far from it, inside ...
+  double edge_single_face_ratio = 1.5;    ///< ... this many times the level outside (background
+                                          ///< behind the billet darker than the face)
   double edge_glow_inset_mm = 0.0;     ///< where the glow is looked for: this far inside the
                                        ///< sharp edge (a rounded corner: about (1 - 1/sqrt 2) r)
   bool compute_descriptors = true;     ///< D_2d at each flaw start (Eq. 2)

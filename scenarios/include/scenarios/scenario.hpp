@@ -78,6 +78,10 @@ struct Scenario {
   double edge_search_mm = 25.0;       ///< the corners' glow looked for this far around where calibrated
   double edge_step_tolerance_mm = 0.5;  ///< a glow pair of the edges' width far from them is a step
   double edge_pair_tolerance_mm = 3.0;  ///< the two corners' glow one face width apart within this
+  double edge_peak_ratio = 1.3;       ///< a corner's glow this many times the level around it
+  double edge_single_band_near_mm = 2.0;  ///< one edge in view: the face's side looked at from here ...
+  double edge_single_band_far_mm = 5.0;   ///< ... to here from the edge, either side
+  double edge_single_face_ratio = 1.5;    ///< the face's side this many times brighter than the other
   bool x2d_perspective = true;        ///< x_2d through the section's pose from both faces' glow
   bool pose_refresh = false;          ///< a second 3D frame before the chalk (beyond the paper)
   // the SIFT-like descriptor (Eqs. 2-3) and Eq. 6 (pipeline/descriptor.hpp, fusion.hpp)
