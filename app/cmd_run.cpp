@@ -270,10 +270,10 @@ int runCommand(const RunOptions& o) {
                        "`billetmark devices --site " + o.site + "`, run the line on them with `billetmark line`)");
     }
   }
-  Progress progress(trials);
   const CalibrationOutcome cal = calibrateInTwin(spec.line, spec.controller.chalk_offset_m, sc.seed,
                                                  scenarioCalibration(sc));
   if (!cal.error.empty()) throw CliError(cal.error);
+  Progress progress(trials);  // from here: its ETA is the trials' own
   // What the calibration procedure measured, in the files `billetmark calibrate` reads: the way
   // a commissioning engineer calibrates the plant, tried on the twin.
   writePairsCsv((dir / "calibration_pairs.csv").string(), cal.pairs,
@@ -291,13 +291,14 @@ int runCommand(const RunOptions& o) {
   // The session holds the recorded device calls and what `replay` needs to rebuild the
   // controller: the scenario as given, the calibration found, and what the controller reported.
   first.record_dir = o.record;
-  int done = 0;
   std::vector<TrialResult> results = runParallel<TrialResult>(
       trials, o.jobs,
       [&](int i) {
-        return runTrial(i == 0 ? first : spec, cal, sc.seed * 1000 + static_cast<std::uint64_t>(o.first_trial + i));
+        TrialSpec t = i == 0 ? first : spec;
+        if (progress.on()) t.on_progress = [&progress, &sc, i](double f) { progress.partial(i, f, sc.mode); };
+        return runTrial(t, cal, sc.seed * 1000 + static_cast<std::uint64_t>(o.first_trial + i));
       },
-      [&](int, const TrialResult&) { progress.update(++done, sc.mode); });
+      [&](int i, const TrialResult&) { progress.finished(i, sc.mode); });
   for (size_t i = 0; i < results.size(); ++i)
     if (!results[i].error.empty()) throw CliError("trial " + std::to_string(o.first_trial + static_cast<int>(i)) + ": " + results[i].error);
   if (!o.record.empty()) {

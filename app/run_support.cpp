@@ -186,13 +186,40 @@ bool Progress::wanted() {
 void Progress::update(int done, const std::string& what) {
   if (!on_) return;
   std::lock_guard<std::mutex> lock(mutex_);
+  finished_ = done;
+  draw(done, what);
+  if (done == total_) std::cerr << "\n";
+}
+
+void Progress::partial(int unit, double fraction, const std::string& what) {
+  if (!on_ || unit < 0 || unit >= total_) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (parts_.size() < static_cast<size_t>(total_)) parts_.resize(static_cast<size_t>(total_), 0.0);
+  parts_[static_cast<size_t>(unit)] = std::clamp(fraction, 0.0, 1.0);
+  double under_way = 0.0;
+  for (double f : parts_) under_way += f;
+  draw(std::min<double>(total_, finished_ + under_way), what);
+}
+
+void Progress::finished(int unit, const std::string& what) {
+  if (!on_) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (unit >= 0 && static_cast<size_t>(unit) < parts_.size()) parts_[static_cast<size_t>(unit)] = 0.0;
+  ++finished_;
+  double under_way = 0.0;
+  for (double f : parts_) under_way += f;
+  draw(std::min<double>(total_, finished_ + under_way), what);
+  if (finished_ == total_) std::cerr << "\n";
+}
+
+void Progress::draw(double done, const std::string& what) {
   const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count();
   const double eta = done > 0 ? el / done * (total_ - done) : 0.0;
-  const int w = 30, fill = total_ ? w * done / total_ : w;
+  const int w = 30, fill = total_ ? static_cast<int>(w * done / total_) : w;
   std::cerr << "\r[" << std::string(static_cast<size_t>(fill), '#')
-            << std::string(static_cast<size_t>(w - fill), '.') << "] " << done << "/" << total_ << " "
-            << what << "  ETA " << static_cast<int>(eta) << " s   " << std::flush;
-  if (done == total_) std::cerr << "\n";
+            << std::string(static_cast<size_t>(w - fill), '.') << "] " << finished_ << "/" << total_ << " ";
+  if (done > finished_ + 1e-9) std::cerr << "(" << static_cast<int>(100.0 * done / total_) << "%) ";
+  std::cerr << what << "  ETA " << static_cast<int>(eta) << " s   " << std::flush;
 }
 
 int workerThreads(int jobs, int count) {

@@ -75,10 +75,18 @@ class Progress {
   explicit Progress(int total);
   static bool wanted();
   void update(int done, const std::string& what);
+  /// Work `unit` (0 .. total-1) is `fraction` done; the bar shows the finished units and the
+  /// parts of those under way (one long trial moves the bar too).
+  void partial(int unit, double fraction, const std::string& what);
+  /// Work `unit` is finished (its part, if any, counts as a whole).
+  void finished(int unit, const std::string& what);
   bool on() const { return on_; }
 
  private:
+  void draw(double done, const std::string& what);  // mutex_ held
   bool on_;
+  int finished_ = 0;
+  std::vector<double> parts_;
   int total_;
   std::chrono::steady_clock::time_point t0_;
   std::mutex mutex_;

@@ -634,7 +634,15 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
   };
   const double t_end = 2.0 * travel / speed + 60.0;
   long done_event = -1;
+  double next_progress_s = 0.0;
   const std::string run_err = ctl.run(t_end, [&] {
+    if (spec.on_progress) {
+      const double now = simline.clock().nowS();
+      if (now >= next_progress_s) {
+        spec.on_progress(std::min(1.0, now * speed / travel));
+        next_progress_s = now + 1.0;
+      }
+    }
     const bool empty = line_empty();
     if (empty && recorder && done_event < 0) done_event = recorder->clockEvents();
     return empty;

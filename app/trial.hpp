@@ -3,6 +3,7 @@
 // twin (the chalk dots found automatically in the 3D camera's data, not picked by hand).
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -33,6 +34,10 @@ struct TrialSpec {
                                             ///< (billets, flaws, chalk traces, rollers, cameras)
   std::string record_dir;                   ///< when set: every device call recorded there
                                             ///< (hal/session.hpp), for `billetmark replay`
+  /// When set: called from the trial's thread about once a simulated second with the share of
+  /// its nominal time run (0..1; a billet slowed by the perturbations may take longer), for a
+  /// progress bar over a long trial (a train of billets).
+  std::function<void(double)> on_progress;
   std::string validate() const;
 };
 
