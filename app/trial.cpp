@@ -816,12 +816,13 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   TrialSpec t;
   t.line.twin.line.roller_surface_speed_m_s = s.speed_m_s;
   auto& p = t.line.twin.perturbations;
-  p.roller_height_sigma_m = s.roller_height_sigma_mm * 1e-3;
-  p.roller_lateral_sigma_m = s.roller_lateral_sigma_mm * 1e-3;
-  p.roller_eccentricity_sigma_m = s.roller_eccentricity_sigma_mm * 1e-3;
-  p.groove_asymmetry_sigma_rad = s.groove_asymmetry_sigma_deg * 3.14159265358979323846 / 180.0;
-  p.push_force_sigma_n = Eigen::Vector3d(s.push_force_sigma_n[0], s.push_force_sigma_n[1], s.push_force_sigma_n[2]);
-  p.push_torque_sigma_nm = Eigen::Vector3d(s.push_torque_sigma_nm[0], s.push_torque_sigma_nm[1], s.push_torque_sigma_nm[2]);
+  const double k = s.perturbation_scale;  // perturbations.scale
+  p.roller_height_sigma_m = k * s.roller_height_sigma_mm * 1e-3;
+  p.roller_lateral_sigma_m = k * s.roller_lateral_sigma_mm * 1e-3;
+  p.roller_eccentricity_sigma_m = k * s.roller_eccentricity_sigma_mm * 1e-3;
+  p.groove_asymmetry_sigma_rad = k * s.groove_asymmetry_sigma_deg * 3.14159265358979323846 / 180.0;
+  p.push_force_sigma_n = k * Eigen::Vector3d(s.push_force_sigma_n[0], s.push_force_sigma_n[1], s.push_force_sigma_n[2]);
+  p.push_torque_sigma_nm = k * Eigen::Vector3d(s.push_torque_sigma_nm[0], s.push_torque_sigma_nm[1], s.push_torque_sigma_nm[2]);
   if (s.fixed_installation) p.installation_seed = s.seed;
   t.line.twin.max_run_time_s = 1e6;
   t.line.trigger_every_mm = s.trigger_every_mm;

@@ -384,19 +384,33 @@ struct SimLine::Impl {
     return s;
   }
 
-  /// Billet poses every truth_history_every_s (audit only).
+  /// Billet poses every truth_history_every_s (audit only), per billet while any of it is within
+  /// kHistoryMarginM of the stations (detection to chalk): the audits ask between a flaw's 3D
+  /// frame and its chalk. A train of billets waiting upstream or gone downstream is not kept, so
+  /// the history grows with the billets, not with billets x run time (20 billets: 0.74 GB).
+  static constexpr double kHistoryMarginM = 3.0;
   struct PoseSample {
     double t_s = 0.0;
-    std::vector<Eigen::Isometry3d> poses;  ///< per billet present then
+    Eigen::Isometry3d pose;
   };
-  std::vector<PoseSample> history;
+  std::vector<std::vector<PoseSample>> history;  ///< per billet
+  bool history_started = false;
+  double history_last_t_s = 0.0;
   void recordPoses() {
     const double t = twin.timeS();
-    if (!history.empty() && t < history.back().t_s + cfg.truth_history_every_s - 1e-12) return;
-    PoseSample s;
-    s.t_s = t;
-    for (int b = 0; b < twin.billetCount(); ++b) s.poses.push_back(twin.billetPose(b));
-    history.push_back(std::move(s));
+    if (history_started && t < history_last_t_s + cfg.truth_history_every_s - 1e-12) return;
+    history_started = true;
+    history_last_t_s = t;
+    const sim::LineConfig& line = cfg.twin.line;
+    const double from_y = std::min(line.detection_y_m, line.chalk_y_m) - kHistoryMarginM;
+    const double to_y = std::max(line.detection_y_m, line.chalk_y_m) + kHistoryMarginM;
+    history.resize(static_cast<size_t>(twin.billetCount()));
+    for (int b = 0; b < twin.billetCount(); ++b) {
+      const Eigen::Isometry3d pose = twin.billetPose(b);
+      const double head_y = pose.translation().y();  // B's origin: the head, on the ridge
+      if (head_y < from_y || head_y - twin.billetGeometry(b).length_m > to_y) continue;
+      history[static_cast<size_t>(b)].push_back({t, pose});
+    }
   }
 
   /// After every physics step: the pose history and the 2D cameras' encoder trigger.
@@ -464,25 +478,23 @@ Encoder& SimLine::e2() { return impl_->e2; }
 Manipulator& SimLine::manipulator() { return impl_->manip; }
 IoBus& SimLine::io() { return impl_->io; }
 std::optional<Eigen::Isometry3d> SimLine::billetPoseAt(int billet, double t_s) const {
-  const auto& h = impl_->history;
-  if (billet < 0 || h.empty() || !std::isfinite(t_s)) return std::nullopt;
-  const auto has = [&](size_t i) { return static_cast<size_t>(billet) < h[i].poses.size(); };
+  if (billet < 0 || static_cast<size_t>(billet) >= impl_->history.size() || !std::isfinite(t_s)) return std::nullopt;
+  const auto& h = impl_->history[static_cast<size_t>(billet)];
+  if (h.empty()) return std::nullopt;
   // The first sample at or after t_s.
   const auto it = std::lower_bound(h.begin(), h.end(), t_s, [](const auto& s, double t) { return s.t_s < t; });
   if (it == h.end()) {
-    if (std::abs(h.back().t_s - t_s) < 1e-9 && has(h.size() - 1)) return h.back().poses[static_cast<size_t>(billet)];
+    if (std::abs(h.back().t_s - t_s) < 1e-9) return h.back().pose;
     return std::nullopt;
   }
   const size_t i1 = static_cast<size_t>(it - h.begin());
-  if (!has(i1)) return std::nullopt;
   if (i1 == 0 || std::abs(h[i1].t_s - t_s) < 1e-12) {
     if (std::abs(h[i1].t_s - t_s) > impl_->cfg.truth_history_every_s) return std::nullopt;
-    return h[i1].poses[static_cast<size_t>(billet)];
+    return h[i1].pose;
   }
   const size_t i0 = i1 - 1;
-  if (!has(i0)) return h[i1].poses[static_cast<size_t>(billet)];
-  const Eigen::Isometry3d& a = h[i0].poses[static_cast<size_t>(billet)];
-  const Eigen::Isometry3d& b = h[i1].poses[static_cast<size_t>(billet)];
+  const Eigen::Isometry3d& a = h[i0].pose;
+  const Eigen::Isometry3d& b = h[i1].pose;
   const double w = (t_s - h[i0].t_s) / (h[i1].t_s - h[i0].t_s);
   Eigen::Isometry3d p = Eigen::Isometry3d::Identity();
   p.linear() = Eigen::Quaterniond(a.linear()).slerp(w, Eigen::Quaterniond(b.linear())).toRotationMatrix();

@@ -199,6 +199,7 @@ const std::map<std::string, Field>& schema() {
       {"perturbations.fixed_installation", boolean(&Scenario::fixed_installation)},
       {"perturbations.push_force_sigma_n", vec3(&Scenario::push_force_sigma_n, 0, 1e5)},
       {"perturbations.push_torque_sigma_nm", vec3(&Scenario::push_torque_sigma_nm, 0, 1e5)},
+      {"perturbations.scale", number(&Scenario::perturbation_scale, 0, 10)},
       {"sensors.trigger_every_mm", number(&Scenario::trigger_every_mm, 10, 1000)},
       {"sensors.acquisition_ms", number(&Scenario::acquisition_ms, 0, 10000)},
       {"sensors.camera3d_fail_probability", number(&Scenario::camera3d_fail_probability, 0, 1)},

@@ -173,6 +173,21 @@ TEST(TrialAccuracy, ABilletThrownOffTheTableFailsTheTrial) {
   EXPECT_NE(r.error.find("left the roller table"), std::string::npos) << r.error;
 }
 
+// The calibration's own billet fallen through the table (contacts far too soft to hold it):
+// the calibration fails by name, before any dot is counted missing.
+TEST(TrialAccuracy, ACalibrationBilletFallenThroughTheTableFailsTheCalibrationByName) {
+  app::TrialSpec spec = shortLine("fused");
+  spec.line.twin.physics.contact_stiffness_n_m = 1.0e3;
+  spec.line.twin.physics.contact_damping_n_s_m = 1.0e2;
+  ASSERT_EQ(spec.line.validate(), "") << "the twin takes such contacts; the calibration must catch the fall";
+  app::CalibrationProcedure one_placement;
+  one_placement.placements = 1;
+  const app::CalibrationOutcome cal = app::calibrateInTwin(spec.line, spec.controller.chalk_offset_m, 1, one_placement);
+  EXPECT_EQ(cal.error.rfind("calibration: the twin's billet", 0), 0u) << cal.error;
+  EXPECT_NE(cal.error.find("left the roller table"), std::string::npos) << cal.error;
+  EXPECT_NE(cal.error.find("fallen through"), std::string::npos) << cal.error;
+}
+
 TEST(TrialAccuracy, ALongFlawIsReportedWithoutDuplicatesBesideIt) {
   // A 12.8 m line on a 14 m billet. Where its brightness dips for longer than the dash bridge it
   // is reported in pieces, one after the other; a short track seen beside it (a second peak

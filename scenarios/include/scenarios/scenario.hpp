@@ -63,6 +63,9 @@ struct Scenario {
   bool fixed_installation = false;
   std::vector<double> push_force_sigma_n{0, 0, 0};
   std::vector<double> push_torque_sigma_nm{0, 0, 0};
+  /// Every perturbation above (the rollers' tolerances and the pushes) times this: one knob for
+  /// a sweep over the line's level of f(v) (1 = as given, 0 = a perfect line).
+  double perturbation_scale = 1.0;
   // sensors
   double trigger_every_mm = 100.0;
   double acquisition_ms = 700.0;

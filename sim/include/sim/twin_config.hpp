@@ -95,7 +95,8 @@ struct PerturbationConfig {
   Eigen::Vector3d push_torque_sigma_nm = Eigen::Vector3d::Zero();  ///< about (X, Y, Z), N m
   double push_correlation_length_m = 1.0;  ///< cell length along the section, m
   double push_correlation_time_s = 0.5;    ///< OU correlation time of each component, s
-  int push_history_every_steps = 10;       ///< record the pushes on each billet every n steps; 0 = off
+  int push_history_every_steps = 0;        ///< record the pushes on each billet every n steps; 0 = off
+                                           ///< (the default: it grows with billets x run time)
   /// The roller table's installation tolerances (height and lateral misalignment, out-of-round
   /// amplitude, groove asymmetry) drawn from this seed: every twin that carries the same one
   /// runs on the same roller table (one site). Unset: drawn from the twin's own seed, a new
