@@ -483,8 +483,13 @@ struct LineController::Impl {
         }
       } else if (!now && eye_detection && !billets.empty()) {
         if (auto c = readCount(dev.e1)) {
-          billets.back().e1_tail =
-              *c + static_cast<std::int64_t>(std::llround(cfg.detection_offset_m * cpmE1()));
+          BilletTrack& b = billets.back();
+          b.e1_tail = *c + static_cast<std::int64_t>(std::llround(cfg.detection_offset_m * cpmE1()));
+          // The frames that showed the tail showed what lies behind it too: its end face seen
+          // obliquely, the gap, the next billet's head. Nothing there is this billet's surface.
+          const double length_mm = static_cast<double>(*b.e1_tail - b.e1_head) / (cpmE1() * 1e-3);
+          if (b.det_a) b.det_a->setBilletLength(length_mm);
+          if (b.det_b) b.det_b->setBilletLength(length_mm);
         }
       }
       eye_detection = now;

@@ -207,6 +207,7 @@ const char* toString(RejectReason r) {
     case RejectReason::kAtFaceEdge: return "at_face_edge";
     case RejectReason::kLowContrast: return "low_contrast";
     case RejectReason::kSparse: return "sparse";
+    case RejectReason::kBeyondTail: return "beyond_tail";
   }
   return "?";
 }
@@ -784,7 +785,8 @@ struct FlawDetector::Impl {
     trimLoneEnds(t);
     if (!t.start_done) finalizeStart(t);
     const auto e = refineEnd(t, false);
-    const double end_mm = e ? *e : t.lastAlong() + 0.5 * stripMm();
+    double end_mm = e ? *e : t.lastAlong() + 0.5 * stripMm();
+    if (cam.billet_length_mm > 0.0) end_mm = std::min(end_mm, cam.billet_length_mm);  // ends at the tail
     const double slope = t.slopePxPerMm() * cam.mm_per_px;  // mm across per mm along
     std::vector<double> widths, snrs, contrasts;
     for (const auto& p : t.pts) {
@@ -807,7 +809,9 @@ struct FlawDetector::Impl {
 
     std::optional<RejectReason> why;
     const double tan_tol = std::tan(cfg.angle_tolerance_deg * kPi / 180.0);
-    if (t.pts.size() >= 3 && std::abs(slope) > tan_tol) {
+    if (cam.billet_length_mm > 0.0 && t.start_mm >= cam.billet_length_mm) {
+      why = RejectReason::kBeyondTail;
+    } else if (t.pts.size() >= 3 && std::abs(slope) > tan_tol) {
       why = RejectReason::kTooTilted;
     } else if (width > cfg.max_width_mm) {
       why = RejectReason::kTooWide;
@@ -1231,6 +1235,23 @@ FrameReport FlawDetector::push(const cv::Mat& frame, std::int64_t encoder_count)
     rep.edge_hi_px = m.frame_edge_hi;
   }
   return finish_report(FrameStatus::kOk, {});
+}
+
+void FlawDetector::setBilletLength(double length_mm) {
+  Impl& m = *impl_;
+  if (!(length_mm > 0.0) || !std::isfinite(length_mm)) return;
+  m.cam.billet_length_mm = length_mm;
+  // Lines completed but not yet taken: the same rules as for those completed from now on.
+  std::vector<DetectedFlaw> keep;
+  for (DetectedFlaw& f : m.done) {
+    if (f.start_mm >= length_mm) {
+      m.rejected_lines.push_back({RejectReason::kBeyondTail, f.x2d_mm, f.start_mm, f.length_mm, f.width_mm, f.slope, f.score});
+      continue;
+    }
+    f.length_mm = std::min(f.length_mm, length_mm - f.start_mm);
+    keep.push_back(std::move(f));
+  }
+  m.done.swap(keep);
 }
 
 void FlawDetector::finish() {

@@ -388,6 +388,9 @@ struct HandStream {
   double shift_mm = 0.0;
   double width_seen_after_mm = 60.0;  ///< and its face looks this wide (turned: foreshortened)
   bool flipped = false;  ///< the camera mounted the other way round: x_2d grows toward column 0
+  double frames_to_mm = 300.0;     ///< frames pushed while their row 0 lies before this
+  int tail_told_after_frame = -1;  ///< >= 0: the billet's length is not in the camera config but
+  double tail_mm = 300.0;          ///< told (setBilletLength) after pushing this frame
 
   DetectionCameraConfig camera() const {
     DetectionCameraConfig cam;
@@ -398,7 +401,7 @@ struct HandStream {
     cam.counts_per_mm = 1.0;
     cam.face_min_x2d_mm = 0.0;
     cam.face_max_x2d_mm = 60.0;
-    cam.billet_length_mm = 300.0;
+    cam.billet_length_mm = tail_told_after_frame >= 0 ? 0.0 : 300.0;
     if (flipped) {
       cam.flip_columns = true;
       cam.x_origin_px = kW - 1 - kOriginPx;
@@ -410,7 +413,7 @@ struct HandStream {
     const DetectionCameraConfig cam = camera();
     cv::RNG rng(7);
     std::vector<DetectedFlaw> found;
-    for (int k = 0; k * kStep < cam.billet_length_mm; ++k) {
+    for (int k = 0; k * kStep < frames_to_mm; ++k) {
       const bool after = shift_from_frame >= 0 && k >= shift_from_frame;
       const double shift = after ? shift_mm : 0.0;
       const double scale = after ? 60.0 / width_seen_after_mm : 1.0;  // face mm per image mm
@@ -434,6 +437,7 @@ struct HandStream {
       }
       if (flipped) cv::flip(img, img, 1);  // columns only: rows keep running toward the tail
       d.push(img, static_cast<std::int64_t>(k * kStep));
+      if (k == tail_told_after_frame) d.setBilletLength(tail_mm);
       for (auto& f : d.takeFlaws()) found.push_back(std::move(f));
     }
     d.finish();
@@ -552,6 +556,41 @@ TEST(Detection, AStepThatTakesTheFarEdgeOutOfViewIsFollowedByTheEdgeInView) {
     s.shift_mm = shift;
     SCOPED_TRACE("step " + std::to_string(shift) + " mm" + (flipped ? ", camera flipped" : ""));
     expectOneFlawThroughTheStep(s, s.line_x, 0.2, 5.0);
+  }
+}
+
+// The frames that show a billet's tail show what lies behind it: the tail's end face seen
+// obliquely, the gap, the next billet's head (on a train of 20 billets, pieces of the end face's
+// texture were reported as lines starting 1-16 mm past the 14 m billet, on 5 tails). Once the
+// detection photo-eye has seen the tail, nothing past it is this billet's.
+TEST(Detection, NothingPastTheTailIsAFlawOnceTheTailIsKnown) {
+  auto run = [](double line_start, double line_length, bool told) {
+    HandStream s;
+    s.line_start = line_start;
+    s.line_length = line_length;
+    s.frames_to_mm = 360.0;           // frames on past the tail at 300 mm, as a camera sees them
+    s.tail_told_after_frame = told ? 7 : 1000;  // frame 7 (280-320 mm) shows the tail
+    FlawDetector d(Face::kA, s.camera(), DetectionConfig{});
+    std::vector<DetectedFlaw> found = s.run(d);
+    return std::make_pair(std::move(found), d.rejected());
+  };
+  {
+    SCOPED_TRACE("a line wholly past the tail");
+    const auto [not_told, rejected_not_told] = run(305.0, 40.0, false);
+    ASSERT_EQ(not_told.size(), 1u) << "without the tail the line past it is taken for this billet's";
+    const auto [found, rejected] = run(305.0, 40.0, true);
+    EXPECT_TRUE(found.empty());
+    bool beyond = false;
+    for (const auto& r : rejected) beyond = beyond || (r.reason == bm::pipeline::RejectReason::kBeyondTail &&
+                                                       std::abs(r.x2d_mm - 30.0) < 0.5);
+    EXPECT_TRUE(beyond) << "the line is kept among the rejected, as beyond_tail";
+  }
+  {
+    SCOPED_TRACE("a line running past the tail");
+    const auto [found, rejected] = run(250.0, 90.0, true);
+    ASSERT_EQ(found.size(), 1u);
+    EXPECT_NEAR(found[0].start_mm, 250.0, 1.0);
+    EXPECT_NEAR(found[0].length_mm, 50.0, 1.0) << "it ends at the tail";
   }
 }
 

@@ -103,6 +103,7 @@ enum class RejectReason {
   kAtFaceEdge,  ///< within edge_margin_mm of the face's ends: corner glow
   kLowContrast, ///< mean contrast under min_contrast_sigma
   kSparse,      ///< too few strips carry a peak (noise chained by chance)
+  kBeyondTail,  ///< starts at or past the billet's tail (setBilletLength): the gap or the next billet
 };
 const char* toString(RejectReason r);
 
@@ -190,6 +191,12 @@ class FlawDetector {
   /// completed and reported by takeFlaws().
   FrameReport push(const cv::Mat& frame, std::int64_t encoder_count);
 
+  /// The billet's length, once its tail is known (the detection photo-eye): rows past it are
+  /// not searched from the next frame on; a line starting at or past it, completed now or later,
+  /// is rejected (kBeyondTail), and one running past it ends there. A frame pushed before the
+  /// tail was known may show what lies behind it: the tail's end face seen obliquely, the gap,
+  /// the next billet's head. Ignored unless > 0.
+  void setBilletLength(double length_mm);
   /// Ends the stream: open lines are completed (flagged open_at_end when still running).
   void finish();
 
