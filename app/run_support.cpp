@@ -196,9 +196,7 @@ void Progress::partial(int unit, double fraction, const std::string& what) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (parts_.size() < static_cast<size_t>(total_)) parts_.resize(static_cast<size_t>(total_), 0.0);
   parts_[static_cast<size_t>(unit)] = std::clamp(fraction, 0.0, 1.0);
-  double under_way = 0.0;
-  for (double f : parts_) under_way += f;
-  draw(std::min<double>(total_, finished_ + under_way), what);
+  draw(doneUnits(), what);
 }
 
 void Progress::finished(int unit, const std::string& what) {
@@ -206,10 +204,14 @@ void Progress::finished(int unit, const std::string& what) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (unit >= 0 && static_cast<size_t>(unit) < parts_.size()) parts_[static_cast<size_t>(unit)] = 0.0;
   ++finished_;
+  draw(doneUnits(), what);
+  if (finished_ == total_) std::cerr << "\n";
+}
+
+double Progress::doneUnits() const {
   double under_way = 0.0;
   for (double f : parts_) under_way += f;
-  draw(std::min<double>(total_, finished_ + under_way), what);
-  if (finished_ == total_) std::cerr << "\n";
+  return std::min<double>(total_, finished_ + under_way);
 }
 
 void Progress::draw(double done, const std::string& what) {

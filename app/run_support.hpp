@@ -83,6 +83,7 @@ class Progress {
   bool on() const { return on_; }
 
  private:
+  double doneUnits() const;                          // finished and the parts under way; mutex_ held
   void draw(double done, const std::string& what);  // mutex_ held
   bool on_;
   int finished_ = 0;

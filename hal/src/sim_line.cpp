@@ -387,7 +387,8 @@ struct SimLine::Impl {
   /// Billet poses every truth_history_every_s (audit only), per billet while any of it is within
   /// kHistoryMarginM of the stations (detection to chalk): the audits ask between a flaw's 3D
   /// frame and its chalk. A train of billets waiting upstream or gone downstream is not kept, so
-  /// the history grows with the billets, not with billets x run time (20 billets: 0.74 GB).
+  /// the history grows with the billets, not with billets x run time (with it and the pushes'
+  /// history, a train of 20 billets peaked at 1.95 GB; 0.63 GB now).
   static constexpr double kHistoryMarginM = 3.0;
   struct PoseSample {
     double t_s = 0.0;
