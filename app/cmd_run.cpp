@@ -350,9 +350,13 @@ int runCommand(const RunOptions& o) {
   report["false_detections"] = Json::array();
   for (size_t t = 0; t < results.size(); ++t)
     for (const auto& r : results[t].false_detections)
-      report["false_detections"].push_back({{"trial", o.first_trial + static_cast<int>(t)}, {"face", pipeline::toString(r.detection.face)},
+      report["false_detections"].push_back({{"trial", o.first_trial + static_cast<int>(t)}, {"billet", r.billet},
+                                            {"face", pipeline::toString(r.detection.face)},
                                             {"x2d_mm", rounded(r.detection.x2d_mm, 1e-3)},
                                             {"start_mm", rounded(r.detection.start_mm, 1e-3)},
+                                            {"length_mm", rounded(r.detection.length_mm, 1e-3)},
+                                            {"width_mm", rounded(r.detection.width_mm, 1e-3)},
+                                            {"score", rounded(r.detection.score, 1e-3)},
                                             {"outcome", line::toString(r.outcome)}, {"reason", r.reason}});
   Json sum = summaryJson(s, trials);
   sum["highest_line_speed_m_s"] =
