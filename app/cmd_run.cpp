@@ -83,6 +83,18 @@ Json flawJson(const FlawResult& f, int trial) {
     j["estimate"] = nullptr;
     j["method"] = nullptr;
   }
+  if (f.rejected_as) {
+    const pipeline::RejectedLine& l = *f.rejected_as;
+    j["rejected_as"] = {{"reason", pipeline::toString(l.reason)},
+                        {"x2d_mm", rounded(l.x2d_mm, 1e-3)},
+                        {"start_mm", rounded(l.start_mm, 1e-3)},
+                        {"length_mm", rounded(l.length_mm, 1e-3)},
+                        {"width_mm", rounded(l.width_mm, 1e-3)},
+                        {"score", rounded(l.score, 1e-3)},
+                        {"pieces", f.rejected_pieces}};
+  } else {
+    j["rejected_as"] = nullptr;
+  }
   j["outcome"] = f.outcome;
   j["reason"] = f.reason;
   j["chalk"] = {{"points", f.chalk_points}, {"missed_steps", f.chalk_missed_steps},
@@ -415,6 +427,12 @@ int runCommand(const RunOptions& o) {
               << " mm, max " << s.max_dev_mm << " mm\n";
   else
     std::cout << "no flaw chalked, no deviation\n";
+  if (s.detected < s.flaws) {
+    std::cout << (s.flaws - s.detected) << " flaw(s) not detected by the 2D cameras";
+    if (s.missed_rejected > 0)
+      std::cout << ", " << s.missed_rejected << " of them where the detector rejected a candidate line (rejected_as in the report)";
+    std::cout << "\n";
+  }
   std::cout << "calibration in the twin: " << cal.points << " dots at " << cal.placements << " placements, RMS "
             << cal.rms_mm << " mm\n";
   if (!s.budgets.empty()) {

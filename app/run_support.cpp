@@ -28,6 +28,7 @@ Summary summarize(const std::vector<TrialResult>& trials) {
   std::vector<double> devs;
   for (const auto& t : trials) {
     s.false_det += static_cast<int>(t.false_detections.size());
+    for (const auto& c : t.rejected) ++s.rejects[pipeline::toString(c.line.reason)];
     for (const auto& f : t.flaws) {
       ++s.flaws;
       if (f.record) {
@@ -35,6 +36,7 @@ Summary summarize(const std::vector<TrialResult>& trials) {
         if (!f.record->fusion_branch.empty()) ++s.branches[f.record->fusion_branch];
         for (const auto& l : f.record->latencies) s.latency_ms[l.step].push_back(l.ms);
       }
+      if (f.rejected_as) ++s.missed_rejected;
       if (f.outcome == "marked") ++s.marked;
       if (f.outcome == "marked_fallback") ++s.fallback;
       if (f.outcome == "unmarked") ++s.unmarked;
@@ -118,6 +120,12 @@ Json summaryJson(const Summary& s, int trials) {
   j["marked_fallback"] = s.fallback;
   j["unmarked"] = s.unmarked;
   j["fully_covered"] = s.fully;
+  // What the 2D detectors saw and did not report: every rejected candidate line by reason, and
+  // the flaws not detected that one of them lay on (their `rejected_as`).
+  Json rej = Json::object();
+  for (const auto& [k, v] : s.rejects) rej[k] = v;
+  j["detection_rejects"] = rej;
+  j["not_detected_but_rejected"] = s.missed_rejected;
   j["mean_dev_mm"] = num(s.mean_dev_mm);
   j["p95_dev_mm"] = num(s.p95_dev_mm);
   j["max_dev_mm"] = num(s.max_dev_mm);

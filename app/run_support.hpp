@@ -30,6 +30,8 @@ struct Summary {
   std::map<std::string, int> branches;
   std::map<std::string, std::vector<double>> latency_ms;
   std::map<std::string, std::vector<DeviationBudget>> budgets;  ///< per face ("A", "B")
+  std::map<std::string, int> rejects;  ///< candidate lines the 2D detectors rejected, by reason
+  int missed_rejected = 0;             ///< flaws not detected where a candidate was rejected
 };
 
 /// The budget's terms by name, in report order.

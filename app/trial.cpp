@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <iomanip>
 #include <limits>
 #include <random>
 #include <sstream>
@@ -499,6 +500,22 @@ std::optional<DeviationBudget> deviationBudget(const hal::SimLine& simline, cons
   return d;
 }
 
+/// The candidate lines the detector rejected at a true flaw's place: same billet and face,
+/// within 5 mm across and overlapping it along (30 mm either way, the tolerance the detected
+/// flaws are matched with). The longest goes into fr.rejected_as.
+void rejectedAt(const std::vector<line::RejectedCandidate>& rejected, int billet, const sim::FlawLine& t,
+                FlawResult& fr) {
+  const double across = t.across_m * 1e3, start = t.start_m * 1e3, end = (t.start_m + t.length_m) * 1e3;
+  for (const line::RejectedCandidate& c : rejected) {
+    if (c.billet != billet || static_cast<int>(c.face) != static_cast<int>(t.face)) continue;
+    const pipeline::RejectedLine& l = c.line;
+    if (std::abs(l.x2d_mm - across) > 5.0) continue;
+    if (l.start_mm > end + 30.0 || l.start_mm + l.length_mm < start - 30.0) continue;
+    ++fr.rejected_pieces;
+    if (!fr.rejected_as || l.length_mm > fr.rejected_as->length_mm) fr.rejected_as = l;
+  }
+}
+
 }  // namespace
 
 line::ControllerConfig trialControllerConfig(const TrialSpec& spec, const CalibrationOutcome& cal) {
@@ -679,6 +696,8 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
   for (const auto& a : ctl.alarms()) res.alarms.push_back(a);
   for (const auto& p : ctl.frameProblems()) res.alarms.push_back(p);
 
+  res.rejected = ctl.rejectedCandidates();
+  const std::vector<line::RejectedCandidate>& rejected = res.rejected;
   // Chalk strokes, each assigned to the flaw pressed during it, on the billet's surface.
   const double chalk_w = spec.line.twin.manipulator.chalk_width_m;
   std::vector<char> used(ctl.flaws().size(), 0);
@@ -727,6 +746,16 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
       if (!fr.record) {
         fr.outcome = "unmarked";
         fr.reason = "not detected by the 2D cameras";
+        rejectedAt(rejected, b, t, fr);
+        if (fr.rejected_as) {
+          const pipeline::RejectedLine& l = *fr.rejected_as;
+          std::ostringstream why;
+          why << std::fixed << std::setprecision(1) << ": the line there was rejected as "
+              << pipeline::toString(l.reason) << " (" << l.length_mm << " mm long from " << l.start_mm << " mm, "
+              << l.width_mm << " mm wide, score " << l.score << ")";
+          if (fr.rejected_pieces > 1) why << ", the longest of " << fr.rejected_pieces << " pieces rejected there";
+          fr.reason += why.str();
+        }
       } else {
         fr.outcome = line::toString(fr.record->outcome);
         fr.reason = fr.record->reason;

@@ -127,6 +127,10 @@ struct FlawResult {
   int billet = 0;
   sim::FlawLine truth;
   std::optional<line::FlawRecord> record;   ///< what the controller did (none: not detected)
+  /// Not detected: the candidate line at its place the 2D detector rejected, if there was one
+  /// (the longest, when the line came in pieces), and how many pieces there were.
+  std::optional<pipeline::RejectedLine> rejected_as;
+  int rejected_pieces = 0;
   line::FlawDeviation deviation;
   std::string outcome;                      ///< marked, marked_fallback, unmarked
   std::string reason;
@@ -149,6 +153,7 @@ struct TrialResult {
   std::vector<StrokeSummary> strokes;
   std::vector<FlawResult> flaws;
   std::vector<line::FlawRecord> false_detections;  ///< reported flaws that match no true one
+  std::vector<line::RejectedCandidate> rejected;   ///< every candidate the 2D detectors rejected
   std::vector<std::string> alarms;
   double sim_time_s = 0.0;
   double wall_s = 0.0;

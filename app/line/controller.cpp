@@ -1299,4 +1299,15 @@ const std::vector<FlawRecord>& LineController::flaws() const { return impl_->rec
 const std::vector<std::string>& LineController::alarms() const { return impl_->alarms; }
 const std::vector<std::string>& LineController::frameProblems() const { return impl_->frame_problems; }
 
+std::vector<RejectedCandidate> LineController::rejectedCandidates() const {
+  std::vector<RejectedCandidate> out;
+  for (const BilletTrack& b : impl_->billets) {
+    for (auto [d, face] : {std::pair{b.det_a.get(), pipeline::Face::kA}, std::pair{b.det_b.get(), pipeline::Face::kB}}) {
+      if (!d) continue;
+      for (const pipeline::RejectedLine& l : d->rejected()) out.push_back({b.index, face, l});
+    }
+  }
+  return out;
+}
+
 }  // namespace billetmark::line

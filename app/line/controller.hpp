@@ -193,6 +193,13 @@ struct FlawRecord {
   std::vector<StepLatency> latencies;
 };
 
+/// A candidate line a 2D detector did not report as a flaw, with its billet and face.
+struct RejectedCandidate {
+  int billet = 0;
+  pipeline::Face face = pipeline::Face::kA;
+  pipeline::RejectedLine line;
+};
+
 /// The devices the controller drives (not owned).
 struct LineDevices {
   hal::Clock* clock = nullptr;
@@ -224,6 +231,8 @@ class LineController {
   const std::vector<std::string>& alarms() const;
   /// Frames the detectors refused, with why.
   const std::vector<std::string>& frameProblems() const;
+  /// Every candidate line the 2D detectors rejected so far, by billet, then face A and B.
+  std::vector<RejectedCandidate> rejectedCandidates() const;
 
  private:
   struct Impl;

@@ -1259,6 +1259,9 @@ void FlawDetector::finish() {
   if (m.finished) return;
   m.finished = true;
   m.closeTracks([](const Track&) { return true; }, true);
+  // Nothing reads a frame once the lines are completed; a train of billets would otherwise keep
+  // a few full frames per face of every billet it has seen.
+  std::deque<HeldFrame>().swap(m.held);
 }
 
 std::vector<DetectedFlaw> FlawDetector::takeFlaws() {

@@ -259,6 +259,31 @@ TEST(TrialAccuracy, AShortFlawSeenInOverlappingPiecesIsOneFlaw) {
   EXPECT_TRUE(r.false_detections.empty());
 }
 
+TEST(TrialAccuracy, AFlawTheDetectorRejectedSaysAsWhat) {
+  // A 400 mm flaw, with the detector told that lines shorter than 450 mm are scratches: it is
+  // not detected, and the report says what the detector made of the line at its place. The
+  // control: with the default minimum the same flaw is detected.
+  app::TrialSpec spec = shortLine("fused");
+  spec.controller.detection.min_length_mm = 450.0;
+  const app::TrialResult r = calibrateAndRun(spec);
+  ASSERT_EQ(r.error, "");
+  ASSERT_EQ(r.flaws.size(), 1u);
+  const app::FlawResult& f = r.flaws[0];
+  EXPECT_FALSE(f.record.has_value());
+  EXPECT_EQ(f.outcome, "unmarked");
+  ASSERT_TRUE(f.rejected_as.has_value()) << f.reason;
+  EXPECT_EQ(f.rejected_as->reason, pipeline::RejectReason::kTooShort);
+  EXPECT_NEAR(f.rejected_as->length_mm, 400.0, 15.0);
+  EXPECT_NEAR(f.rejected_as->x2d_mm, 60.0, 1.0);
+  EXPECT_NE(f.reason.find("rejected as too_short"), std::string::npos) << f.reason;
+  EXPECT_FALSE(r.rejected.empty());
+
+  const app::TrialResult control = calibrateAndRun(shortLine("fused"));
+  ASSERT_EQ(control.error, "");
+  ASSERT_EQ(control.flaws.size(), 1u);
+  EXPECT_TRUE(control.flaws[0].record.has_value()) << control.flaws[0].reason;
+}
+
 TEST(TrialAccuracy, AFlawWhoseStartPassedTheChalkIsNotChalkedFromMidway) {
   // A 400 mm flaw on face A, then one on face B starting 10 mm after it ends, with strokes
   // allowed that close (marking.stroke_gap_mm): the manipulator lifts from the first and crosses
