@@ -22,6 +22,10 @@ namespace billetmark::app {
 namespace {
 
 constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
+/// A billet whose tail is this far past the chalk leaves the twin's physics (Twin::retireBillet):
+/// beyond the 3 m past the stations within which the audit keeps its poses (hal::SimLine), and
+/// beyond every station, encoder and camera.
+constexpr double kRetirePastChalkM = 5.0;
 
 /// Steps the twin until the manipulator is idle (or `max_s` passed).
 void waitIdle(sim::Twin& t, double max_s) {
@@ -609,11 +613,13 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
       }
     }
   }
-  double head = spec.head_start_y_m;
-  for (int b = 0; b < spec.billets; ++b) {
-    twin.addBillet(g, per_billet[static_cast<size_t>(b)], head);
-    head -= g.length_m + spec.gap_m;
-  }
+  // The train comes onto the line one billet at a time: each where the first starts, gap_m
+  // behind the one before (admit(), below); and each leaves the physics once its tail is
+  // kRetirePastChalkM past the chalk (retire()). A billet waiting upstream or gone downstream
+  // would cost the physics as much as one under the stations: a train of 20 took 6 min.
+  std::vector<double> head0(static_cast<size_t>(spec.billets), 0.0);  // each head's Y when added
+  head0[0] = spec.head_start_y_m;
+  twin.addBillet(g, per_billet[0], head0[0]);
   const line::ControllerConfig cc = trialControllerConfig(spec, cal);
   // The devices by the site's choice of backend (the twin's own unless it says otherwise).
   hal::AssembledDevices devices;
@@ -642,9 +648,27 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
   // longer), within twice the nominal time.
   const double chalk_y = spec.line.twin.line.chalk_y_m;
   auto tailY = [&](int b) {
-    return spec.head_start_y_m - b * (g.length_m + spec.gap_m) + twin.billetTravel(b) - g.length_m;
+    if (b >= twin.billetCount()) return -std::numeric_limits<double>::infinity();
+    return head0[static_cast<size_t>(b)] + twin.billetTravel(b) - g.length_m;
+  };
+  auto admit = [&] {
+    const int b = twin.billetCount();
+    if (b >= spec.billets) return;
+    const double head = tailY(b - 1) - spec.gap_m;
+    if (head < spec.head_start_y_m) return;
+    head0[static_cast<size_t>(b)] = head;
+    twin.addBillet(g, per_billet[static_cast<size_t>(b)], head);
+  };
+  auto retire = [&] {
+    for (int b = 0; b < twin.billetCount(); ++b) {
+      if (twin.billetRetired(b) || tailY(b) < chalk_y + kRetirePastChalkM) continue;
+      bool drawing = false;
+      for (const auto& st : twin.chalkStrokes()) drawing = drawing || (st.open && st.billet_id == b);
+      if (!drawing) twin.retireBillet(b);
+    }
   };
   auto line_empty = [&] {
+    if (twin.billetCount() < spec.billets) return false;
     for (int b = 0; b < spec.billets; ++b)
       if (tailY(b) < chalk_y + 0.5) return false;
     return true;
@@ -660,6 +684,8 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
         next_progress_s = now + 1.0;
       }
     }
+    admit();
+    retire();
     const bool empty = line_empty();
     if (empty && recorder && done_event < 0) done_event = recorder->clockEvents();
     return empty;
@@ -686,6 +712,14 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
   }
   res.sim_time_s = simline.clock().nowS();
   for (int b = 0; b < spec.billets; ++b) {
+    if (b >= twin.billetCount()) {
+      std::ostringstream a;
+      a << "billet " << b << " never came onto the line: billet " << b - 1 << "'s tail is at y = " << tailY(b - 1)
+        << " m after " << res.sim_time_s << " s, short of " << spec.head_start_y_m + spec.gap_m
+        << " m (stalled on the roller table?)";
+      res.alarms.push_back(a.str());
+      continue;
+    }
     if (tailY(b) < chalk_y + 0.5) {
       std::ostringstream a;
       a << "billet " << b << " did not clear the chalk station: its tail is at y = " << tailY(b) << " m after "

@@ -385,14 +385,21 @@ struct SimLine::Impl {
   }
 
   /// Billet poses every truth_history_every_s (audit only), per billet while any of it is within
-  /// kHistoryMarginM of the stations (detection to chalk): the audits ask between a flaw's 3D
+  /// kHistoryMarginM of the 3D camera, the chalk or between: the audits ask between a flaw's 3D
   /// frame and its chalk. A train of billets waiting upstream or gone downstream is not kept, so
   /// the history grows with the billets, not with billets x run time (with it and the pushes'
-  /// history, a train of 20 billets peaked at 1.95 GB; 0.63 GB now).
+  /// history, a train of 20 billets peaked at 1.95 GB). Each pose is kept as its 3 x 4 rows
+  /// (the Isometry's fourth is 0 0 0 1): 104 bytes a sample, 2.3 MB for a 14 m billet at
+  /// 0.2 m/s.
   static constexpr double kHistoryMarginM = 3.0;
   struct PoseSample {
     double t_s = 0.0;
-    Eigen::Isometry3d pose;
+    Eigen::Matrix<double, 3, 4> rows;
+    Eigen::Isometry3d pose() const {
+      Eigen::Isometry3d p = Eigen::Isometry3d::Identity();
+      p.matrix().topRows<3>() = rows;
+      return p;
+    }
   };
   std::vector<std::vector<PoseSample>> history;  ///< per billet
   bool history_started = false;
@@ -403,14 +410,15 @@ struct SimLine::Impl {
     history_started = true;
     history_last_t_s = t;
     const sim::LineConfig& line = cfg.twin.line;
-    const double from_y = std::min(line.detection_y_m, line.chalk_y_m) - kHistoryMarginM;
-    const double to_y = std::max(line.detection_y_m, line.chalk_y_m) + kHistoryMarginM;
+    const double cam3d_y = cfg.camera3d.T_world_camera.translation().y();
+    const double from_y = std::min(cam3d_y, line.chalk_y_m) - kHistoryMarginM;
+    const double to_y = std::max(cam3d_y, line.chalk_y_m) + kHistoryMarginM;
     history.resize(static_cast<size_t>(twin.billetCount()));
     for (int b = 0; b < twin.billetCount(); ++b) {
       const Eigen::Isometry3d pose = twin.billetPose(b);
       const double head_y = pose.translation().y();  // B's origin: the head, on the ridge
       if (head_y < from_y || head_y - twin.billetGeometry(b).length_m > to_y) continue;
-      history[static_cast<size_t>(b)].push_back({t, pose});
+      history[static_cast<size_t>(b)].push_back({t, pose.matrix().topRows<3>()});
     }
   }
 
@@ -485,17 +493,17 @@ std::optional<Eigen::Isometry3d> SimLine::billetPoseAt(int billet, double t_s) c
   // The first sample at or after t_s.
   const auto it = std::lower_bound(h.begin(), h.end(), t_s, [](const auto& s, double t) { return s.t_s < t; });
   if (it == h.end()) {
-    if (std::abs(h.back().t_s - t_s) < 1e-9) return h.back().pose;
+    if (std::abs(h.back().t_s - t_s) < 1e-9) return h.back().pose();
     return std::nullopt;
   }
   const size_t i1 = static_cast<size_t>(it - h.begin());
   if (i1 == 0 || std::abs(h[i1].t_s - t_s) < 1e-12) {
     if (std::abs(h[i1].t_s - t_s) > impl_->cfg.truth_history_every_s) return std::nullopt;
-    return h[i1].pose;
+    return h[i1].pose();
   }
   const size_t i0 = i1 - 1;
-  const Eigen::Isometry3d& a = h[i0].pose;
-  const Eigen::Isometry3d& b = h[i1].pose;
+  const Eigen::Isometry3d a = h[i0].pose();
+  const Eigen::Isometry3d b = h[i1].pose();
   const double w = (t_s - h[i0].t_s) / (h[i1].t_s - h[i0].t_s);
   Eigen::Isometry3d p = Eigen::Isometry3d::Identity();
   p.linear() = Eigen::Quaterniond(a.linear()).slerp(w, Eigen::Quaterniond(b.linear())).toRotationMatrix();

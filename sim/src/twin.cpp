@@ -126,6 +126,7 @@ struct Twin::Impl {
     Eigen::Vector3d step_push_torque = Eigen::Vector3d::Zero();  // about the centre of mass
     Eigen::Vector3d chalk_force = Eigen::Vector3d::Zero();       // to apply next step
     Eigen::Vector3d chalk_point = Eigen::Vector3d::Zero();       // world
+    bool retired = false;  // out of the physics, carried on along +Y (Twin::retireBillet)
   };
   struct PushCell {
     PushCellTruth truth;
@@ -333,7 +334,8 @@ Twin::Impl::Impl(const TwinConfig& c, std::uint64_t s) : config(c), seed(s) {
 
 Twin::Impl::~Impl() {
   if (world) {
-    for (auto& b : billets) world->removeRigidBody(b->body.get());
+    for (auto& b : billets)
+      if (!b->retired) world->removeRigidBody(b->body.get());
     for (auto& r : rollers) world->removeCollisionObject(r.body.get());
   }
   world.reset();
@@ -363,6 +365,7 @@ void Twin::Impl::updateRollers(double t_next) {
   std::vector<std::pair<double, double>>& spans = billet_spans;
   spans.clear();
   for (const auto& b : billets) {
+    if (b->retired) continue;
     const Eigen::Isometry3d T = T_world_billet(*b);
     const double y_head = T.translation().y();
     const double y_tail = (T * Eigen::Vector3d(0.0, -b->info.geometry.length_m, 0.0)).y();
@@ -397,6 +400,7 @@ void Twin::Impl::applyPushes() {
     }
     cell.truth.billet_id = -1;
     for (auto& b : billets) {
+      if (b->retired) continue;
       const Eigen::Isometry3d T = T_world_billet(*b);
       const double along = alongAtWorldY(T, cell.truth.centre_y_m);
       if (along < 0.0 || along > b->info.geometry.length_m) continue;
@@ -416,7 +420,7 @@ void Twin::Impl::applyPushes() {
 
 void Twin::Impl::applyChalkForces() {
   for (auto& b : billets) {
-    if (b->chalk_force.isZero()) continue;
+    if (b->retired || b->chalk_force.isZero()) continue;
     const Eigen::Vector3d com = toEigen(b->body->getCenterOfMassPosition());
     b->body->applyForce(toBt(b->chalk_force), toBt(b->chalk_point - com));
   }
@@ -428,6 +432,7 @@ void Twin::Impl::updateEncoders() {
     int under = -1;
     double along = 0.0;
     for (const auto& b : billets) {
+      if (b->retired) continue;
       const Eigen::Isometry3d T = T_world_billet(*b);
       const double a = -(T.inverse() * station).y();
       if (a >= 0.0 && a <= b->info.geometry.length_m) {
@@ -493,6 +498,7 @@ void Twin::Impl::updateChalk() {
   double best_t = kInf;
   for (const auto& b : billets) {
     b->chalk_force.setZero();
+    if (b->retired) continue;
     const Eigen::Isometry3d T = T_world_billet(*b);
     const Eigen::Isometry3d T_B_W = T.inverse();
     const auto hit = raycastBillet(b->info.geometry, T_B_W * origin_w, T_B_W.linear() * axis_w);
@@ -591,6 +597,12 @@ void Twin::Impl::doStep() {
   applyPushes();
   applyChalkForces();
   world->stepSimulation(dt, 0);  // maxSubSteps 0: exactly one internal step of dt
+  for (auto& b : billets) {
+    if (!b->retired) continue;
+    btTransform T = b->body->getWorldTransform();
+    T.getOrigin() += btVector3(0.0, groove_params.surface_speed_m_s * dt, 0.0);
+    b->body->setWorldTransform(T);
+  }
   ++steps;
   time_s = static_cast<double>(steps) * dt;
   updateEncoders();
@@ -603,6 +615,7 @@ void Twin::Impl::doStep() {
 void Twin::Impl::checkBillets() {
   if (!physics_fault.empty()) return;
   for (const auto& b : billets) {
+    if (b->retired) continue;
     // A billet whose centre lies over the roller table rests in its grooves: its centre within
     // a width of the pass line's axis. Beyond the table's ends it may tip off, as on the plant.
     const btVector3 c = b->body->getCenterOfMassPosition();
@@ -712,8 +725,22 @@ Eigen::Isometry3d Twin::billetPose(int id) const { return impl_->T_world_billet(
 
 BilletVelocity Twin::billetVelocity(int id) const {
   const Impl::Billet& b = impl_->billet(id);
+  if (b.retired) return {Eigen::Vector3d(0.0, impl_->groove_params.surface_speed_m_s, 0.0), Eigen::Vector3d::Zero()};
   return {toEigen(b.body->getLinearVelocity()), toEigen(b.body->getAngularVelocity())};
 }
+
+void Twin::retireBillet(int id) {
+  Impl& im = *impl_;
+  Impl::Billet& b = im.billet(id);
+  if (b.retired) return;
+  if (im.manip.open_stroke >= 0 && im.strokes[static_cast<std::size_t>(im.manip.open_stroke)].billet_id == id)
+    throw std::logic_error("billet " + std::to_string(id) + " cannot be retired while the chalk draws on it");
+  im.world->removeRigidBody(b.body.get());
+  b.retired = true;
+  b.chalk_force.setZero();
+}
+
+bool Twin::billetRetired(int id) const { return impl_->billet(id).retired; }
 
 double Twin::billetTravel(int id) const {
   const Impl::Billet& b = impl_->billet(id);

@@ -85,6 +85,35 @@ TEST(TrialAccuracy, LineModeChalksAlongTheMeasuredLine) {
   EXPECT_TRUE(r.false_detections.empty());
 }
 
+TEST(TrialAccuracy, ATrainComesOntoTheLineAtItsGapAndEveryBilletIsMarked) {
+  // Three 6 m billets 0.5 m apart, the same flaw on each. They come onto the twin one by one,
+  // each gap_m behind the one before, and leave its physics past the chalk: each flaw is
+  // chalked one billet and one gap of travel after the one before.
+  app::TrialSpec spec = shortLine("fused");
+  spec.billets = 3;
+  spec.gap_m = 0.5;
+  const app::TrialResult r = calibrateAndRun(spec);
+  ASSERT_EQ(r.error, "");
+  ASSERT_EQ(r.flaws.size(), 3u);
+  for (const std::string& a : r.alarms) {
+    EXPECT_EQ(a.find("never came onto the line"), std::string::npos) << a;
+    EXPECT_EQ(a.find("did not clear the chalk station"), std::string::npos) << a;
+  }
+  for (int b = 0; b < 3; ++b) {
+    const app::FlawResult& f = r.flaws[static_cast<size_t>(b)];
+    EXPECT_EQ(f.billet, b);
+    ASSERT_TRUE(f.record.has_value()) << "billet " << b << ": " << f.reason;
+    EXPECT_EQ(f.outcome, "marked") << f.reason;
+    EXPECT_TRUE(f.deviation.fully_covered) << "billet " << b;
+    if (b > 0) {
+      const double every_s = (6.0 + 0.5) / 0.2;
+      EXPECT_NEAR(f.record->t_press_s - r.flaws[static_cast<size_t>(b - 1)].record->t_press_s, every_s, 0.5)
+          << "billet " << b;
+    }
+  }
+  EXPECT_TRUE(r.false_detections.empty());
+}
+
 // A flaw whose end lies within the chalk offset of the tail: the tail leaves encoder E2 (at the
 // 3D camera) before the stroke ends, and E2 then rolls on nothing. Before, the billet's travel
 // froze with E2's count, the stroke never ended and the flaw was left "the run ended before the

@@ -165,6 +165,40 @@ TEST(TwinPhysics, SeveralBilletsBackToBack) {
   EXPECT_NEAR(gap_bc, 0.0, 1e-3);  // in contact, not inside each other
 }
 
+TEST(TwinPhysics, ARetiredBilletIsCarriedOnAsItLiesAndTheOthersDoNotFeelIt) {
+  // Two twins of the same two billets; in the second the first billet is retired after 2 s.
+  // It then moves along +Y at the rollers' surface speed and nothing else; the billet behind
+  // runs as in the first twin. Not bit for bit: Bullet orders and ends the sequential-impulse
+  // iterations over every contact in the world together, so the billet differs by the
+  // solver's noise (micrometres), not by anything the retired billet did to it.
+  Twin kept(TwinConfig{}, 1), retired(TwinConfig{}, 1);
+  const BilletGeometry g = billetOfLength(6.0);
+  for (Twin* t : {&kept, &retired}) {
+    t->addBillet(g, {}, 6.0);
+    t->addBillet(g, {}, -0.3);
+    t->stepFor(2.0);
+  }
+  retired.retireBillet(0);
+  EXPECT_TRUE(retired.billetRetired(0));
+  EXPECT_FALSE(retired.billetRetired(1));
+  const Eigen::Isometry3d at_retire = retired.billetPose(0);
+  const double t0 = retired.timeS();
+  kept.stepFor(3.0);
+  retired.stepFor(3.0);
+  const Eigen::Isometry3d later = retired.billetPose(0);
+  const double v = retired.rollerSurfaceSpeed();
+  EXPECT_NEAR(later.translation().y() - at_retire.translation().y(), v * (retired.timeS() - t0), 1e-9);
+  EXPECT_EQ(later.translation().x(), at_retire.translation().x());
+  EXPECT_EQ(later.translation().z(), at_retire.translation().z());
+  EXPECT_TRUE(later.linear().isApprox(at_retire.linear(), 1e-12));
+  EXPECT_EQ(retired.billetVelocity(0).linear_m_s.y(), v);
+  const Eigen::Isometry3d a = kept.billetPose(1), b = retired.billetPose(1);
+  EXPECT_NEAR(a.translation().x(), b.translation().x(), 20e-6);
+  EXPECT_NEAR(a.translation().y(), b.translation().y(), 20e-6);
+  EXPECT_NEAR(a.translation().z(), b.translation().z(), 20e-6);
+  EXPECT_EQ(retired.physicsFault(), "");
+}
+
 TEST(TwinPhysics, BentAndTwistedBilletRidesOnItsOwnSurface) {
   Twin twin(TwinConfig{}, 1);
   BilletGeometry g = billetOfLength(8.0);

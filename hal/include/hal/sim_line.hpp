@@ -85,7 +85,7 @@ class SimLine {
   IoBus& io();
   /// Ground truth for audits, never read by the controller: billet `billet`'s pose (T_world_B)
   /// at time t_s, interpolated in the history kept every truth_history_every_s while any of the
-  /// billet is within 3 m of the stations (detection to chalk); nullopt outside that.
+  /// billet is within 3 m of the 3D camera, the chalk or between; nullopt outside that.
   std::optional<Eigen::Isometry3d> billetPoseAt(int billet, double t_s) const;
   /// Time spent rendering, s of wall time (for the report).
   double renderSeconds() const;

@@ -180,6 +180,13 @@ class Twin {
   BilletVelocity billetVelocity(int id) const;
   /// Distance the billet's head moved along +Y since addBillet, m.
   double billetTravel(int id) const;
+  /// Takes a billet out of the physics for good: from the next step it moves along +Y at the
+  /// rollers' surface speed as it lies, touching nothing (no rollers, pushes, encoders, chalk or
+  /// fault check). For a billet gone downstream of every station, which nothing measures any
+  /// more but the scene and the audit still name: its cost per step is then nil. Throws
+  /// std::logic_error while the chalk draws on it.
+  void retireBillet(int id);
+  bool billetRetired(int id) const;
   /// Each flaw's line on the actual surface, in the world, now.
   std::vector<FlawLineWorld> flawLinesWorld(int id) const;
   /// A point given in B (e.g. deformBilletPoint of a face point) in the world, now.
