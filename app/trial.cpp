@@ -1,5 +1,6 @@
 #include "trial.hpp"
 
+#include <malloc.h>
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -805,6 +806,9 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
                            st.touching_steps, st.missed_steps, st.bottomed_out_steps});
   }
   if (!spec.scene_vtm.empty()) {
+    // The scene's meshes come on top of a heap the run has fragmented (2D and 3D frames freed
+    // in between): give the free pages back first, or the peak is theirs too.
+    malloc_trim(0);
     std::vector<render::VtkCameraMarker> cams;
     cams.push_back({"C3", spec.line.camera3d.T_world_camera, spec.line.camera3d.intrinsics, 0.3});
     cams.push_back({"CA", spec.line.camera_a.T_world_camera, spec.line.camera_a.intrinsics, 0.2});
