@@ -24,9 +24,13 @@ namespace {
 
 constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 /// A billet whose tail is this far past the chalk leaves the twin's physics (Twin::retireBillet):
-/// beyond the 3 m past the stations within which the audit keeps its poses (hal::SimLine), and
-/// beyond every station, encoder and camera.
-constexpr double kRetirePastChalkM = 5.0;
+/// beyond where the audit keeps its poses (hal::SimLine), and beyond every station, encoder and
+/// camera.
+constexpr double kRetirePastChalkM = hal::SimLine::kAuditMarginM + 2.0;
+/// A reported flaw, or a rejected candidate, is the true flaw's when on its billet and face,
+/// within this across the face and, along it, of its start (a candidate: of its extent), mm.
+constexpr double kMatchAcrossMm = 5.0;
+constexpr double kMatchAlongMm = 30.0;
 
 /// Steps the twin until the manipulator is idle (or `max_s` passed).
 void waitIdle(sim::Twin& t, double max_s) {
@@ -506,16 +510,16 @@ std::optional<DeviationBudget> deviationBudget(const hal::SimLine& simline, cons
 }
 
 /// The candidate lines the detector rejected at a true flaw's place: same billet and face,
-/// within 5 mm across and overlapping it along (30 mm either way, the tolerance the detected
-/// flaws are matched with). The longest goes into fr.rejected_as.
+/// within kMatchAcrossMm across and within kMatchAlongMm of its extent along. The longest goes
+/// into fr.rejected_as.
 void rejectedAt(const std::vector<line::RejectedCandidate>& rejected, int billet, const sim::FlawLine& t,
                 FlawResult& fr) {
   const double across = t.across_m * 1e3, start = t.start_m * 1e3, end = (t.start_m + t.length_m) * 1e3;
   for (const line::RejectedCandidate& c : rejected) {
     if (c.billet != billet || static_cast<int>(c.face) != static_cast<int>(t.face)) continue;
     const pipeline::RejectedLine& l = c.line;
-    if (std::abs(l.x2d_mm - across) > 5.0) continue;
-    if (l.start_mm > end + 30.0 || l.start_mm + l.length_mm < start - 30.0) continue;
+    if (std::abs(l.x2d_mm - across) > kMatchAcrossMm) continue;
+    if (l.start_mm > end + kMatchAlongMm || l.start_mm + l.length_mm < start - kMatchAlongMm) continue;
     ++fr.rejected_pieces;
     if (!fr.rejected_as || l.length_mm > fr.rejected_as->length_mm) fr.rejected_as = l;
   }
@@ -745,8 +749,8 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
       for (size_t i = 0; i < ctl.flaws().size(); ++i) {
         const line::FlawRecord& r = ctl.flaws()[i];
         if (used[i] || r.billet != b || static_cast<int>(r.detection.face) != static_cast<int>(t.face)) continue;
-        if (std::abs(r.detection.x2d_mm - t.across_m * 1e3) > 5.0) continue;
-        if (std::abs(r.detection.start_mm - t.start_m * 1e3) > 30.0) continue;
+        if (std::abs(r.detection.x2d_mm - t.across_m * 1e3) > kMatchAcrossMm) continue;
+        if (std::abs(r.detection.start_mm - t.start_m * 1e3) > kMatchAlongMm) continue;
         fr.record = r;
         used[i] = 1;
         break;

@@ -385,13 +385,12 @@ struct SimLine::Impl {
   }
 
   /// Billet poses every truth_history_every_s (audit only), per billet while any of it is within
-  /// kHistoryMarginM of the 3D camera, the chalk or between: the audits ask between a flaw's 3D
+  /// kAuditMarginM of the 3D camera, the chalk or between: the audits ask between a flaw's 3D
   /// frame and its chalk. A train of billets waiting upstream or gone downstream is not kept, so
   /// the history grows with the billets, not with billets x run time (with it and the pushes'
   /// history, a train of 20 billets peaked at 1.95 GB). Each pose is kept as its 3 x 4 rows
   /// (the Isometry's fourth is 0 0 0 1): 104 bytes a sample, 2.3 MB for a 14 m billet at
   /// 0.2 m/s.
-  static constexpr double kHistoryMarginM = 3.0;
   struct PoseSample {
     double t_s = 0.0;
     Eigen::Matrix<double, 3, 4> rows;
@@ -411,8 +410,8 @@ struct SimLine::Impl {
     history_last_t_s = t;
     const sim::LineConfig& line = cfg.twin.line;
     const double cam3d_y = cfg.camera3d.T_world_camera.translation().y();
-    const double from_y = std::min(cam3d_y, line.chalk_y_m) - kHistoryMarginM;
-    const double to_y = std::max(cam3d_y, line.chalk_y_m) + kHistoryMarginM;
+    const double from_y = std::min(cam3d_y, line.chalk_y_m) - kAuditMarginM;
+    const double to_y = std::max(cam3d_y, line.chalk_y_m) + kAuditMarginM;
     history.resize(static_cast<size_t>(twin.billetCount()));
     for (int b = 0; b < twin.billetCount(); ++b) {
       const Eigen::Isometry3d pose = twin.billetPose(b);

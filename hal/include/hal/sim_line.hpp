@@ -59,6 +59,10 @@ MtCameraGeometry mtCameraGeometry(const render::MtCameraConfig& camera, sim::Bil
 
 class SimLine {
  public:
+  /// billetPoseAt keeps a billet's poses while any of it is within this of the 3D camera, the
+  /// chalk or between, m.
+  static constexpr double kAuditMarginM = 3.0;
+
   SimLine(SimLineConfig config, std::uint64_t seed);
   ~SimLine();
   SimLine(const SimLine&) = delete;
@@ -85,7 +89,7 @@ class SimLine {
   IoBus& io();
   /// Ground truth for audits, never read by the controller: billet `billet`'s pose (T_world_B)
   /// at time t_s, interpolated in the history kept every truth_history_every_s while any of the
-  /// billet is within 3 m of the 3D camera, the chalk or between; nullopt outside that.
+  /// billet is within kAuditMarginM of the 3D camera, the chalk or between; nullopt outside that.
   std::optional<Eigen::Isometry3d> billetPoseAt(int billet, double t_s) const;
   /// Time spent rendering, s of wall time (for the report).
   double renderSeconds() const;
