@@ -167,6 +167,9 @@ std::vector<std::string> checkExpect(const scenarios::ScenarioExpect& e, const S
   if (e.marked_min && frac(s.marked + s.fallback) < *e.marked_min) {
     fail("marked " + std::to_string(frac(s.marked + s.fallback)) + " < " + std::to_string(*e.marked_min));
   }
+  if (e.fallback_min && frac(s.fallback) < *e.fallback_min) {
+    fail("marked_fallback " + std::to_string(frac(s.fallback)) + " < " + std::to_string(*e.fallback_min));
+  }
   if (e.detected_min && frac(s.detected) < *e.detected_min) {
     fail("detected " + std::to_string(frac(s.detected)) + " < " + std::to_string(*e.detected_min));
   }

@@ -664,12 +664,97 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
     head0[static_cast<size_t>(b)] = head;
     twin.addBillet(g, per_billet[static_cast<size_t>(b)], head);
   };
+  // The audit of a billet's flaws against the twin's truth (never read by the controller): each
+  // true flaw matched to the controller's record, its chalk strokes on the billet's surface and
+  // its deviation budget. Done as the billet leaves the physics, once every one of its flaws has
+  // its outcome, and its pose history dropped then: a train's memory does not grow with those
+  // of the billets gone by (3.7 MB a billet). What is left is audited at the end.
+  const double chalk_w = spec.line.twin.manipulator.chalk_width_m;
+  std::vector<char> used;  // ctl.flaws() matched to a true flaw, by index
+  std::vector<std::vector<FlawResult>> audited(static_cast<size_t>(spec.billets));
+  std::vector<char> audit_done(static_cast<size_t>(spec.billets), 0);
+  auto auditBillet = [&](int b) {
+    used.resize(ctl.flaws().size(), 0);
+    const std::vector<line::RejectedCandidate> rejected = ctl.rejectedCandidates();
+    std::vector<FlawResult>& out = audited[static_cast<size_t>(b)];
+    for (const sim::FlawLine& t : per_billet[static_cast<size_t>(b)]) {
+      FlawResult fr;
+      fr.billet = b;
+      fr.truth = t;
+      // The controller's flaw for this one: same billet and face, x and start close.
+      for (size_t i = 0; i < ctl.flaws().size(); ++i) {
+        const line::FlawRecord& r = ctl.flaws()[i];
+        if (used[i] || r.billet != b || static_cast<int>(r.detection.face) != static_cast<int>(t.face)) continue;
+        if (std::abs(r.detection.x2d_mm - t.across_m * 1e3) > kMatchAcrossMm) continue;
+        if (std::abs(r.detection.start_mm - t.start_m * 1e3) > kMatchAlongMm) continue;
+        fr.record = r;
+        used[i] = 1;
+        break;
+      }
+      std::vector<line::ChalkSample> chalk;
+      if (fr.record && fr.record->t_press_s > 0) {
+        for (const auto& st : twin.chalkStrokes()) {
+          if (st.billet_id != b && st.billet_id != -1) continue;
+          if (st.end_time_s < fr.record->t_press_s - 1e-6 || st.start_time_s > fr.record->t_lift_s + 1e-6) continue;
+          fr.chalk_missed_steps += st.missed_steps;
+          fr.chalk_bottomed_steps += st.bottomed_out_steps;
+          fr.chalk_points += static_cast<int>(st.stroke.points.size());
+          for (const auto& p : st.stroke.points) {
+            const Eigen::Vector2d sc = render::surfaceCoordOf(g, p);
+            line::ChalkSample s;
+            if (sc.x() >= 0 && sc.x() <= g.width_m) {
+              s.face = sim::BilletFace::kB;
+              s.across_m = sc.x();
+            } else if (sc.x() > g.width_m && sc.x() <= 2 * g.width_m) {
+              s.face = sim::BilletFace::kA;
+              s.across_m = sc.x() - g.width_m;
+            } else {
+              continue;
+            }
+            s.along_m = sc.y();
+            chalk.push_back(s);
+          }
+        }
+      }
+      fr.deviation = line::measureDeviation(t, chalk, chalk_w);
+      if (fr.record) fr.budget = deviationBudget(simline, spec, cc, b, t, *fr.record, fr.deviation);
+      if (!fr.record) {
+        fr.outcome = "unmarked";
+        fr.reason = "not detected by the 2D cameras";
+        rejectedAt(rejected, b, t, fr);
+        if (fr.rejected_as) {
+          const pipeline::RejectedLine& l = *fr.rejected_as;
+          std::ostringstream why;
+          why << std::fixed << std::setprecision(1) << ": the line there was rejected as "
+              << pipeline::toString(l.reason) << " (" << l.length_mm << " mm long from " << l.start_mm << " mm, "
+              << l.width_mm << " mm wide, score " << l.score << ")";
+          if (fr.rejected_pieces > 1) why << ", the longest of " << fr.rejected_pieces << " pieces rejected there";
+          fr.reason += why.str();
+        }
+      } else {
+        fr.outcome = line::toString(fr.record->outcome);
+        fr.reason = fr.record->reason;
+      }
+      out.push_back(std::move(fr));
+    }
+    audit_done[static_cast<size_t>(b)] = 1;
+  };
+  auto settled = [&](int b) {
+    for (const line::FlawRecord& r : ctl.flaws())
+      if (r.billet == b && r.outcome == line::Outcome::kPending) return false;
+    return true;
+  };
   auto retire = [&] {
     for (int b = 0; b < twin.billetCount(); ++b) {
       if (twin.billetRetired(b) || tailY(b) < chalk_y + kRetirePastChalkM) continue;
       bool drawing = false;
       for (const auto& st : twin.chalkStrokes()) drawing = drawing || (st.open && st.billet_id == b);
-      if (!drawing) twin.retireBillet(b);
+      if (drawing) continue;
+      twin.retireBillet(b);
+      if (settled(b)) {
+        auditBillet(b);
+        simline.forgetPoses(b);
+      }
     }
   };
   auto line_empty = [&] {
@@ -736,72 +821,11 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
   for (const auto& p : ctl.frameProblems()) res.alarms.push_back(p);
 
   res.rejected = ctl.rejectedCandidates();
-  const std::vector<line::RejectedCandidate>& rejected = res.rejected;
-  // Chalk strokes, each assigned to the flaw pressed during it, on the billet's surface.
-  const double chalk_w = spec.line.twin.manipulator.chalk_width_m;
-  std::vector<char> used(ctl.flaws().size(), 0);
   for (int b = 0; b < spec.billets; ++b) {
-    for (const sim::FlawLine& t : per_billet[static_cast<size_t>(b)]) {
-      FlawResult fr;
-      fr.billet = b;
-      fr.truth = t;
-      // The controller's flaw for this one: same billet and face, x and start close.
-      for (size_t i = 0; i < ctl.flaws().size(); ++i) {
-        const line::FlawRecord& r = ctl.flaws()[i];
-        if (used[i] || r.billet != b || static_cast<int>(r.detection.face) != static_cast<int>(t.face)) continue;
-        if (std::abs(r.detection.x2d_mm - t.across_m * 1e3) > kMatchAcrossMm) continue;
-        if (std::abs(r.detection.start_mm - t.start_m * 1e3) > kMatchAlongMm) continue;
-        fr.record = r;
-        used[i] = 1;
-        break;
-      }
-      std::vector<line::ChalkSample> chalk;
-      if (fr.record && fr.record->t_press_s > 0) {
-        for (const auto& st : twin.chalkStrokes()) {
-          if (st.billet_id != b && st.billet_id != -1) continue;
-          if (st.end_time_s < fr.record->t_press_s - 1e-6 || st.start_time_s > fr.record->t_lift_s + 1e-6) continue;
-          fr.chalk_missed_steps += st.missed_steps;
-          fr.chalk_bottomed_steps += st.bottomed_out_steps;
-          fr.chalk_points += static_cast<int>(st.stroke.points.size());
-          for (const auto& p : st.stroke.points) {
-            const Eigen::Vector2d sc = render::surfaceCoordOf(g, p);
-            line::ChalkSample s;
-            if (sc.x() >= 0 && sc.x() <= g.width_m) {
-              s.face = sim::BilletFace::kB;
-              s.across_m = sc.x();
-            } else if (sc.x() > g.width_m && sc.x() <= 2 * g.width_m) {
-              s.face = sim::BilletFace::kA;
-              s.across_m = sc.x() - g.width_m;
-            } else {
-              continue;
-            }
-            s.along_m = sc.y();
-            chalk.push_back(s);
-          }
-        }
-      }
-      fr.deviation = line::measureDeviation(t, chalk, chalk_w);
-      if (fr.record) fr.budget = deviationBudget(simline, spec, cc, b, t, *fr.record, fr.deviation);
-      if (!fr.record) {
-        fr.outcome = "unmarked";
-        fr.reason = "not detected by the 2D cameras";
-        rejectedAt(rejected, b, t, fr);
-        if (fr.rejected_as) {
-          const pipeline::RejectedLine& l = *fr.rejected_as;
-          std::ostringstream why;
-          why << std::fixed << std::setprecision(1) << ": the line there was rejected as "
-              << pipeline::toString(l.reason) << " (" << l.length_mm << " mm long from " << l.start_mm << " mm, "
-              << l.width_mm << " mm wide, score " << l.score << ")";
-          if (fr.rejected_pieces > 1) why << ", the longest of " << fr.rejected_pieces << " pieces rejected there";
-          fr.reason += why.str();
-        }
-      } else {
-        fr.outcome = line::toString(fr.record->outcome);
-        fr.reason = fr.record->reason;
-      }
-      res.flaws.push_back(std::move(fr));
-    }
+    if (!audit_done[static_cast<size_t>(b)]) auditBillet(b);
+    for (FlawResult& fr : audited[static_cast<size_t>(b)]) res.flaws.push_back(std::move(fr));
   }
+  used.resize(ctl.flaws().size(), 0);
   for (size_t i = 0; i < ctl.flaws().size(); ++i) {
     if (!used[i]) res.false_detections.push_back(ctl.flaws()[i]);
   }
@@ -897,6 +921,8 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   if (s.fixed_installation) p.installation_seed = s.seed;
   t.line.twin.max_run_time_s = 1e6;
   t.line.trigger_every_mm = s.trigger_every_mm;
+  t.line.trigger_from_head = s.trigger_from_head;
+  t.line.e1_at_detection_eye = s.e1_at_detection_eye;
   t.line.acquisition_s = s.acquisition_ms * 1e-3;
   t.line.camera3d_fail_probability = s.camera3d_fail_probability;
   t.line.chalk_sensor = s.chalk_sensor;
@@ -939,6 +965,9 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.chalk_contact_min_m = s.chalk_contact_min_mm * 1e-3;
   t.controller.chalk_min_contact_fraction = s.chalk_min_contact_fraction;
   t.controller.max_late_start_m = s.max_late_start_mm * 1e-3;
+  t.controller.tail_frames_grace_s = s.tail_frames_grace_ms * 1e-3;
+  t.controller.coverage_tolerance_mm = s.coverage_tolerance_mm;
+  t.controller.e1_standstill_s = s.e1_standstill_ms * 1e-3;
   t.controller.stroke_gap_m = s.stroke_gap_mm * 1e-3;
   t.controller.preposition = s.preposition;
   t.controller.acquisition_timeout_s = s.acquisition_timeout_ms * 1e-3;

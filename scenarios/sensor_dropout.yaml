@@ -9,3 +9,7 @@ expect:
   p95_dev_mm_max: 2.5
   mean_dev_mm_max: 2.5
   fully_covered_min: 0.5
+  # The dropout must have happened: at least one flaw marked from the static calibration.
+  fallback_min: 0.25
+  # One or two flaws reach Eq. 6: whether their descriptor matched is not this scenario's.
+  descriptor_matched_min: 0

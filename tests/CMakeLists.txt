@@ -71,6 +71,9 @@ target_compile_definitions(test_reloc_rendered PRIVATE BILLETMARK_SCENARIO_DIR="
 billetmark_test(test_registry hal/test_registry.cpp)
 target_link_libraries(test_registry PRIVATE billetmark::hal_sim billetmark::scenarios)
 
+billetmark_test(test_sim_line hal/test_sim_line.cpp)
+target_link_libraries(test_sim_line PRIVATE billetmark::hal_sim)
+
 billetmark_test(test_plant_backends hal/test_plant_backends.cpp)
 target_link_libraries(test_plant_backends PRIVATE billetmark::hal_sim billetmark_trial billetmark::scenarios PkgConfig::MODBUS)
 target_compile_definitions(test_plant_backends PRIVATE BILLETMARK_SCENARIO_DIR="${PROJECT_SOURCE_DIR}/scenarios"

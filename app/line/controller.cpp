@@ -171,6 +171,8 @@ struct BilletTrack {
   int index = 0;
   std::int64_t e1_head = 0;
   std::optional<std::int64_t> e1_tail;
+  std::int64_t e1_head_raw = 0;             ///< E1 as the detection eye saw the head
+  double e1_head_s = 0.0, e1_tail_s = 0.0;  ///< when the detection eye saw the head, the tail
   std::optional<std::int64_t> e2_head;
   /// The tail past encoder E2 (the 3D station's photo-eye fell): E2's count then, when, and the
   /// speed it measured last. From there the billet's travel is the line speed's (a flaw within
@@ -276,6 +278,10 @@ std::string ControllerConfig::validate() const {
   if (!static_calibrated && mode == RelocMode::kNone)
     s << "mode none needs the static 2D camera calibration, and there is none (calibrate --mt-pairs); ";
   if (!(acquisition_timeout_s > 0.0)) s << "controller.acquisition_timeout_s must be > 0; ";
+  if (!(tail_frames_grace_s >= 0.0 && tail_frames_grace_s <= 10.0))
+    s << "controller.tail_frames_grace_s must be in [0, 10]; ";
+  if (!(coverage_tolerance_mm >= 0.0)) s << "controller.coverage_tolerance_mm must be >= 0; ";
+  if (!(e1_standstill_s > 0.0)) s << "controller.e1_standstill_s must be > 0; ";
   if (!(overdraw_m >= 0.0)) s << "controller.overdraw_m must be >= 0; ";
   if (!(pen_lead_s >= 0.0)) s << "controller.pen_lead_s must be >= 0; ";
   if (!(mt_standoff_m * 1e3 > camera_a.face_max_x2d_mm - camera_a.face_min_x2d_mm)) {
@@ -320,6 +326,8 @@ struct LineController::Impl {
     bool said_no_count = false;  ///< a frame came without its latched encoder count
   } watch_a, watch_b;
   bool eye_detection = false, eye_camera3d = false;
+  std::int64_t e1_seen = 0;  ///< E1's count when it last moved while the detection eye saw a billet
+  double e1_seen_s = 0.0;    ///< ... and when
   bool a_tail_left_e2 = false;  ///< some billet's tail has left E2 (BilletTrack::e2_tail)
   int next_billet = 0, next_flaw = 1;
   bool camera3d_busy = false;
@@ -370,6 +378,28 @@ struct LineController::Impl {
     b.det_a->finish();
     b.det_b->finish();
     collectFlaws(b);
+    // A stretch of the billet in no frame at either end: a flaw there cannot have been seen.
+    if (!b.e1_tail) return;
+    const double length_mm = static_cast<double>(*b.e1_tail - b.e1_head) / (cpmE1() * 1e-3);
+    for (auto [det, cam] : {std::pair{b.det_a.get(), dev.camera_a}, std::pair{b.det_b.get(), dev.camera_b}}) {
+      const pipeline::FlawDetector::Coverage c = det->coverage();
+      std::ostringstream m;
+      m << std::fixed << std::setprecision(1);
+      if (!std::isfinite(c.from_mm)) {
+        m << "camera " << cam->name() << ": no frame of billet " << b.index << " (" << length_mm << " mm long)";
+      } else {
+        if (c.from_mm > cfg.coverage_tolerance_mm)
+          m << "camera " << cam->name() << ": billet " << b.index << "'s first " << c.from_mm
+            << " mm from its head were in no frame; a flaw there cannot have been seen";
+        if (length_mm - c.to_mm > cfg.coverage_tolerance_mm) {
+          if (m.tellp() > 0) m << "; ";
+          m << "camera " << cam->name() << ": billet " << b.index << "'s last " << length_mm - c.to_mm
+            << " mm (from " << c.to_mm << " mm to its tail at " << length_mm
+            << " mm) were in no frame; a flaw there cannot have been seen";
+        }
+      }
+      if (m.tellp() > 0) frame_problems.push_back(m.str());
+    }
   }
 
   /// x2d_perspective: the section in the trigger that saw the flaw's start, from the corner glow
@@ -475,6 +505,10 @@ struct LineController::Impl {
           ca.counts_per_mm = cb.counts_per_mm = cpmE1() * 1e-3;
           b.det_a = std::make_unique<pipeline::FlawDetector>(pipeline::Face::kA, ca, cfg.detection);
           b.det_b = std::make_unique<pipeline::FlawDetector>(pipeline::Face::kB, cb, cfg.detection);
+          b.e1_head_raw = *c;
+          b.e1_head_s = dev.clock->nowS();
+          e1_seen = *c;
+          e1_seen_s = b.e1_head_s;
           if (std::getenv("BILLETMARK_DEBUG")) {
             std::fprintf(stderr, "t=%.2f billet %d head at E1 %lld\n", dev.clock->nowS(), b.index,
                          static_cast<long long>(b.e1_head));
@@ -485,6 +519,23 @@ struct LineController::Impl {
         if (auto c = readCount(dev.e1)) {
           BilletTrack& b = billets.back();
           b.e1_tail = *c + static_cast<std::int64_t>(std::llround(cfg.detection_offset_m * cpmE1()));
+          b.e1_tail_s = dev.clock->nowS();
+          // E1 stood still while the eye still saw the billet: its wheel left the billet first
+          // (it stands upstream of the eye). The billet moved on at the speed E1 measured over
+          // it, and its length is read with that travel; its frames stopped with the wheel.
+          const double stood_s = b.e1_tail_s - e1_seen_s;
+          if (stood_s > cfg.e1_standstill_s && e1_seen_s > b.e1_head_s) {
+            const double v_m_s = static_cast<double>(e1_seen - b.e1_head_raw) / cpmE1() / (e1_seen_s - b.e1_head_s);
+            const double missed_m = std::max(0.0, v_m_s * stood_s);
+            *b.e1_tail += static_cast<std::int64_t>(std::llround(missed_m * cpmE1()));
+            std::ostringstream m;
+            m << std::fixed << std::setprecision(2) << "encoder " << dev.e1->name() << " stood still for " << stood_s
+              << " s before the detection eye saw billet " << b.index << "'s tail (" << std::setprecision(1)
+              << missed_m * 1e3 << " mm at the " << std::setprecision(3) << v_m_s
+              << " m/s it measured): its wheel left the billet first, and its length is read with that "
+                 "travel added; E1's wheel belongs at the detection eye, or the frames stop short of the tail";
+            frame_problems.push_back(m.str());
+          }
           // The frames that showed the tail showed what lies behind it too: its end face seen
           // obliquely, the gap, the next billet's head. Nothing there is this billet's surface.
           const double length_mm = static_cast<double>(*b.e1_tail - b.e1_head) / (cpmE1() * 1e-3);
@@ -493,6 +544,14 @@ struct LineController::Impl {
         }
       }
       eye_detection = now;
+    }
+    // While the eye sees a billet, when E1 last moved (its wheel may leave the billet first).
+    if (eye_detection) {
+      const auto r = dev.e1->read();
+      if (r.ok() && r.value->count != e1_seen) {
+        e1_seen = r.value->count;
+        e1_seen_s = dev.clock->nowS();
+      }
     }
     for (auto [cam, face] : {std::pair{dev.camera_a, pipeline::Face::kA},
                              std::pair{dev.camera_b, pipeline::Face::kB}}) {
@@ -518,10 +577,14 @@ struct LineController::Impl {
           watch.said_no_count = true;
         }
         if (billets.empty() || !f.value->encoder_count) continue;
-        BilletTrack& b = billets.back();
-        if (b.detection_finished) continue;
         const std::int64_t count = *f.value->encoder_count;
-        if (count < b.e1_head) continue;  // ahead of the head: nothing of this billet
+        // The billet the frame shows: the latest whose head E1 had counted at its exposure. A
+        // frame exposed before a tail and delivered after the next head is still its billet's.
+        BilletTrack* shown = nullptr;
+        for (auto it = billets.rbegin(); it != billets.rend() && !shown; ++it)
+          if (count >= it->e1_head) shown = &*it;
+        if (!shown || shown->detection_finished) continue;  // ahead of every head, or done
+        BilletTrack& b = *shown;
         if (b.e1_tail && count > *b.e1_tail) {
           finishDetectors(b);  // the frame lies behind the tail: the billet is done
           continue;
@@ -546,6 +609,12 @@ struct LineController::Impl {
                                    pipeline::toString(rep.status) + ": " + rep.message);
         }
       }
+    }
+    // E1's wheel leaves a billet with its tail, and its frames stop: the billet's detection
+    // ends once those still on their way have had their time.
+    for (auto& b : billets) {
+      if (!b.detection_finished && b.e1_tail && dev.clock->nowS() >= b.e1_tail_s + cfg.tail_frames_grace_s)
+        finishDetectors(b);
     }
     for (auto& b : billets)
       if (!b.detection_finished) collectFlaws(b);

@@ -77,6 +77,16 @@ struct ControllerConfig {
   double chalk_offset_m = 1.8;
   double camera3d_offset_m = 0.0;  ///< y_3d = 0 lies this far downstream of the 3D photo-eye, m
   double detection_offset_m = 0.0; ///< 2D row 0 lies this far downstream of the detection eye, m
+  /// Once the detection eye has seen a billet's tail, the 2D frames still on their way (exposed
+  /// before it, not yet delivered) have this long to arrive; then the billet's detection ends,
+  /// its open lines are completed, and any stretch of it in no frame is said, s.
+  double tail_frames_grace_s = 0.2;
+  /// A stretch at either end of a billet longer than this that no 2D frame showed is a frame
+  /// problem (a flaw there cannot have been seen), mm.
+  double coverage_tolerance_mm = 3.0;
+  /// E1 not counting for longer than this while the detection eye still sees the billet, at its
+  /// tail: the wheel has left the billet before the eye, s.
+  double e1_standstill_s = 0.05;
   double acquisition_timeout_s = 3.0;  ///< a 3D acquisition that takes longer is a failure
   double overdraw_m = 0.005;       ///< the chalk starts this early and ends this late, m
   double pen_lead_s = 0.15;        ///< pen down is commanded this long before the start arrives

@@ -131,7 +131,8 @@ struct SimLine::Impl {
   static render::Renderer& renderer() { return render::threadRenderer(); }
   double render_s = 0.0;
   std::vector<std::vector<sim::ChalkStroke>> extra_chalk;
-  std::mt19937_64 fault_rng;
+  std::mt19937_64 fault_rng;  ///< the 3D camera's failures
+  std::mt19937_64 drop_rng;   ///< the 2D frames lost (its own: more frames move nothing else)
   std::mt19937_64 chalk_rng;  ///< the chalk sensor's failures (its own, so nothing else moves)
   MtCameraGeometry geom_a, geom_b;
 
@@ -182,6 +183,7 @@ struct SimLine::Impl {
   CounterUnwrapper trig_unwrap;
   std::int64_t last_trigger_count = 0;
   bool trigger_primed = false;
+  bool last_eye_detection = false;  ///< the detection eye saw a billet after the last step
 
   // ---- 3D camera ----
   struct Cam3D : SimLifecycle<Camera3D> {
@@ -331,19 +333,25 @@ struct SimLine::Impl {
       } else {
         return Result<bool>::failure(Status::kInvalidArgument, "no photo-eye named " + station);
       }
-      for (int b = 0; b < m->twin.billetCount(); ++b) {
-        const double head = m->twin.billetPose(b).translation().y();
-        const double tail = m->twin.billetPointWorld(b, Eigen::Vector3d(0, -m->twin.billetGeometry(b).length_m, 0)).y();
-        if (head >= y && tail <= y) return Result<bool>::success(true);
-      }
-      return Result<bool>::success(false);
+      return Result<bool>::success(m->billetAt(y));
     }
     Status setAlarm(const std::string&, bool) override { return check(); }
   };
   Io io;
 
+  /// The detection photo-eye's station: where the two MT cameras' row 0 meets the faces.
+  static double detectionEyeY(const SimLineConfig& c) {
+    return 0.5 * (mtCameraGeometry(c.camera_a, sim::BilletFace::kA, c.layout).row0_y_m +
+                  mtCameraGeometry(c.camera_b, sim::BilletFace::kB, c.layout).row0_y_m);
+  }
+  static SimLineConfig placeE1(SimLineConfig c) {
+    if (c.e1_at_detection_eye && !c.twin.encoders.empty()) c.twin.encoders[0].y_m = detectionEyeY(c);
+    return c;
+  }
+
   Impl(SimLineConfig c, std::uint64_t s)
-      : cfg(std::move(c)), seed(s), twin(cfg.twin, s), fault_rng(s ^ 0xFA17u), chalk_rng(s ^ 0xC4A1Cu) {
+      : cfg(placeE1(std::move(c))), seed(s), twin(cfg.twin, s), fault_rng(s ^ 0xFA17u), drop_rng(s ^ 0xD809u),
+        chalk_rng(s ^ 0xC4A1Cu) {
     clock.m = this;
     cam_a.m = cam_b.m = this;
     cam_a.face = sim::BilletFace::kA;
@@ -360,6 +368,16 @@ struct SimLine::Impl {
     io.m = this;
     geom_a = mtCameraGeometry(cfg.camera_a, sim::BilletFace::kA, cfg.layout);
     geom_b = mtCameraGeometry(cfg.camera_b, sim::BilletFace::kB, cfg.layout);
+  }
+
+  /// A billet spans station y (what a photo-eye there sees).
+  bool billetAt(double y) const {
+    for (int b = 0; b < twin.billetCount(); ++b) {
+      const double head = twin.billetPose(b).translation().y();
+      const double tail = twin.billetPointWorld(b, Eigen::Vector3d(0, -twin.billetGeometry(b).length_m, 0)).y();
+      if (head >= y && tail <= y) return true;
+    }
+    return false;
   }
 
   render::SceneState scene() const {
@@ -425,14 +443,19 @@ struct SimLine::Impl {
   void afterStep() {
     recordPoses();
     const std::int64_t c = e1.value();
-    if (!trigger_primed) {
+    // The detection eye just saw a head: the trigger counts from here, and takes a frame.
+    const bool eye = billetAt(0.5 * (geom_a.row0_y_m + geom_b.row0_y_m));
+    const bool onto_billet = eye && !last_eye_detection;
+    last_eye_detection = eye;
+    if (!trigger_primed || (onto_billet && cfg.trigger_from_head)) {
       last_trigger_count = c;
       trigger_primed = true;
-      return;
+      if (!onto_billet || !cfg.trigger_from_head) return;
+    } else {
+      const double every = cfg.trigger_every_mm * e1.countsPerMm();
+      if (static_cast<double>(c - last_trigger_count) < every) return;
+      last_trigger_count = c;
     }
-    const double every = cfg.trigger_every_mm * e1.countsPerMm();
-    if (static_cast<double>(c - last_trigger_count) < every) return;
-    last_trigger_count = c;
     if (twin.billetCount() == 0) return;
     const render::SceneState s = scene();
     for (Cam2D* cam : {&cam_a, &cam_b}) {
@@ -446,7 +469,7 @@ struct SimLine::Impl {
       Frame2D f;
       f.image = toMat(img);
       std::uniform_real_distribution<double> u(0.0, 1.0);
-      if (u(fault_rng) < cfg.camera2d_drop_probability) f.image.setTo(0);
+      if (u(drop_rng) < cfg.camera2d_drop_probability) f.image.setTo(0);
       f.timestamp_s = twin.timeS();
       f.frame_id = cam->next_id++;
       f.encoder_count = c;
@@ -485,6 +508,11 @@ Encoder& SimLine::e1() { return impl_->e1; }
 Encoder& SimLine::e2() { return impl_->e2; }
 Manipulator& SimLine::manipulator() { return impl_->manip; }
 IoBus& SimLine::io() { return impl_->io; }
+void SimLine::forgetPoses(int billet) {
+  if (billet >= 0 && static_cast<size_t>(billet) < impl_->history.size())
+    std::vector<Impl::PoseSample>().swap(impl_->history[static_cast<size_t>(billet)]);
+}
+
 std::optional<Eigen::Isometry3d> SimLine::billetPoseAt(int billet, double t_s) const {
   if (billet < 0 || static_cast<size_t>(billet) >= impl_->history.size() || !std::isfinite(t_s)) return std::nullopt;
   const auto& h = impl_->history[static_cast<size_t>(billet)];

@@ -1276,6 +1276,12 @@ std::vector<DetectedFlaw> FlawDetector::takeFlaws() {
 const std::vector<RejectedLine>& FlawDetector::rejected() const { return impl_->rejected_lines; }
 const std::vector<StripPeak>& FlawDetector::lastPeaks() const { return impl_->peaks; }
 const std::vector<FrameReport>& FlawDetector::frames() const { return impl_->reports; }
+FlawDetector::Coverage FlawDetector::coverage() const {
+  Coverage c;
+  if (impl_->stream_start != kInf) c.from_mm = impl_->stream_start;
+  if (std::isfinite(impl_->covered_until)) c.to_mm = impl_->covered_until;
+  return c;
+}
 double FlawDetector::x2dOf(double column) const { return impl_->toX2d(column); }
 double FlawDetector::columnOf(double x2d_mm) const { return impl_->toCol(x2d_mm); }
 

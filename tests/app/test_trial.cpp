@@ -114,6 +114,59 @@ TEST(TrialAccuracy, ATrainComesOntoTheLineAtItsGapAndEveryBilletIsMarked) {
   EXPECT_TRUE(r.false_detections.empty());
 }
 
+// Flaws from a few millimetres behind a billet's head and to a few millimetres before its tail,
+// on a train of two. The 2D cameras are triggered by encoder E1's travel, and E1's wheel rolls
+// on the billet: it stands still in the gap between two billets. The trigger's count starts
+// again at each head, with a frame there, and the wheel stands at the detection eye (the
+// cameras' row 0), so that it counts the whole billet and the frames run on until its tail has
+// passed them. Before, the first 43-52 mm and the last 57 mm of every billet were in no frame:
+// the billet's length was read 57 mm short (the wheel, 57 mm upstream of the eye, left it first),
+// these two flaws were cut by as much, and the one on the last billet was completed only when
+// the run ended, and left unmarked.
+TEST(TrialAccuracy, FlawsAtAHeadAndATailAreSeenWholeOnEveryBilletOfATrain) {
+  app::TrialSpec spec = shortLine("fused");
+  sim::FlawLine head = spec.flaws[0];
+  head.face = sim::BilletFace::kB;
+  head.start_m = 0.005;
+  head.length_m = 0.30;
+  sim::FlawLine tail = spec.flaws[0];
+  tail.start_m = 5.595;  // its end 5 mm before the 6 m billet's tail
+  spec.flaws = {head, tail};
+  spec.billets = 2;
+  spec.gap_m = 0.5;
+  const app::TrialResult r = calibrateAndRun(spec);
+  ASSERT_EQ(r.error, "");
+  ASSERT_EQ(r.flaws.size(), 4u);
+  for (const std::string& a : r.alarms) EXPECT_EQ(a.find("in no frame"), std::string::npos) << a;
+  for (const app::FlawResult& f : r.flaws) {
+    SCOPED_TRACE("billet " + std::to_string(f.billet) + ", flaw from " + std::to_string(f.truth.start_m) + " m");
+    ASSERT_TRUE(f.record.has_value()) << f.reason;
+    EXPECT_NEAR(f.record->detection.start_mm, f.truth.start_m * 1e3, 3.0);
+    EXPECT_NEAR(f.record->detection.length_mm, f.truth.length_m * 1e3, 6.0);
+    EXPECT_NE(f.outcome, "unmarked") << f.reason;
+    EXPECT_TRUE(f.deviation.fully_covered) << f.deviation.covered_fraction;
+  }
+  EXPECT_TRUE(r.false_detections.empty());
+
+  // The line as it was: the wheel 57 mm upstream of the eye, the trigger's count running on
+  // through the gap. The stretches in no frame are said, per camera and billet.
+  spec.line.trigger_from_head = false;
+  spec.line.e1_at_detection_eye = false;
+  const app::TrialResult was = calibrateAndRun(spec);
+  ASSERT_EQ(was.error, "");
+  // E1 stands still for the last 57 mm of each billet: the controller says so, and reads the
+  // length with that travel (the tail flaw is still not cut short of its end by the length).
+  int first = 0, last = 0, stood = 0;
+  for (const std::string& a : was.alarms) {
+    first += a.find("mm from its head were in no frame") != std::string::npos;
+    last += a.find("mm to its tail at 6000.0 mm) were in no frame") != std::string::npos;
+    stood += a.find("its wheel left the billet first") != std::string::npos;
+  }
+  EXPECT_EQ(first, 4) << "the heads' first stretch, on both cameras";
+  EXPECT_EQ(last, 4) << "the tails' last stretch, on both cameras";
+  EXPECT_EQ(stood, 2) << "once per billet";
+}
+
 // A flaw whose end lies within the chalk offset of the tail: the tail leaves encoder E2 (at the
 // 3D camera) before the stroke ends, and E2 then rolls on nothing. Before, the billet's travel
 // froze with E2's count, the stroke never ended and the flaw was left "the run ended before the
@@ -462,13 +515,20 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(defaults.controller.detection.edge_search_mm, base.detection.edge_search_mm);
   EXPECT_DOUBLE_EQ(defaults.controller.detection.edge_pair_tolerance_mm, base.detection.edge_pair_tolerance_mm);
   EXPECT_DOUBLE_EQ(defaults.controller.pen_lead_s, defaults.line.twin.manipulator.pen_time_s);
+  EXPECT_DOUBLE_EQ(defaults.controller.tail_frames_grace_s, base.tail_frames_grace_s);
+  EXPECT_DOUBLE_EQ(defaults.controller.coverage_tolerance_mm, base.coverage_tolerance_mm);
+  EXPECT_DOUBLE_EQ(defaults.controller.e1_standstill_s, base.e1_standstill_s);
+  EXPECT_TRUE(defaults.line.trigger_from_head);
+  EXPECT_TRUE(defaults.line.e1_at_detection_eye);
 
   const app::TrialSpec set = app::scenarioTrialSpec(scenarios::loadScenario(
       nominal, {"marking.overdraw_mm=8", "marking.pen_lead_ms=220", "marking.move_speed_m_s=0.6",
                 "marking.press_depth_mm=3", "marking.chalk_contact_min_mm=1.5", "marking.chalk_min_contact_fraction=0.6",
                 "marking.max_late_start_mm=20", "sensors.acquisition_timeout_ms=1500", "relocalization.line_frames=5",
                 "refresh.lead_s=3", "refresh.min_s=1.5", "refresh.guard_s=0.5", "refresh.max_shift_mm=6",
-                "refresh.crop_half_mm=200", "refresh.pixel_step=3", "refresh.quantum_ms=50", "detection.edge_search_mm=30", "detection.edge_pair_tolerance_mm=2"}));
+                "refresh.crop_half_mm=200", "refresh.pixel_step=3", "refresh.quantum_ms=50", "detection.edge_search_mm=30", "detection.edge_pair_tolerance_mm=2",
+                "detection.tail_frames_grace_ms=400", "detection.coverage_tolerance_mm=5", "detection.e1_standstill_ms=20",
+                "sensors.trigger_from_head=false", "sensors.e1_at_detection_eye=false"}));
   EXPECT_DOUBLE_EQ(set.controller.overdraw_m, 0.008);
   EXPECT_DOUBLE_EQ(set.controller.pen_lead_s, 0.22);
   EXPECT_DOUBLE_EQ(set.controller.move_speed_m_s, 0.6);
@@ -487,6 +547,11 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(set.controller.refresh_latency_quantum_s, 0.05);
   EXPECT_DOUBLE_EQ(set.controller.detection.edge_search_mm, 30.0);
   EXPECT_DOUBLE_EQ(set.controller.detection.edge_pair_tolerance_mm, 2.0);
+  EXPECT_DOUBLE_EQ(set.controller.tail_frames_grace_s, 0.4);
+  EXPECT_DOUBLE_EQ(set.controller.coverage_tolerance_mm, 5.0);
+  EXPECT_DOUBLE_EQ(set.controller.e1_standstill_s, 0.02);
+  EXPECT_FALSE(set.line.trigger_from_head);
+  EXPECT_FALSE(set.line.e1_at_detection_eye);
   EXPECT_EQ(set.controller.validate(), "");
 }
 

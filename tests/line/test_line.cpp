@@ -106,7 +106,13 @@ TEST(Controller, ConfigurationIsCheckedByName) {
   c.tick_s = 0;
   c.fusion.h2_m = 0;
   c.mt_standoff_m = 0.1;  // nearer than the face is wide
+  c.tail_frames_grace_s = -0.1;
+  c.coverage_tolerance_mm = std::nan("");
+  c.e1_standstill_s = 0;
   const std::string e = c.validate();
+  EXPECT_NE(e.find("controller.tail_frames_grace_s"), std::string::npos);
+  EXPECT_NE(e.find("controller.coverage_tolerance_mm"), std::string::npos);
+  EXPECT_NE(e.find("controller.e1_standstill_s"), std::string::npos);
   EXPECT_NE(e.find("controller.chalk_offset_m"), std::string::npos);
   EXPECT_NE(e.find("controller.tick_s"), std::string::npos);
   EXPECT_NE(e.find("h2"), std::string::npos);

@@ -4,7 +4,8 @@
 //
 // - Clock: virtual time; waitUntil steps the physics.
 // - Camera2D A/B: a frame every trigger_every_mm of E1's travel, rendered at that instant, the
-//   E1 count latched with it.
+//   E1 count latched with it; the count restarts, and a frame is taken, when the detection eye
+//   sees a head (trigger_from_head).
 // - Camera3D: trigger() freezes the scene at exposure; fetch() returns it rendered once
 //   acquisition_s has passed (structured light takes 0.5-1 s).
 // - Encoders: the twin's 32-bit counters, unwrapped to 64 bits.
@@ -35,6 +36,17 @@ struct SimLineConfig {
   render::MtSurface mt_surface;               ///< false indications on every billet
   render::WetPatches wet;                     ///< cleaning leftovers on every billet
   double trigger_every_mm = 100.0;            ///< 2D frames every this much of E1's travel
+  /// The trigger's count of E1's travel restarts when the detection eye sees a head, with a frame
+  /// there: the first frame shows the head at its row 0. Without it the count runs on from the
+  /// billet before (E1 stands still in the gap), and the first frame may come up to
+  /// trigger_every_mm later, the head's first stretch in no frame.
+  bool trigger_from_head = true;
+  /// E1's wheel stands at the detection photo-eye (the 2D cameras' row 0), whatever
+  /// twin.encoders[0].y_m says: it leaves a billet as the eye sees its tail, so E1 counts the
+  /// whole billet between the eye's edges, and the frames run on until the tail is at row 0 (the
+  /// frames reach upstream of it). A wheel further upstream stops while the last stretch of the
+  /// billet is still to pass the cameras.
+  bool e1_at_detection_eye = true;
   double acquisition_s = 0.7;                 ///< 3D acquisition time
   bool camera3d_fails = false;                ///< sensor dropout: every 3D fetch fails
   double camera3d_fail_probability = 0.0;     ///< ... or this share of them
@@ -91,6 +103,8 @@ class SimLine {
   /// at time t_s, interpolated in the history kept every truth_history_every_s while any of the
   /// billet is within kAuditMarginM of the 3D camera, the chalk or between; nullopt outside that.
   std::optional<Eigen::Isometry3d> billetPoseAt(int billet, double t_s) const;
+  /// Drops billet `billet`'s pose history (its audit is done): billetPoseAt has none of it after.
+  void forgetPoses(int billet);
   /// Time spent rendering, s of wall time (for the report).
   double renderSeconds() const;
 

@@ -16,8 +16,8 @@
 #include <opencv2/core.hpp>
 
 #include <cstdint>
-#include <memory>
 #include <limits>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -208,6 +208,13 @@ class FlawDetector {
   const std::vector<StripPeak>& lastPeaks() const;
   /// Per-frame reports so far.
   const std::vector<FrameReport>& frames() const;
+  /// The stretch of the billet the frames so far have shown, along from its head (mm): from the
+  /// first row of the first frame to the last row processed. Both infinite before any frame.
+  struct Coverage {
+    double from_mm = std::numeric_limits<double>::infinity();
+    double to_mm = -std::numeric_limits<double>::infinity();
+  };
+  Coverage coverage() const;
 
   /// x_2d of a column and back, under this camera's mounting.
   double x2dOf(double column) const;

@@ -18,6 +18,7 @@ struct ScenarioExpect {
   std::optional<double> fully_covered_min; ///< share of flaws fully covered, at least
   std::optional<double> fully_covered_max; ///< ... at most (for the `none` baseline)
   std::optional<double> marked_min;        ///< share marked or marked_fallback, at least
+  std::optional<double> fallback_min;      ///< share marked_fallback, at least (a fallback scenario's)
   std::optional<int> unmarked_max;         ///< unmarked flaws, at most
   std::optional<double> detected_min;      ///< share of true flaws the 2D detection reported
   std::optional<int> false_detections_max; ///< reported flaws that match no true one, at most
@@ -68,6 +69,8 @@ struct Scenario {
   double perturbation_scale = 1.0;
   // sensors
   double trigger_every_mm = 100.0;
+  bool trigger_from_head = true;    ///< the 2D trigger restarts, with a frame, at each billet's head
+  bool e1_at_detection_eye = true;  ///< E1's wheel at the detection photo-eye (hal::SimLineConfig)
   double acquisition_ms = 700.0;
   double camera3d_fail_probability = 0.0;
   double camera2d_drop_probability = 0.0;
@@ -96,6 +99,10 @@ struct Scenario {
   double descriptor_search_half_mm = 8.0;  ///< search window half-size, across and along
   double descriptor_mask_half_width_mm = 7.0;  ///< the flaw's own band left out of D (0: off)
   double fusion_h2_mm = 1.0;          ///< Eq. 6: P_sif is taken when within this of P_proj
+  // a billet's ends at the detection station (line::ControllerConfig)
+  double tail_frames_grace_ms = 200.0;  ///< after the tail, frames still on their way have this long
+  double coverage_tolerance_mm = 3.0;   ///< a longer stretch at an end in no frame is a frame problem
+  double e1_standstill_ms = 50.0;       ///< E1 still this long before the tail: its wheel left first
   // marking (the controller's chalk; a site tunes these to its manipulator and pen)
   double overdraw_mm = 5.0;           ///< the chalk starts this early and ends this late
   double pen_lead_ms = -1.0;          ///< pen down commanded this long before the start; < 0: the pen's own time
