@@ -172,6 +172,7 @@ struct BilletTrack {
   std::int64_t e1_head = 0;
   std::optional<std::int64_t> e1_tail;
   std::int64_t e1_head_raw = 0;             ///< E1 as the detection eye saw the head
+  double e1_clear_s = 0.0;                  ///< the eye's last reading without it, before the head
   double e1_head_s = 0.0, e1_tail_s = 0.0;  ///< when the detection eye saw the head, the tail
   std::optional<std::int64_t> e2_head;
   /// The tail past encoder E2 (the 3D station's photo-eye fell): E2's count then, when, and the
@@ -328,6 +329,7 @@ struct LineController::Impl {
   bool eye_detection = false, eye_camera3d = false;
   std::int64_t e1_seen = 0;  ///< E1's count when it last moved while the detection eye saw a billet
   double e1_seen_s = 0.0;    ///< ... and when
+  double detection_clear_s = 0.0;  ///< the detection eye's last reading without a billet
   bool a_tail_left_e2 = false;  ///< some billet's tail has left E2 (BilletTrack::e2_tail)
   int next_billet = 0, next_flaw = 1;
   bool camera3d_busy = false;
@@ -507,6 +509,7 @@ struct LineController::Impl {
           b.det_b = std::make_unique<pipeline::FlawDetector>(pipeline::Face::kB, cb, cfg.detection);
           b.e1_head_raw = *c;
           b.e1_head_s = dev.clock->nowS();
+          b.e1_clear_s = detection_clear_s;
           e1_seen = *c;
           e1_seen_s = b.e1_head_s;
           if (std::getenv("BILLETMARK_DEBUG")) {
@@ -544,6 +547,7 @@ struct LineController::Impl {
         }
       }
       eye_detection = now;
+      if (!now) detection_clear_s = dev.clock->nowS();
     }
     // While the eye sees a billet, when E1 last moved (its wheel may leave the billet first).
     if (eye_detection) {
@@ -578,11 +582,13 @@ struct LineController::Impl {
         }
         if (billets.empty() || !f.value->encoder_count) continue;
         const std::int64_t count = *f.value->encoder_count;
-        // The billet the frame shows: the latest whose head E1 had counted at its exposure. A
+        // The billet the frame shows: the latest whose head E1 had counted at its exposure, or
+        // that the eye saw come between its last two readings before the exposure (the frame the
+        // eye's edge triggers: its count lies short of the head's, read up to a tick later). A
         // frame exposed before a tail and delivered after the next head is still its billet's.
         BilletTrack* shown = nullptr;
         for (auto it = billets.rbegin(); it != billets.rend() && !shown; ++it)
-          if (count >= it->e1_head) shown = &*it;
+          if (count >= it->e1_head || f.value->timestamp_s > it->e1_clear_s) shown = &*it;
         if (!shown || shown->detection_finished) continue;  // ahead of every head, or done
         BilletTrack& b = *shown;
         if (b.e1_tail && count > *b.e1_tail) {

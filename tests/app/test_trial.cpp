@@ -115,14 +115,16 @@ TEST(TrialAccuracy, ATrainComesOntoTheLineAtItsGapAndEveryBilletIsMarked) {
 }
 
 // Flaws from a few millimetres behind a billet's head and to a few millimetres before its tail,
-// on a train of two. The 2D cameras are triggered by encoder E1's travel, and E1's wheel rolls
+// on a train of four. The 2D cameras are triggered by encoder E1's travel, and E1's wheel rolls
 // on the billet: it stands still in the gap between two billets. The trigger's count starts
 // again at each head, with a frame there, and the wheel stands at the detection eye (the
 // cameras' row 0), so that it counts the whole billet and the frames run on until its tail has
 // passed them. Before, the first 43-52 mm and the last 57 mm of every billet were in no frame:
 // the billet's length was read 57 mm short (the wheel, 57 mm upstream of the eye, left it first),
 // these two flaws were cut by as much, and the one on the last billet was completed only when
-// the run ended, and left unmarked.
+// the run ended, and left unmarked. The frame the eye's edge triggers is exposed up to a
+// controller tick before the controller reads the eye and E1 (its count short of the head's):
+// it is the new billet's all the same (on a train of 20, billets 3 on lost their first 99 mm).
 TEST(TrialAccuracy, FlawsAtAHeadAndATailAreSeenWholeOnEveryBilletOfATrain) {
   app::TrialSpec spec = shortLine("fused");
   sim::FlawLine head = spec.flaws[0];
@@ -132,11 +134,11 @@ TEST(TrialAccuracy, FlawsAtAHeadAndATailAreSeenWholeOnEveryBilletOfATrain) {
   sim::FlawLine tail = spec.flaws[0];
   tail.start_m = 5.595;  // its end 5 mm before the 6 m billet's tail
   spec.flaws = {head, tail};
-  spec.billets = 2;
+  spec.billets = 4;
   spec.gap_m = 0.5;
   const app::TrialResult r = calibrateAndRun(spec);
   ASSERT_EQ(r.error, "");
-  ASSERT_EQ(r.flaws.size(), 4u);
+  ASSERT_EQ(r.flaws.size(), 8u);
   for (const std::string& a : r.alarms) EXPECT_EQ(a.find("in no frame"), std::string::npos) << a;
   for (const app::FlawResult& f : r.flaws) {
     SCOPED_TRACE("billet " + std::to_string(f.billet) + ", flaw from " + std::to_string(f.truth.start_m) + " m");
@@ -152,6 +154,7 @@ TEST(TrialAccuracy, FlawsAtAHeadAndATailAreSeenWholeOnEveryBilletOfATrain) {
   // through the gap. The stretches in no frame are said, per camera and billet.
   spec.line.trigger_from_head = false;
   spec.line.e1_at_detection_eye = false;
+  spec.billets = 2;
   const app::TrialResult was = calibrateAndRun(spec);
   ASSERT_EQ(was.error, "");
   // E1 stands still for the last 57 mm of each billet: the controller says so, and reads the
