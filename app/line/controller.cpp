@@ -399,6 +399,24 @@ struct LineController::Impl {
             << " mm (from " << c.to_mm << " mm to its tail at " << length_mm
             << " mm) were in no frame; a flaw there cannot have been seen";
         }
+        // Between frames: one line for the billet, with the longest stretch.
+        int n = 0;
+        double total = 0.0;
+        std::pair<double, double> longest{0.0, 0.0};
+        for (const auto& g : c.gaps_mm) {
+          if (g.second - g.first <= cfg.coverage_tolerance_mm) continue;
+          ++n;
+          total += g.second - g.first;
+          if (g.second - g.first > longest.second - longest.first) longest = g;
+        }
+        if (n > 0) {
+          if (m.tellp() > 0) m << "; ";
+          m << "camera " << cam->name() << ": " << n << " stretch" << (n > 1 ? "es" : "") << " of billet "
+            << b.index << " between frames, " << total << " mm in all, were in no frame (the longest "
+            << longest.second - longest.first << " mm from " << longest.first
+            << " mm): a flaw there cannot have been seen whole (frames triggered further apart than "
+               "they reach along?)";
+        }
       }
       if (m.tellp() > 0) frame_problems.push_back(m.str());
     }

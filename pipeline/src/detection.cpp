@@ -293,6 +293,7 @@ struct FlawDetector::Impl {
   std::optional<std::int64_t> last_count;
   double covered_until = -kInf;  // along position up to which rows have been processed
   double stream_start = kInf;
+  std::vector<std::pair<double, double>> gaps;  // stretches between frames no frame showed, mm
   long strip_counter = 0;
   bool finished = false;
 
@@ -1204,6 +1205,10 @@ FrameReport FlawDetector::push(const cv::Mat& frame, std::int64_t encoder_count)
     blind = FrameStatus::kSaturated;
     blind_msg = "frame is saturated";
   }
+  // Rows between the last frame's and this one's that no frame showed: the trigger's pitch
+  // longer than a frame's reach along, or frames lost on the way.
+  if (std::isfinite(m.covered_until) && base - 0.5 * mpa > m.covered_until + 1e-6)
+    m.gaps.push_back({m.covered_until, base - 0.5 * mpa});
   if (m.stream_start == kInf) m.stream_start = base + k0 * mpa;
   if (blind != FrameStatus::kOk) {
     for (Track& t : m.open) t.blind = true;
@@ -1280,6 +1285,7 @@ FlawDetector::Coverage FlawDetector::coverage() const {
   Coverage c;
   if (impl_->stream_start != kInf) c.from_mm = impl_->stream_start;
   if (std::isfinite(impl_->covered_until)) c.to_mm = impl_->covered_until;
+  c.gaps_mm = impl_->gaps;
   return c;
 }
 double FlawDetector::x2dOf(double column) const { return impl_->toX2d(column); }

@@ -170,6 +170,24 @@ TEST(TrialAccuracy, FlawsAtAHeadAndATailAreSeenWholeOnEveryBilletOfATrain) {
   EXPECT_EQ(stood, 2) << "once per billet";
 }
 
+// 2D frames triggered further apart than they reach along the billet (about 100 mm each): the
+// stretches between them are in no frame, and the run says so, once per camera and billet.
+// Before, nothing did: on the nominal billet, every 150 mm, 1 of 4 flaws was missed, none fully
+// covered, and 3 false detections came, without an alarm.
+TEST(TrialAccuracy, FramesTriggeredFurtherApartThanTheyReachAreSaid) {
+  app::TrialSpec spec = shortLine("fused", {"sensors.trigger_every_mm=150"});
+  const app::TrialResult r = calibrateAndRun(spec);
+  ASSERT_EQ(r.error, "");
+  int said = 0;
+  for (const std::string& a : r.alarms) {
+    if (a.find("between frames") == std::string::npos) continue;
+    ++said;
+    EXPECT_NE(a.find("were in no frame"), std::string::npos) << a;
+    EXPECT_NE(a.find("billet 0"), std::string::npos) << a;
+  }
+  EXPECT_EQ(said, 2) << "one for each camera";
+}
+
 // A flaw whose end lies within the chalk offset of the tail: the tail leaves encoder E2 (at the
 // 3D camera) before the stroke ends, and E2 then rolls on nothing. Before, the billet's travel
 // froze with E2's count, the stroke never ended and the flaw was left "the run ended before the

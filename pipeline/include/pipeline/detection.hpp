@@ -20,6 +20,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "pipeline/descriptor.hpp"
@@ -209,10 +210,13 @@ class FlawDetector {
   /// Per-frame reports so far.
   const std::vector<FrameReport>& frames() const;
   /// The stretch of the billet the frames so far have shown, along from its head (mm): from the
-  /// first row of the first frame to the last row processed. Both infinite before any frame.
+  /// first row of the first frame to the last row processed (both infinite before any frame),
+  /// and the stretches within it between frames that no frame showed.
   struct Coverage {
     double from_mm = std::numeric_limits<double>::infinity();
     double to_mm = -std::numeric_limits<double>::infinity();
+    /// Stretches between two frames that neither showed (from, to), mm along.
+    std::vector<std::pair<double, double>> gaps_mm;
   };
   Coverage coverage() const;
 
