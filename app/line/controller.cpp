@@ -385,19 +385,26 @@ struct LineController::Impl {
     const double length_mm = static_cast<double>(*b.e1_tail - b.e1_head) / (cpmE1() * 1e-3);
     for (auto [det, cam] : {std::pair{b.det_a.get(), dev.camera_a}, std::pair{b.det_b.get(), dev.camera_b}}) {
       const pipeline::FlawDetector::Coverage c = det->coverage();
+      std::vector<std::string> unseen;
       std::ostringstream m;
       m << std::fixed << std::setprecision(1);
+      auto said = [&] {
+        unseen.push_back(m.str());
+        m.str("");
+      };
       if (!std::isfinite(c.from_mm)) {
-        m << "camera " << cam->name() << ": no frame of billet " << b.index << " (" << length_mm << " mm long)";
+        m << "no frame of billet " << b.index << " (" << length_mm << " mm long)";
+        said();
       } else {
-        if (c.from_mm > cfg.coverage_tolerance_mm)
-          m << "camera " << cam->name() << ": billet " << b.index << "'s first " << c.from_mm
+        if (c.from_mm > cfg.coverage_tolerance_mm) {
+          m << "billet " << b.index << "'s first " << c.from_mm
             << " mm from its head were in no frame; a flaw there cannot have been seen";
+          said();
+        }
         if (length_mm - c.to_mm > cfg.coverage_tolerance_mm) {
-          if (m.tellp() > 0) m << "; ";
-          m << "camera " << cam->name() << ": billet " << b.index << "'s last " << length_mm - c.to_mm
-            << " mm (from " << c.to_mm << " mm to its tail at " << length_mm
-            << " mm) were in no frame; a flaw there cannot have been seen";
+          m << "billet " << b.index << "'s last " << length_mm - c.to_mm << " mm (from " << c.to_mm
+            << " mm to its tail at " << length_mm << " mm) were in no frame; a flaw there cannot have been seen";
+          said();
         }
         // Between frames: one line for the billet, with the longest stretch.
         int n = 0;
@@ -410,15 +417,17 @@ struct LineController::Impl {
           if (g.second - g.first > longest.second - longest.first) longest = g;
         }
         if (n > 0) {
-          if (m.tellp() > 0) m << "; ";
-          m << "camera " << cam->name() << ": " << n << " stretch" << (n > 1 ? "es" : "") << " of billet "
-            << b.index << " between frames, " << total << " mm in all, were in no frame (the longest "
-            << longest.second - longest.first << " mm from " << longest.first
-            << " mm): a flaw there cannot have been seen whole (frames triggered further apart than "
-               "they reach along?)";
+          m << n << " stretch" << (n > 1 ? "es" : "") << " of billet " << b.index << " between frames, " << total
+            << " mm in all, were in no frame (the longest " << longest.second - longest.first << " mm from "
+            << longest.first << " mm): a flaw there cannot have been seen whole (frames triggered further "
+            << "apart than they reach along?)";
+          said();
         }
       }
-      if (m.tellp() > 0) frame_problems.push_back(m.str());
+      if (unseen.empty()) continue;
+      std::string problem = "camera " + cam->name() + ": " + unseen[0];
+      for (size_t i = 1; i < unseen.size(); ++i) problem += "; " + unseen[i];
+      frame_problems.push_back(problem);
     }
   }
 

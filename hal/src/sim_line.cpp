@@ -135,6 +135,7 @@ struct SimLine::Impl {
   std::mt19937_64 drop_rng;   ///< the 2D frames lost (its own: more frames move nothing else)
   std::mt19937_64 chalk_rng;  ///< the chalk sensor's failures (its own, so nothing else moves)
   MtCameraGeometry geom_a, geom_b;
+  double eye_y = 0.0;  ///< the detection photo-eye's station (detectionEyeY), m
 
   // ---- clock ----
   struct ClockImpl : Clock {
@@ -325,7 +326,7 @@ struct SimLine::Impl {
       if (s != Status::kOk) return Result<bool>::failure(s, "io not running");
       double y = 0.0;
       if (station == "detection") {
-        y = 0.5 * (m->geom_a.row0_y_m + m->geom_b.row0_y_m);
+        y = m->eye_y;
       } else if (station == "camera3d") {
         y = m->cfg.camera3d.T_world_camera.translation().y();
       } else if (station == "chalk") {
@@ -368,6 +369,7 @@ struct SimLine::Impl {
     io.m = this;
     geom_a = mtCameraGeometry(cfg.camera_a, sim::BilletFace::kA, cfg.layout);
     geom_b = mtCameraGeometry(cfg.camera_b, sim::BilletFace::kB, cfg.layout);
+    eye_y = detectionEyeY(cfg);
   }
 
   /// A billet spans station y (what a photo-eye there sees).
@@ -444,7 +446,7 @@ struct SimLine::Impl {
     recordPoses();
     const std::int64_t c = e1.value();
     // The detection eye just saw a head: the trigger counts from here, and takes a frame.
-    const bool eye = billetAt(0.5 * (geom_a.row0_y_m + geom_b.row0_y_m));
+    const bool eye = billetAt(eye_y);
     const bool onto_billet = eye && !last_eye_detection;
     last_eye_detection = eye;
     if (!trigger_primed || (onto_billet && cfg.trigger_from_head)) {

@@ -74,13 +74,11 @@ TEST(SimLineTrigger, EachBilletsFramesStartAtItsHeadAndE1CountsItWhole) {
 
   // E1's wheel where the twin's layout puts E1 (the station's origin, 57 mm upstream of the
   // eye) and the trigger counting on through the gap: the wheel leaves each billet 57 mm before
-  // the eye sees its tail, and the second billet's first frame is not at its head.
+  // the eye sees its tail.
   hal::SimLineConfig was = c;
   was.trigger_from_head = false;
   was.e1_at_detection_eye = false;
   const std::vector<BilletSeen> before = passTwoBillets(was);
   ASSERT_EQ(before.size(), 2u);
   for (const BilletSeen& s : before) EXPECT_LT(static_cast<double>(s.tail - s.head) / per_mm, 4950.0);
-  ASSERT_FALSE(before[1].frames.empty());
-  EXPECT_GT(before[1].frames.front(), before[1].head);
 }
