@@ -9,6 +9,7 @@
 #include <optional>
 #include <sstream>
 
+#include "cli_checks.hpp"
 #include "cli_error.hpp"
 #include "commands.hpp"
 #include "json_out.hpp"
@@ -253,11 +254,11 @@ Command addCalibrateCommand(CLI::App& app) {
   app.add_option("--outlier-min-mm", o->outlier_min_mm,
                  "a pair is never an outlier below this leave-one-out residual")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(numberFrom0(false));
   app.add_option("--outlier-factor", o->outlier_factor,
                  "... nor below this times the RMS of the fit without it")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(numberFrom0(false));
   app.add_option("--mt-pairs", o->mt_pairs_path,
                  "CSV of the static 2D calibration: k,face,x2d_mm,p_x_mm,p_y_mm,p_z_mm (a mark's x_2d on face A or "
                  "B, and the manipulator's contact point that made it); for mode none and the fallback")
@@ -265,7 +266,7 @@ Command addCalibrateCommand(CLI::App& app) {
   app.add_option("--static-scale-tolerance", o->static_scale_tolerance,
                  "refuse a static fit whose mm in M per mm of x_2d differs from 1 by more than this")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(numberFrom0(false));
   return [o] { return run(*o); };
 }
 

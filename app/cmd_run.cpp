@@ -12,6 +12,7 @@
 #include <limits>
 #include <sstream>
 
+#include "cli_checks.hpp"
 #include "cli_error.hpp"
 #include "commands.hpp"
 #include "json_out.hpp"
@@ -56,6 +57,7 @@ Json flawJson(const FlawResult& f, int trial) {
     j["fusion_branch"] = r.fusion_branch;
     j["descriptor_distance"] = rounded(r.descriptor_distance, 1e-4);
     j["has_d2d"] = r.detection.descriptor.has_value();
+    if (!r.detection.descriptor) j["d2d_note"] = r.detection.descriptor_note;  // why the 2D side has none
     j["late"] = r.late;
     j["chalk_holder"] = chalkHolderJson(r);
     j["refresh_shift_cam_mm"] = vecMm(r.refresh_shift_cam);
@@ -179,6 +181,9 @@ std::vector<std::string> checkExpect(const scenarios::ScenarioExpect& e, const S
   if (e.false_detections_max && s.false_det > *e.false_detections_max) {
     fail("false_detections " + std::to_string(s.false_det) + " > " + std::to_string(*e.false_detections_max));
   }
+  if (e.alarms_max && s.alarms > *e.alarms_max) {
+    fail("alarms " + std::to_string(s.alarms) + " > " + std::to_string(*e.alarms_max) + " (report.json's alarms)");
+  }
   if (e.descriptor_matched_min) {
     int fused = 0, matched = 0;
     for (const auto& [branch, n] : s.branches) {
@@ -247,12 +252,15 @@ struct RunOptions {
   std::string out_dir;
   std::string mode;
   int sample_every = 10;
+  double samples_max_mb = 100.0;
   int jobs = 0;
   std::string site;
   std::string record;
 };
 
 int runCommand(const RunOptions& o) {
+  if (!std::isfinite(o.samples_max_mb) || o.samples_max_mb < 0 || o.samples_max_mb > 1.0e9)
+    throw CliError("--samples-max-mb: must be a number of MB from 0 (no limit) to 1e9");
   scenarios::Scenario sc = scenarios::loadScenario(o.scenario, o.sets);
   if (!o.mode.empty()) {
     line::RelocMode m;
@@ -302,6 +310,7 @@ int runCommand(const RunOptions& o) {
   TrialSpec first = spec;
   first.controller.sample_dir = o.sample_every > 0 ? (dir / "samples").string() : std::string();
   first.controller.sample_every = o.sample_every;
+  first.controller.sample_budget_bytes = static_cast<std::uint64_t>(std::llround(o.samples_max_mb * 1024.0 * 1024.0));
   first.scene_vtm = (dir / "scene.vtm").string();
   // The session holds the recorded device calls and what `replay` needs to rebuild the
   // controller: the scenario as given, the calibration found, and what the controller reported.
@@ -402,6 +411,13 @@ int runCommand(const RunOptions& o) {
                          {"touching_steps", st.touching_steps}, {"missed_steps", st.missed_steps},
                          {"bottomed_out_steps", st.bottomed_out_steps}});
   report["chalk_strokes"] = strokes;
+  {
+    const line::SampleLog& l = results.front().samples;
+    report["samples"] = {{"every", o.sample_every}, {"max_mb", o.samples_max_mb}, {"files", l.written},
+                         {"mb", rounded(l.bytes / (1024.0 * 1024.0), 0.1)}, {"frames_skipped", l.skipped},
+                         {"note", l.note}};
+    if (!l.note.empty()) std::cerr << "billetmark: samples/: " << l.note << "; " << l.skipped << " frames not written\n";
+  }
   std::ofstream(dir / "report.json") << report.dump(2) << "\n";
   writeFlawsCsv(dir / "flaws.csv", results, sc.mode, o.first_trial);
   // The deviation of each flaw, as a plot.
@@ -576,10 +592,13 @@ Command addRunCommand(CLI::App& app) {
   app.add_option("--first-trial", o->first_trial,
                  "Index of the first trial (its seed is that trial's in a longer run: --first-trial 3 --trials 1 "
                  "repeats trial 3 alone, with its sample frames and scene)")
-      ->check(CLI::NonNegativeNumber)->capture_default_str();
+      ->check(numberFrom0(true))->capture_default_str();
   app.add_option("--mode", o->mode, "Relocalization mode: none, projection, descriptor, fused, line");
   app.add_option("--samples-every", o->sample_every,
                  "Write every N-th 2D frame and every 3D frame of the first trial to OUT/samples (0: none)")
+      ->capture_default_str();
+  app.add_option("--samples-max-mb", o->samples_max_mb,
+                 "The samples' budget on disk, MB, half for the 2D frames and half for the 3D ones (0: no limit); the report says what was not written")
       ->capture_default_str();
   app.add_option("--jobs", o->jobs, "Trials run at once (0: one more than the cores)")->capture_default_str();
   app.add_option("--site", o->site, "Site file: the backend of each device (default: every device sim)")

@@ -28,6 +28,7 @@ Summary summarize(const std::vector<TrialResult>& trials) {
   std::vector<double> devs;
   for (const auto& t : trials) {
     s.false_det += static_cast<int>(t.false_detections.size());
+    s.alarms += static_cast<int>(t.alarms.size());
     for (const auto& c : t.rejected) ++s.rejects[pipeline::toString(c.line.reason)];
     for (const auto& f : t.flaws) {
       ++s.flaws;

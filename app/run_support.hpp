@@ -32,6 +32,7 @@ struct Summary {
   std::map<std::string, std::vector<DeviationBudget>> budgets;  ///< per face ("A", "B")
   std::map<std::string, int> rejects;  ///< candidate lines the 2D detectors rejected, by reason
   int missed_rejected = 0;             ///< flaws not detected where a candidate was rejected
+  int alarms = 0;                      ///< operator alarms and frame problems, every trial
 };
 
 /// The budget's terms by name, in report order.

@@ -132,6 +132,9 @@ std::string TrialSpec::validate() const {
   if (flaws.empty() && random_flaws < 0) s << "flaws.count must be >= 0; ";
   if (!(flaw_min_length_m > 0.0 && flaw_max_length_m >= flaw_min_length_m)) s << "flaws.length range invalid; ";
   if (!(flaw_max_length_m < billet.length_m - 0.2)) s << "flaws.max_length_m must fit on the billet; ";
+  if (!(flaw_head_margin_m >= 0.0 && flaw_tail_margin_m >= 0.0 &&
+        flaw_head_margin_m + flaw_tail_margin_m + flaw_max_length_m <= billet.length_m))
+    s << "flaws.head_margin and tail_margin must be >= 0 and leave the longest flaw room on the billet; ";
   if (!(flaw_min_width_m > 0.0 && flaw_max_width_m >= flaw_min_width_m)) s << "flaws.width range invalid; ";
   std::string out = s.str();
   if (!out.empty()) out.resize(out.size() - 2);
@@ -588,7 +591,7 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
       for (auto& f : fl) f.id = next_id++;
       continue;
     }
-    int attempts = 0;
+    int attempts = 0, placed = 0;  // placed: flaws drawn (in pairs, each without its partner)
     while (static_cast<int>(fl.size()) < spec.random_flaws && attempts++ < 1000) {
       sim::FlawLine f;
       f.id = next_id;
@@ -596,7 +599,9 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
                : spec.face_mode == 2 ? sim::BilletFace::kB
                : (u01(rng) < 0.5 ? sim::BilletFace::kA : sim::BilletFace::kB);
       f.length_m = spec.flaw_min_length_m + u01(rng) * (spec.flaw_max_length_m - spec.flaw_min_length_m);
-      f.start_m = 0.3 + u01(rng) * (g.length_m - 2.2 - f.length_m);  // off the ends' ramps
+      const double first = spec.flaw_head_margin_m, last = g.length_m - spec.flaw_tail_margin_m - f.length_m;
+      f.start_m = first + u01(rng) * (last - first);
+      if (spec.flaws_at_ends && placed < 2) f.start_m = placed == 0 ? first : last;
       f.across_m = 0.015 + u01(rng) * (g.width_m - 0.030);
       f.width_m = spec.flaw_min_width_m + u01(rng) * (spec.flaw_max_width_m - spec.flaw_min_width_m);
       f.contrast = spec.flaw_min_contrast + u01(rng) * (spec.flaw_max_contrast - spec.flaw_min_contrast);
@@ -607,12 +612,14 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
       if (clash) continue;
       fl.push_back(f);
       ++next_id;
+      ++placed;
       if (spec.face_mode == 3 && static_cast<int>(fl.size()) < spec.random_flaws) {
         // Its twin on the other face, starting within 20 mm of it.
         sim::FlawLine g2 = f;
         g2.id = next_id++;
         g2.face = f.face == sim::BilletFace::kA ? sim::BilletFace::kB : sim::BilletFace::kA;
         g2.start_m = f.start_m + (u01(rng) * 2 - 1) * 0.02;
+        if (spec.flaws_at_ends) g2.start_m = std::clamp(g2.start_m, first, last);
         g2.across_m = 0.015 + u01(rng) * (g.width_m - 0.030);
         fl.push_back(g2);
       }
@@ -819,6 +826,7 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
   }
   for (const auto& a : ctl.alarms()) res.alarms.push_back(a);
   for (const auto& p : ctl.frameProblems()) res.alarms.push_back(p);
+  res.samples = ctl.samples();
 
   res.rejected = ctl.rejectedCandidates();
   for (int b = 0; b < spec.billets; ++b) {
@@ -946,6 +954,9 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.flaw_max_width_m = s.flaw_max_width_mm * 1e-3;
   t.flaw_min_contrast = s.flaw_min_contrast;
   t.flaw_max_contrast = s.flaw_max_contrast;
+  t.flaw_head_margin_m = s.flaw_head_margin_mm * 1e-3;
+  t.flaw_tail_margin_m = s.flaw_tail_margin_mm * 1e-3;
+  t.flaws_at_ends = s.flaws_at_ends;
   line::parseRelocMode(s.mode, t.controller.mode);
   t.controller.latency = s.latency == "zero" ? line::LatencyModel::kZero
                          : s.latency == "fixed_ms" ? line::LatencyModel::kFixed

@@ -29,6 +29,9 @@ struct TrialSpec {
   double flaw_min_length_m = 0.05, flaw_max_length_m = 0.5;
   double flaw_min_width_m = 0.0005, flaw_max_width_m = 0.002;
   double flaw_min_contrast = 0.3, flaw_max_contrast = 0.8;
+  double flaw_head_margin_m = 0.3;  ///< no random flaw starts nearer the head, m
+  double flaw_tail_margin_m = 1.9;  ///< ... nor ends nearer the tail, m
+  bool flaws_at_ends = false;       ///< the first random flaw at the head margin, the second at the tail's
   double head_start_y_m = -0.3;             ///< where the first head starts, m
   std::string scene_vtm;                    ///< when set: the VTK scene at the trial's end
                                             ///< (billets, flaws, chalk traces, rollers, cameras)
@@ -159,6 +162,7 @@ struct TrialResult {
   double wall_s = 0.0;
   double render_s = 0.0;
   double peak_rss_mb = 0.0;
+  line::SampleLog samples;                ///< the sample frames the controller wrote
   std::vector<line::FlawRecord> records;  ///< every flaw the controller reported, in its order
   /// Recording: where the run ended (RecordedEnd).
   double record_t_end_s = 0.0;

@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
+#include <filesystem>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -174,6 +175,10 @@ struct BilletTrack {
   std::int64_t e1_head_raw = 0;             ///< E1 as the detection eye saw the head
   double e1_clear_s = 0.0;                  ///< the eye's last reading without it, before the head
   double e1_head_s = 0.0, e1_tail_s = 0.0;  ///< when the detection eye saw the head, the tail
+  /// E1's latest count known on this billet before its tail, and when: at the head, then each
+  /// of its 2D frames' latched count at the frame's exposure.
+  std::int64_t e1_last = 0;
+  double e1_last_s = 0.0;
   std::optional<std::int64_t> e2_head;
   /// The tail past encoder E2 (the 3D station's photo-eye fell): E2's count then, when, and the
   /// speed it measured last. From there the billet's travel is the line speed's (a flaw within
@@ -327,14 +332,60 @@ struct LineController::Impl {
     bool said_no_count = false;  ///< a frame came without its latched encoder count
   } watch_a, watch_b;
   bool eye_detection = false, eye_camera3d = false;
-  std::int64_t e1_seen = 0;  ///< E1's count when it last moved while the detection eye saw a billet
-  double e1_seen_s = 0.0;    ///< ... and when
   double detection_clear_s = 0.0;  ///< the detection eye's last reading without a billet
+  double detection_seen_s = 0.0;   ///< ... and with one
   bool a_tail_left_e2 = false;  ///< some billet's tail has left E2 (BilletTrack::e2_tail)
   int next_billet = 0, next_flaw = 1;
   bool camera3d_busy = false;
   size_t camera3d_owner = 0;
   int manipulator_owner = -1;  // work index pressing or scheduled next
+  SampleLog sample_log;
+  std::uint64_t sample_bytes[2] = {0, 0};   ///< written, of 2D frames [0] and 3D frames [1]
+  bool samples_stopped[2] = {false, false};  ///< that kind's half of the budget is used up
+  bool sample_write_failed = false;
+
+  /// Writes one sample (the files of one frame, all or none) to cfg.sample_dir. The 2D and the
+  /// 3D frames each have half the budget, so that a long train's 2D frames do not leave its 3D
+  /// frames out. The first frame of a kind skipped says why in the log's note.
+  void writeSample(bool is_3d, const std::vector<std::pair<std::string, const cv::Mat*>>& files) {
+    SampleLog& l = sample_log;
+    const int k = is_3d ? 1 : 0;
+    const char* kind = is_3d ? "3D" : "2D";
+    const double half = cfg.sample_budget_bytes / 2.0;
+    auto say = [&l](const std::string& m) { l.note += (l.note.empty() ? "" : "; ") + m; };
+    if (!samples_stopped[k] && cfg.sample_budget_bytes > 0 && static_cast<double>(sample_bytes[k]) >= half) {
+      std::ostringstream n;
+      n << "the " << kind << " frames stopped at " << half / (1024.0 * 1024.0) << " MB, half the samples' budget of "
+        << cfg.sample_budget_bytes / (1024.0 * 1024.0) << " MB (run --samples-max-mb)";
+      say(n.str());
+      samples_stopped[k] = true;
+    }
+    if (samples_stopped[k] || sample_write_failed) {
+      ++l.skipped;
+      return;
+    }
+    for (const auto& [name, image] : files) {
+      const std::string path = cfg.sample_dir + "/" + name;
+      bool ok = false;
+      std::string why;
+      try {
+        ok = cv::imwrite(path, *image);
+      } catch (const cv::Exception& e) {
+        why = std::string(": ") + e.what();
+      }
+      std::error_code ec;
+      const std::uintmax_t size = ok ? std::filesystem::file_size(path, ec) : 0;
+      if (!ok || ec) {
+        say("sample " + path + " could not be written" + why + "; no sample after it was written");
+        sample_write_failed = true;
+        ++l.skipped;
+        return;
+      }
+      ++l.written;
+      l.bytes += size;
+      sample_bytes[k] += size;
+    }
+  }
 
   double cpmE1() const { return dev.e1->countsPerMm() * 1000.0; }  // counts per metre
   double cpmE2() const { return dev.e2->countsPerMm() * 1000.0; }
@@ -537,8 +588,8 @@ struct LineController::Impl {
           b.e1_head_raw = *c;
           b.e1_head_s = dev.clock->nowS();
           b.e1_clear_s = detection_clear_s;
-          e1_seen = *c;
-          e1_seen_s = b.e1_head_s;
+          b.e1_last = *c;
+          b.e1_last_s = b.e1_head_s;
           if (std::getenv("BILLETMARK_DEBUG")) {
             std::fprintf(stderr, "t=%.2f billet %d head at E1 %lld\n", dev.clock->nowS(), b.index,
                          static_cast<long long>(b.e1_head));
@@ -552,11 +603,20 @@ struct LineController::Impl {
           b.e1_tail_s = dev.clock->nowS();
           // E1 stood still while the eye still saw the billet: its wheel left the billet first
           // (it stands upstream of the eye). The billet moved on at the speed E1 measured over
-          // it, and its length is read with that travel; its frames stopped with the wheel.
-          const double stood_s = b.e1_tail_s - e1_seen_s;
-          if (stood_s > cfg.e1_standstill_s && e1_seen_s > b.e1_head_s) {
-            const double v_m_s = static_cast<double>(e1_seen - b.e1_head_raw) / cpmE1() / (e1_seen_s - b.e1_head_s);
-            const double missed_m = std::max(0.0, v_m_s * stood_s);
+          // it (from its head to its last frame), and since that frame E1 counted less than
+          // that speed made: the difference is the travel it missed, and the length is read
+          // with it; the frames stopped with the wheel. (No read of E1 between head and tail.)
+          // On a creeping line E1's count itself changes less often than e1_standstill_s: the
+          // wheel stood still only if the billet moved on by more than two of its counts.
+          const double v_m_s = b.e1_last_s > b.e1_head_s ? static_cast<double>(b.e1_last - b.e1_head_raw) / cpmE1() /
+                                                               (b.e1_last_s - b.e1_head_s)
+                                                         : 0.0;
+          // The tail passed the eye between its last reading with the billet and this one.
+          const double tail_passed_s = 0.5 * (detection_seen_s + b.e1_tail_s);
+          const double counted_m = static_cast<double>(*c - b.e1_last) / cpmE1();
+          const double missed_m = std::max(0.0, v_m_s * (tail_passed_s - b.e1_last_s) - counted_m);
+          const double stood_s = v_m_s > 0.0 ? missed_m / v_m_s : 0.0;
+          if (stood_s > cfg.e1_standstill_s && missed_m * cpmE1() > 2.0) {
             *b.e1_tail += static_cast<std::int64_t>(std::llround(missed_m * cpmE1()));
             std::ostringstream m;
             m << std::fixed << std::setprecision(2) << "encoder " << dev.e1->name() << " stood still for " << stood_s
@@ -574,15 +634,7 @@ struct LineController::Impl {
         }
       }
       eye_detection = now;
-      if (!now) detection_clear_s = dev.clock->nowS();
-    }
-    // While the eye sees a billet, when E1 last moved (its wheel may leave the billet first).
-    if (eye_detection) {
-      const auto r = dev.e1->read();
-      if (r.ok() && r.value->count != e1_seen) {
-        e1_seen = r.value->count;
-        e1_seen_s = dev.clock->nowS();
-      }
+      (now ? detection_seen_s : detection_clear_s) = dev.clock->nowS();
     }
     for (auto [cam, face] : {std::pair{dev.camera_a, pipeline::Face::kA},
                              std::pair{dev.camera_b, pipeline::Face::kB}}) {
@@ -618,6 +670,10 @@ struct LineController::Impl {
           if (count >= it->e1_head || f.value->timestamp_s > it->e1_clear_s) shown = &*it;
         if (!shown || shown->detection_finished) continue;  // ahead of every head, or done
         BilletTrack& b = *shown;
+        if (!b.e1_tail && f.value->timestamp_s > b.e1_last_s && count > b.e1_last) {
+          b.e1_last = count;
+          b.e1_last_s = f.value->timestamp_s;
+        }
         if (b.e1_tail && count > *b.e1_tail) {
           finishDetectors(b);  // the frame lies behind the tail: the billet is done
           continue;
@@ -625,9 +681,9 @@ struct LineController::Impl {
         if (!cfg.sample_dir.empty() && cfg.sample_every > 0 &&
             f.value->frame_id % static_cast<std::uint64_t>(cfg.sample_every) == 0) {
           char name[96];
-          std::snprintf(name, sizeof name, "/mt_%s_billet%d_frame%05llu.png", pipeline::toString(face), b.index,
+          std::snprintf(name, sizeof name, "mt_%s_billet%d_frame%05llu.png", pipeline::toString(face), b.index,
                         static_cast<unsigned long long>(f.value->frame_id));
-          cv::imwrite(cfg.sample_dir + name, f.value->image);
+          writeSample(false, {{name, &f.value->image}});
         }
         pipeline::FlawDetector& d = face == pipeline::Face::kA ? *b.det_a : *b.det_b;
         const auto rep = d.push(f.value->image, count);
@@ -953,11 +1009,9 @@ struct LineController::Impl {
         if (f.ok()) {
           camera3d_busy = false;
           if (!cfg.sample_dir.empty()) {
-            const std::string stem = cfg.sample_dir + "/c3_flaw" + std::to_string(r.id) + "_" +
-                                     std::to_string(w.next_capture);
-            cv::imwrite(stem + "_intensity.png", f.value->intensity);
+            const std::string stem = "c3_flaw" + std::to_string(r.id) + "_" + std::to_string(w.next_capture);
             cv::Mat z16(f.value->height, f.value->width, CV_16UC1, f.value->depth.data());
-            cv::imwrite(stem + "_z16.png", z16);
+            writeSample(true, {{stem + "_z16.png", &z16}, {stem + "_intensity.png", &f.value->intensity}});
           }
           const bool want_desc = cfg.mode == RelocMode::kDescriptor || cfg.mode == RelocMode::kFused ||
                                  cfg.mode == RelocMode::kLine;
@@ -1400,6 +1454,7 @@ std::string LineController::run(double t_end_s, const std::function<bool()>& don
 const std::vector<FlawRecord>& LineController::flaws() const { return impl_->records; }
 const std::vector<std::string>& LineController::alarms() const { return impl_->alarms; }
 const std::vector<std::string>& LineController::frameProblems() const { return impl_->frame_problems; }
+const SampleLog& LineController::samples() const { return impl_->sample_log; }
 
 std::vector<RejectedCandidate> LineController::rejectedCandidates() const {
   std::vector<RejectedCandidate> out;

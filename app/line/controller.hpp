@@ -11,6 +11,7 @@
 // with the reason; none disappears.
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <functional>
 #include <optional>
 #include <string>
@@ -85,7 +86,9 @@ struct ControllerConfig {
   /// problem (a flaw there cannot have been seen), mm.
   double coverage_tolerance_mm = 3.0;
   /// E1 not counting for longer than this while the detection eye still sees the billet, at its
-  /// tail: the wheel has left the billet before the eye, s.
+  /// tail, and the billet moving on by more than two of E1's counts meanwhile (at the speed E1
+  /// measured over it: a creeping line's count changes less often): the wheel has left the
+  /// billet before the eye, s.
   double e1_standstill_s = 0.05;
   double acquisition_timeout_s = 3.0;  ///< a 3D acquisition that takes longer is a failure
   double overdraw_m = 0.005;       ///< the chalk starts this early and ends this late, m
@@ -145,7 +148,20 @@ struct ControllerConfig {
   double chalk_min_contact_fraction = 0.8;
   std::string sample_dir;           ///< when set: every sample_every-th 2D frame and every 3D
   int sample_every = 10;            ///< frame are written there as PNG (for people to look at)
+  /// The samples take at most about this many bytes on disk, half for the 2D frames and half
+  /// for the 3D ones: each kind stops after the frame that passes its half (a 3D frame's depth
+  /// and intensity are written together). 0: no limit. A billet's 2D samples (every 10th
+  /// frame) take about 13 MB, a flaw's 3D frame 2-3 MB.
+  std::uint64_t sample_budget_bytes = 100ull * 1024 * 1024;
   std::string validate() const;
+};
+
+/// What the controller wrote to ControllerConfig::sample_dir.
+struct SampleLog {
+  int written = 0;          ///< files
+  std::uint64_t bytes = 0;  ///< their size on disk
+  int skipped = 0;          ///< frames not written: the budget was reached, or a write failed
+  std::string note;         ///< why frames were skipped, from the first one ("" when none was)
 };
 
 enum class Outcome { kMarked, kMarkedFallback, kUnmarked, kPending };
@@ -243,6 +259,8 @@ class LineController {
   const std::vector<std::string>& frameProblems() const;
   /// Every candidate line the 2D detectors rejected so far, by billet, then face A and B.
   std::vector<RejectedCandidate> rejectedCandidates() const;
+  /// The sample frames written so far, and any skipped.
+  const SampleLog& samples() const;
 
  private:
   struct Impl;

@@ -117,6 +117,15 @@ Field integer(int Scenario::*m, int lo, int hi) {
           NumericKey{"", static_cast<double>(lo), static_cast<double>(hi), true}};
 }
 
+/// An expect: bound on a count: an integer from 0 to a million.
+Field expectCount(std::optional<int> ScenarioExpect::*m) {
+  return {[=](Scenario& s, const Leaf& l, const std::string& key) {
+    const double v = toNumber(l, key);
+    if (v != std::floor(v) || v < 0 || v > 1e6) throw ConfigError(where(l, key) + ": expected an integer in [0, 1000000]");
+    s.expect.*m = static_cast<int>(v);
+  }};
+}
+
 Field choice(std::string Scenario::*m, std::vector<std::string> allowed) {
   return {[=](Scenario& s, const Leaf& l, const std::string& key) {
     const std::string v = l.node.IsScalar() ? l.node.as<std::string>() : std::string();
@@ -192,6 +201,9 @@ const std::map<std::string, Field>& schema() {
       {"flaws.max_width_mm", number(&Scenario::flaw_max_width_mm, 0.1, 5)},
       {"flaws.min_contrast", number(&Scenario::flaw_min_contrast, 0.05, 20)},
       {"flaws.max_contrast", number(&Scenario::flaw_max_contrast, 0.05, 20)},
+      {"flaws.head_margin_mm", number(&Scenario::flaw_head_margin_mm, 0, 20000)},
+      {"flaws.tail_margin_mm", number(&Scenario::flaw_tail_margin_mm, 0, 20000)},
+      {"flaws.at_ends", boolean(&Scenario::flaws_at_ends)},
       {"perturbations.roller_height_sigma_mm", number(&Scenario::roller_height_sigma_mm, 0, 20)},
       {"perturbations.roller_lateral_sigma_mm", number(&Scenario::roller_lateral_sigma_mm, 0, 20)},
       {"perturbations.roller_eccentricity_sigma_mm", number(&Scenario::roller_eccentricity_sigma_mm, 0, 10)},
@@ -275,12 +287,9 @@ const std::map<std::string, Field>& schema() {
       {"expect.fallback_min", expectNumber(&ScenarioExpect::fallback_min)},
       {"expect.detected_min", expectNumber(&ScenarioExpect::detected_min)},
       {"expect.descriptor_matched_min", expectNumber(&ScenarioExpect::descriptor_matched_min)},
-      {"expect.unmarked_max", {[](Scenario& s, const Leaf& l, const std::string& k) {
-         s.expect.unmarked_max = static_cast<int>(toNumber(l, k));
-       }}},
-      {"expect.false_detections_max", {[](Scenario& s, const Leaf& l, const std::string& k) {
-         s.expect.false_detections_max = static_cast<int>(toNumber(l, k));
-       }}},
+      {"expect.unmarked_max", expectCount(&ScenarioExpect::unmarked_max)},
+      {"expect.false_detections_max", expectCount(&ScenarioExpect::false_detections_max)},
+      {"expect.alarms_max", expectCount(&ScenarioExpect::alarms_max)},
   };
   return f;
 }
@@ -311,8 +320,12 @@ Scenario build(Leaves leaves, const std::string& origin, const std::vector<std::
   if (s.flaw_max_width_mm < s.flaw_min_width_mm) throw ConfigError(origin + ": flaws.max_width_mm < flaws.min_width_mm");
   if (s.flaw_max_contrast < s.flaw_min_contrast) throw ConfigError(origin + ": flaws.max_contrast < flaws.min_contrast");
   if (s.refresh_min_s >= s.refresh_lead_s) throw ConfigError(origin + ": refresh.min_s must be < refresh.lead_s");
-  if (s.flaw_max_length_mm > s.billet_length_m * 1e3 - 2500) {
-    throw ConfigError(origin + ": flaws.max_length_mm does not fit on a " + std::to_string(s.billet_length_m) + " m billet");
+  if (s.flaw_max_length_mm > s.billet_length_m * 1e3 - s.flaw_head_margin_mm - s.flaw_tail_margin_mm - 300) {
+    std::ostringstream m;
+    m << origin << ": flaws.max_length_mm (" << s.flaw_max_length_mm << ") does not fit on a " << s.billet_length_m
+      << " m billet between flaws.head_margin_mm (" << s.flaw_head_margin_mm << ") and flaws.tail_margin_mm ("
+      << s.flaw_tail_margin_mm << ") with 300 mm to spare";
+    throw ConfigError(m.str());
   }
   return s;
 }

@@ -192,10 +192,35 @@ check "replay exits 0" test $? -eq 0
 check "replay identical" test "$(json "$work/replay/replay.json" "d['summary']['identical']")" = "True"
 check "replay flaws same" test "$(json "$work/replay/replay.json" "d['summary']['flaws_same'] == d['summary']['flaws_recorded'] > 0")" = "True"
 # an expect: bound on the descriptor's matches is checked: mode projection never reaches Eq. 6
+# (and every frame sampled, within a budget of 3 MB)
 "$bm" run --scenario "$scn" "${short[@]}" --set mode=projection --set expect.descriptor_matched_min=0.5 \
-  --samples-every 0 --out "$work/dm_run" >"$work/dm.txt" 2>&1
+  --samples-every 1 --samples-max-mb 3 --out "$work/dm_run" >"$work/dm.txt" 2>&1
 check "a broken descriptor bound exits 3" test $? -eq 3
 check "the broken descriptor bound is named" grep -q "expect broken: nominal: descriptor_matched: no flaw reached Eq. 6" "$work/dm.txt"
+check "no samples asked, none written" test "$(json "$work/rec_run/report.json" "(d['samples']['files'], d['samples']['frames_skipped'], d['samples']['note'])")" = "(0, 0, '')"
+check "the samples stop at their budget, keep half of it for the 3D frames, and say so" python3 -c "
+import json, os
+d = json.load(open('$work/dm_run/report.json'))['samples']
+names = [f for f in os.listdir('$work/dm_run/samples') if f.endswith('.png')]
+sizes = [os.path.getsize(os.path.join('$work/dm_run/samples', f)) for f in names]
+mb = sum(sizes) / 2**20
+assert d['files'] == len(sizes) and abs(d['mb'] - mb) < 0.1 and d['frames_skipped'] > 0, (d, mb)
+assert any(n.startswith('c3_') for n in names) and any(n.startswith('mt_') for n in names), names
+assert mb < 3 + 2 * max(sizes) / 2**20, (d, mb)
+assert \"2D frames stopped at 1.5 MB, half the samples' budget of 3 MB\" in d['note'], d"
+check "the samples' budget is said on stderr" grep -q "billetmark: samples/: the 2D frames stopped at 1.5 MB" "$work/dm.txt"
+# flaws.at_ends: a billet's first flaw starts at the head margin, its second ends at the tail's
+# (the head flaw has no 2D descriptor, its patch reaching past the head; the tail flaw's misses
+# Eq. 3's threshold on this seed, 0.53 against 0.5)
+"$bm" run --scenario "$scn" "${short[@]}" --set flaws.per_billet=2 --set flaws.at_ends=true --set expect.descriptor_matched_min=0 \
+  --set flaws.head_margin_mm=5 --set flaws.tail_margin_mm=5 --samples-every 0 --out "$work/ends_run" >/dev/null 2>&1
+check "flaws.at_ends runs" test $? -eq 0
+check "flaws.at_ends puts them at the ends" python3 -c "
+import json
+t = sorted((f['truth'] for f in json.load(open('$work/ends_run/report.json'))['flaws']), key=lambda t: t['start_mm'])
+assert len(t) == 2 and abs(t[0]['start_mm'] - 5) < 1e-3 and abs(t[1]['start_mm'] + t[1]['length_mm'] - 5995) < 1e-3, t"
+fails_with "samples-max-mb" "$bm" run --scenario "$scn" --samples-max-mb -1 --out "$work/neg"
+check "a negative samples budget is refused" test $? -eq 0
 fails_with "the replay differs from the recording" "$bm" replay --session "$work/session" --set marking.overdraw_mm=9
 check "changed setting diverges" test $? -eq 0
 check "divergence named" grep -q "divergence: manipulator: call" "$work/out.txt"

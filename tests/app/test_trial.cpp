@@ -159,10 +159,16 @@ TEST(TrialAccuracy, FlawsAtAHeadAndATailAreSeenWholeOnEveryBilletOfATrain) {
   ASSERT_EQ(was.error, "");
   // E1 stands still for the last 57 mm of each billet: the controller says so, and reads the
   // length with that travel (the tail flaw is still not cut short of its end by the length).
+  // It takes the travel from E1's count at the tail against its last frame's, with the tail's
+  // passing known to a controller tick: to within a millimetre.
   int first = 0, last = 0, stood = 0;
   for (const std::string& a : was.alarms) {
     first += a.find("mm from its head were in no frame") != std::string::npos;
-    last += a.find("mm to its tail at 6000.0 mm) were in no frame") != std::string::npos;
+    const size_t at = a.find("mm to its tail at ");
+    if (at != std::string::npos && a.find("mm) were in no frame", at) != std::string::npos) {
+      ++last;
+      EXPECT_NEAR(std::stod(a.substr(at + 18)), 6000.0, 1.0) << a;
+    }
     stood += a.find("its wheel left the billet first") != std::string::npos;
   }
   EXPECT_EQ(first, 4) << "the heads' first stretch, on both cameras";

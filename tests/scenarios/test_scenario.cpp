@@ -58,13 +58,40 @@ TEST(Scenario, ShippedFilesLoadAndInheritTheNominalLine) {
   const std::string dir = BILLETMARK_SCENARIO_DIR;
   for (const char* f : {"nominal", "nominal_none", "fig9", "vibration_low", "vibration_medium", "vibration_high",
                         "rotation", "lateral_drift", "lighting_change", "fast_line_1ms", "fast_line_2ms",
-                        "sensor_dropout", "back_to_back", "two_flaws"}) {
+                        "sensor_dropout", "back_to_back", "two_flaws", "billet_ends"}) {
     const auto s = loadScenario(dir + "/" + f + ".yaml");
     EXPECT_EQ(s.name, f);
     EXPECT_GT(s.roller_height_sigma_mm, 0.0) << f;  // every one builds on the nominal line
   }
   EXPECT_EQ(loadScenario(dir + "/nominal_none.yaml").mode, "none");
   EXPECT_DOUBLE_EQ(loadScenario(dir + "/fast_line_2ms.yaml").speed_m_s, 2.0);
+}
+
+TEST(Scenario, FlawsAtTheEndsAndTheAlarmsBound) {
+  const auto d = parseScenario("name: x\n", "s.yaml");
+  EXPECT_DOUBLE_EQ(d.flaw_head_margin_mm, 300.0);
+  EXPECT_DOUBLE_EQ(d.flaw_tail_margin_mm, 1900.0);
+  EXPECT_FALSE(d.flaws_at_ends);
+  EXPECT_FALSE(d.expect.alarms_max.has_value());
+  const auto s = parseScenario("flaws:\n  at_ends: true\n  head_margin_mm: 5\n  tail_margin_mm: 7\nexpect:\n  alarms_max: 0\n",
+                               "s.yaml");
+  EXPECT_TRUE(s.flaws_at_ends);
+  EXPECT_DOUBLE_EQ(s.flaw_head_margin_mm, 5.0);
+  EXPECT_DOUBLE_EQ(s.flaw_tail_margin_mm, 7.0);
+  ASSERT_TRUE(s.expect.alarms_max.has_value());
+  EXPECT_EQ(*s.expect.alarms_max, 0);
+  // Margins that leave the longest flaw no room (with 300 mm to spare) are refused by name.
+  const std::string e = errorOf("billet:\n  length_m: 6\nflaws:\n  head_margin_mm: 3000\n  tail_margin_mm: 2500\n");
+  EXPECT_NE(e.find("flaws.head_margin_mm (3000)"), std::string::npos) << e;
+  EXPECT_NE(errorOf("flaws:\n  tail_margin_mm: -1\n").find("out of range"), std::string::npos);
+  for (const char* bad : {"-1", "2.5", "1e30"}) {
+    EXPECT_NE(errorOf(std::string("expect:\n  alarms_max: ") + bad + "\n").find("expected an integer in [0, 1000000]"),
+              std::string::npos)
+        << bad;
+    EXPECT_NE(errorOf(std::string("expect:\n  unmarked_max: ") + bad + "\n").find("expected an integer"),
+              std::string::npos)
+        << bad;
+  }
 }
 
 TEST(Scenario, MissingFileIsAClearError) {

@@ -22,6 +22,7 @@ struct ScenarioExpect {
   std::optional<int> unmarked_max;         ///< unmarked flaws, at most
   std::optional<double> detected_min;      ///< share of true flaws the 2D detection reported
   std::optional<int> false_detections_max; ///< reported flaws that match no true one, at most
+  std::optional<int> alarms_max;           ///< the run's alarms (report.json's `alarms`), at most
   /// Share of the flaws that reached Eq. 6 whose descriptor matched (Eq. 3: branch `descriptor`
   /// or `projection_disagree`), at least.
   std::optional<double> descriptor_matched_min;
@@ -54,6 +55,10 @@ struct Scenario {
   double flaw_min_length_mm = 50.0, flaw_max_length_mm = 500.0;
   double flaw_min_width_mm = 0.5, flaw_max_width_mm = 2.0;
   double flaw_min_contrast = 0.3, flaw_max_contrast = 0.8;  ///< 1 = the MT camera's nominal flaw
+  double flaw_head_margin_mm = 300.0;   ///< no random flaw starts nearer the head
+  double flaw_tail_margin_mm = 1900.0;  ///< ... nor ends nearer the tail
+  bool flaws_at_ends = false;  ///< each billet's first flaw starts at the head margin, its second
+                               ///< ends at the tail margin (the others random between)
   // perturbations f(v)
   double roller_height_sigma_mm = 0.0;
   double roller_lateral_sigma_mm = 0.0;
