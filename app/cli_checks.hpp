@@ -19,7 +19,7 @@ inline CLI::Validator numberFrom0(bool zero_allowed) {
         if (number && (zero_allowed ? v >= 0.0 : v > 0.0)) return "";
         return std::string("must be a number ") + (zero_allowed ? "of 0 or more" : "above 0") + ", not '" + s + "'";
       },
-      zero_allowed ? "NUMBER >= 0" : "NUMBER > 0");
+      zero_allowed ? "NONNEGATIVE" : "POSITIVE");
 }
 
 }  // namespace billetmark::app

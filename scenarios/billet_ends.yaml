@@ -8,7 +8,8 @@
 # tail leaves encoder E2 before their stroke ends and the chalk follows the line speed from
 # there; a head flaw moves by up to about 1.1 mm between the 3D camera and the chalk, as the
 # head rides onto the roller beyond the chalk (the audit's transport term), so the p95 is
-# bounded at 1.5 mm (1.21 mm on its 6 flaws), not the nominal 1.0 mm.
+# bounded at 1.5 mm (1.21 mm on its 6 flaws), not the nominal 1.0 mm. With the pose refresh
+# (--set line.pose_refresh=true) the head flaws' motion is taken in: 0.74 mm p95.
 base: nominal.yaml
 name: billet_ends
 billet:
