@@ -310,7 +310,9 @@ int runCommand(const RunOptions& o) {
   TrialSpec first = spec;
   first.controller.sample_dir = o.sample_every > 0 ? (dir / "samples").string() : std::string();
   first.controller.sample_every = o.sample_every;
-  first.controller.sample_budget_bytes = static_cast<std::uint64_t>(std::llround(o.samples_max_mb * 1024.0 * 1024.0));
+  // (0 is no limit: a budget above 0 is at least a byte.)
+  first.controller.sample_budget_bytes =
+      o.samples_max_mb > 0.0 ? std::max<std::uint64_t>(1, static_cast<std::uint64_t>(std::llround(o.samples_max_mb * 1048576.0))) : 0;
   first.scene_vtm = (dir / "scene.vtm").string();
   // The session holds the recorded device calls and what `replay` needs to rebuild the
   // controller: the scenario as given, the calibration found, and what the controller reported.

@@ -31,6 +31,8 @@ constexpr double kRetirePastChalkM = hal::SimLine::kAuditMarginM + 2.0;
 /// within this across the face and, along it, of its start (a candidate: of its extent), mm.
 constexpr double kMatchAcrossMm = 5.0;
 constexpr double kMatchAlongMm = 30.0;
+/// Random flaws on one billet lie at least this far apart along it, m.
+constexpr double kFlawClearanceM = 0.35;
 
 /// Steps the twin until the manipulator is idle (or `max_s` passed).
 void waitIdle(sim::Twin& t, double max_s) {
@@ -135,6 +137,10 @@ std::string TrialSpec::validate() const {
   if (!(flaw_head_margin_m >= 0.0 && flaw_tail_margin_m >= 0.0 &&
         flaw_head_margin_m + flaw_tail_margin_m + flaw_max_length_m <= billet.length_m))
     s << "flaws.head_margin and tail_margin must be >= 0 and leave the longest flaw room on the billet; ";
+  else if (flaws_at_ends && random_flaws >= 2 &&
+           flaw_head_margin_m + flaw_tail_margin_m + 2.0 * flaw_max_length_m + kFlawClearanceM > billet.length_m)
+    s << "flaws.at_ends: a flaw at each end, each up to flaws.max_length long and " << kFlawClearanceM
+      << " m apart, does not fit between the margins on the billet; ";
   if (!(flaw_min_width_m > 0.0 && flaw_max_width_m >= flaw_min_width_m)) s << "flaws.width range invalid; ";
   std::string out = s.str();
   if (!out.empty()) out.resize(out.size() - 2);
@@ -607,7 +613,8 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
       f.contrast = spec.flaw_min_contrast + u01(rng) * (spec.flaw_max_contrast - spec.flaw_min_contrast);
       bool clash = false;
       for (const auto& o : fl) {
-        if (f.start_m < o.start_m + o.length_m + 0.35 && o.start_m < f.start_m + f.length_m + 0.35) clash = true;
+        if (f.start_m < o.start_m + o.length_m + kFlawClearanceM && o.start_m < f.start_m + f.length_m + kFlawClearanceM)
+          clash = true;
       }
       if (clash) continue;
       fl.push_back(f);
@@ -620,9 +627,16 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
         g2.face = f.face == sim::BilletFace::kA ? sim::BilletFace::kB : sim::BilletFace::kA;
         g2.start_m = f.start_m + (u01(rng) * 2 - 1) * 0.02;
         if (spec.flaws_at_ends) g2.start_m = std::clamp(g2.start_m, first, last);
+        g2.start_m = std::clamp(g2.start_m, 0.0, g.length_m - g2.length_m);  // margins under 20 mm
         g2.across_m = 0.015 + u01(rng) * (g.width_m - 0.030);
         fl.push_back(g2);
       }
+    }
+    if (static_cast<int>(fl.size()) < spec.random_flaws) {
+      std::ostringstream a;
+      a << "billet " << b << ": only " << fl.size() << " of the " << spec.random_flaws << " random flaws asked for fit on it, "
+        << kFlawClearanceM << " m apart between the margins (flaws.per_billet, flaws.max_length_mm)";
+      res.alarms.push_back(a.str());
     }
   }
   // The train comes onto the line one billet at a time: each where the first starts, gap_m

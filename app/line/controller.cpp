@@ -175,10 +175,6 @@ struct BilletTrack {
   std::int64_t e1_head_raw = 0;             ///< E1 as the detection eye saw the head
   double e1_clear_s = 0.0;                  ///< the eye's last reading without it, before the head
   double e1_head_s = 0.0, e1_tail_s = 0.0;  ///< when the detection eye saw the head, the tail
-  /// E1's latest count known on this billet before its tail, and when: at the head, then each
-  /// of its 2D frames' latched count at the frame's exposure.
-  std::int64_t e1_last = 0;
-  double e1_last_s = 0.0;
   std::optional<std::int64_t> e2_head;
   /// The tail past encoder E2 (the 3D station's photo-eye fell): E2's count then, when, and the
   /// speed it measured last. From there the billet's travel is the line speed's (a flaw within
@@ -333,7 +329,8 @@ struct LineController::Impl {
   } watch_a, watch_b;
   bool eye_detection = false, eye_camera3d = false;
   double detection_clear_s = 0.0;  ///< the detection eye's last reading without a billet
-  double detection_seen_s = 0.0;   ///< ... and with one
+  std::int64_t e1_seen = 0;  ///< E1's count when it last moved while the detection eye saw a billet
+  double e1_seen_s = 0.0;    ///< ... and when
   bool a_tail_left_e2 = false;  ///< some billet's tail has left E2 (BilletTrack::e2_tail)
   int next_billet = 0, next_flaw = 1;
   bool camera3d_busy = false;
@@ -364,6 +361,8 @@ struct LineController::Impl {
       ++l.skipped;
       return;
     }
+    std::vector<std::string> done;
+    std::uint64_t size_sum = 0;
     for (const auto& [name, image] : files) {
       const std::string path = cfg.sample_dir + "/" + name;
       bool ok = false;
@@ -376,15 +375,21 @@ struct LineController::Impl {
       std::error_code ec;
       const std::uintmax_t size = ok ? std::filesystem::file_size(path, ec) : 0;
       if (!ok || ec) {
+        // None of this frame's files stays (a depth image without its intensity, or a
+        // truncated file, is not a sample).
+        std::filesystem::remove(path, ec);
+        for (const std::string& d : done) std::filesystem::remove(d, ec);
         say("sample " + path + " could not be written" + why + "; no sample after it was written");
         sample_write_failed = true;
         ++l.skipped;
         return;
       }
-      ++l.written;
-      l.bytes += size;
-      sample_bytes[k] += size;
+      done.push_back(path);
+      size_sum += size;
     }
+    l.written += static_cast<int>(done.size());
+    l.bytes += size_sum;
+    sample_bytes[k] += size_sum;
   }
 
   double cpmE1() const { return dev.e1->countsPerMm() * 1000.0; }  // counts per metre
@@ -588,8 +593,8 @@ struct LineController::Impl {
           b.e1_head_raw = *c;
           b.e1_head_s = dev.clock->nowS();
           b.e1_clear_s = detection_clear_s;
-          b.e1_last = *c;
-          b.e1_last_s = b.e1_head_s;
+          e1_seen = *c;
+          e1_seen_s = b.e1_head_s;
           if (std::getenv("BILLETMARK_DEBUG")) {
             std::fprintf(stderr, "t=%.2f billet %d head at E1 %lld\n", dev.clock->nowS(), b.index,
                          static_cast<long long>(b.e1_head));
@@ -603,19 +608,16 @@ struct LineController::Impl {
           b.e1_tail_s = dev.clock->nowS();
           // E1 stood still while the eye still saw the billet: its wheel left the billet first
           // (it stands upstream of the eye). The billet moved on at the speed E1 measured over
-          // it (from its head to its last frame), and since that frame E1 counted less than
-          // that speed made: the difference is the travel it missed, and the length is read
-          // with it; the frames stopped with the wheel. (No read of E1 between head and tail.)
-          // On a creeping line E1's count itself changes less often than e1_standstill_s: the
-          // wheel stood still only if the billet moved on by more than two of its counts.
-          const double v_m_s = b.e1_last_s > b.e1_head_s ? static_cast<double>(b.e1_last - b.e1_head_raw) / cpmE1() /
-                                                               (b.e1_last_s - b.e1_head_s)
-                                                         : 0.0;
-          // The tail passed the eye between its last reading with the billet and this one.
-          const double tail_passed_s = 0.5 * (detection_seen_s + b.e1_tail_s);
-          const double counted_m = static_cast<double>(*c - b.e1_last) / cpmE1();
-          const double missed_m = std::max(0.0, v_m_s * (tail_passed_s - b.e1_last_s) - counted_m);
-          const double stood_s = v_m_s > 0.0 ? missed_m / v_m_s : 0.0;
+          // it, and its length is read with that travel; its frames stopped with the wheel.
+          // (E1 is read at every tick while the eye sees a billet, on the controller's clock: a
+          // plant camera's frame timestamp may be its arrival, not its exposure.) On a creeping
+          // line E1's count itself changes less often than e1_standstill_s: the wheel stood
+          // still only if the billet moved on by more than two of its counts meanwhile.
+          const double stood_s = b.e1_tail_s - e1_seen_s;
+          const double v_m_s = e1_seen_s > b.e1_head_s ? static_cast<double>(e1_seen - b.e1_head_raw) / cpmE1() /
+                                                             (e1_seen_s - b.e1_head_s)
+                                                       : 0.0;
+          const double missed_m = std::max(0.0, v_m_s * stood_s);
           if (stood_s > cfg.e1_standstill_s && missed_m * cpmE1() > 2.0) {
             *b.e1_tail += static_cast<std::int64_t>(std::llround(missed_m * cpmE1()));
             std::ostringstream m;
@@ -634,7 +636,15 @@ struct LineController::Impl {
         }
       }
       eye_detection = now;
-      (now ? detection_seen_s : detection_clear_s) = dev.clock->nowS();
+      if (!now) detection_clear_s = dev.clock->nowS();
+    }
+    // While the eye sees a billet, when E1 last moved (its wheel may leave the billet first).
+    if (eye_detection) {
+      const auto r = dev.e1->read();
+      if (r.ok() && r.value->count != e1_seen) {
+        e1_seen = r.value->count;
+        e1_seen_s = dev.clock->nowS();
+      }
     }
     for (auto [cam, face] : {std::pair{dev.camera_a, pipeline::Face::kA},
                              std::pair{dev.camera_b, pipeline::Face::kB}}) {
@@ -670,10 +680,6 @@ struct LineController::Impl {
           if (count >= it->e1_head || f.value->timestamp_s > it->e1_clear_s) shown = &*it;
         if (!shown || shown->detection_finished) continue;  // ahead of every head, or done
         BilletTrack& b = *shown;
-        if (!b.e1_tail && f.value->timestamp_s > b.e1_last_s && count > b.e1_last) {
-          b.e1_last = count;
-          b.e1_last_s = f.value->timestamp_s;
-        }
         if (b.e1_tail && count > *b.e1_tail) {
           finishDetectors(b);  // the frame lies behind the tail: the billet is done
           continue;

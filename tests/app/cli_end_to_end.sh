@@ -198,6 +198,7 @@ check "replay flaws same" test "$(json "$work/replay/replay.json" "d['summary'][
 check "a broken descriptor bound exits 3" test $? -eq 3
 check "the broken descriptor bound is named" grep -q "expect broken: nominal: descriptor_matched: no flaw reached Eq. 6" "$work/dm.txt"
 check "no samples asked, none written" test "$(json "$work/rec_run/report.json" "(d['samples']['files'], d['samples']['frames_skipped'], d['samples']['note'])")" = "(0, 0, '')"
+check "no samples asked, the folder empty" test -z "$(ls -A "$work/rec_run/samples")"
 check "the samples stop at their budget, keep half of it for the 3D frames, and say so" python3 -c "
 import json, os
 d = json.load(open('$work/dm_run/report.json'))['samples']
@@ -206,7 +207,10 @@ sizes = [os.path.getsize(os.path.join('$work/dm_run/samples', f)) for f in names
 mb = sum(sizes) / 2**20
 assert d['files'] == len(sizes) and abs(d['mb'] - mb) < 0.1 and d['frames_skipped'] > 0, (d, mb)
 assert any(n.startswith('c3_') for n in names) and any(n.startswith('mt_') for n in names), names
-assert mb < 3 + 2 * max(sizes) / 2**20, (d, mb)
+# each kind stops after the frame that passes its half: one 2D file, or one 3D pair, beyond it
+big2d = max(s for n, s in zip(names, sizes) if n.startswith('mt_'))
+big3d = 2 * max(s for n, s in zip(names, sizes) if n.startswith('c3_'))
+assert mb < 3 + (big2d + big3d) / 2**20, (d, mb)
 assert \"2D frames stopped at 1.5 MB, half the samples' budget of 3 MB\" in d['note'], d"
 check "the samples' budget is said on stderr" grep -q "billetmark: samples/: the 2D frames stopped at 1.5 MB" "$work/dm.txt"
 # flaws.at_ends: a billet's first flaw starts at the head margin, its second ends at the tail's

@@ -636,6 +636,24 @@ TEST(TrialSpecFromScenario, AFixedInstallationIsTheScenarioSeedsRollerTable) {
   EXPECT_EQ(*site.line.twin.perturbations.installation_seed, 9u);
 }
 
+// flaws.at_ends: a flaw at each end needs room for two of the longest flaws and their clearance
+// between the margins; the scenario's own check (the longest flaw between the margins) is weaker.
+TEST(TrialSpecFromScenario, FlawsAtTheEndsThatCannotBothFitAreRefused) {
+  const std::string nominal = std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml";
+  const std::vector<std::string> ends = {"billet.length_m=6", "flaws.per_billet=2", "flaws.at_ends=true",
+                                         "flaws.head_margin_mm=5", "flaws.tail_margin_mm=5"};
+  EXPECT_EQ(app::scenarioTrialSpec(scenarios::loadScenario(nominal, ends)).validate(), "");
+  std::vector<std::string> too_long = ends;  // 1.5 + 1.5 m margins, two flaws up to 1.5 m: 6.35 m
+  for (const char* k : {"flaws.head_margin_mm=1500", "flaws.tail_margin_mm=1500", "flaws.min_length_mm=1000",
+                        "flaws.max_length_mm=1500"})
+    too_long.push_back(k);
+  const std::string e = app::scenarioTrialSpec(scenarios::loadScenario(nominal, too_long)).validate();
+  EXPECT_NE(e.find("flaws.at_ends"), std::string::npos) << e;
+  // One flaw asked for: the tail's place is not needed.
+  too_long.push_back("flaws.per_billet=1");
+  EXPECT_EQ(app::scenarioTrialSpec(scenarios::loadScenario(nominal, too_long)).validate(), "");
+}
+
 TEST(TrialSpecFromScenario, ImpossibleMarkingAndRefreshValuesAreRefusedByName) {
   const std::string nominal = std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml";
   auto refused = [&](const std::string& set, const std::string& named) {

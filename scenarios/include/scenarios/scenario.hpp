@@ -58,7 +58,8 @@ struct Scenario {
   double flaw_head_margin_mm = 300.0;   ///< no random flaw starts nearer the head
   double flaw_tail_margin_mm = 1900.0;  ///< ... nor ends nearer the tail
   bool flaws_at_ends = false;  ///< each billet's first flaw starts at the head margin, its second
-                               ///< ends at the tail margin (the others random between)
+                               ///< ends at the tail margin (the others random between; with
+                               ///< faces: pairs, its first and second pairs)
   // perturbations f(v)
   double roller_height_sigma_mm = 0.0;
   double roller_lateral_sigma_mm = 0.0;
