@@ -377,7 +377,7 @@ struct LineController::Impl {
       if (!ok || ec) {
         // None of this frame's files stays (a depth image without its intensity, or a
         // truncated file, is not a sample).
-        std::filesystem::remove(path, ec);
+        if (std::filesystem::is_regular_file(path, ec)) std::filesystem::remove(path, ec);
         for (const std::string& d : done) std::filesystem::remove(d, ec);
         say("sample " + path + " could not be written" + why + "; no sample after it was written");
         sample_write_failed = true;

@@ -213,6 +213,22 @@ big3d = 2 * max(s for n, s in zip(names, sizes) if n.startswith('c3_'))
 assert mb < 3 + (big2d + big3d) / 2**20, (d, mb)
 assert \"2D frames stopped at 1.5 MB, half the samples' budget of 3 MB\" in d['note'], d"
 check "the samples' budget is said on stderr" grep -q "billetmark: samples/: the 2D frames stopped at 1.5 MB" "$work/dm.txt"
+# a sample that cannot be written (here its intensity file's name is taken by a folder): none of
+# that frame's files stays, no sample after it is written, and the report names the file
+mkdir -p "$work/bad_samples/samples/c3_flaw1_0_intensity.png"
+"$bm" run --scenario "$scn" "${short[@]}" --set expect.descriptor_matched_min=0 --samples-every 50 \
+  --out "$work/bad_samples" >/dev/null 2>"$work/bad_samples.txt"
+check "a sample that cannot be written does not stop the run" test $? -eq 0
+check "a sample that cannot be written leaves nothing of its frame, and is named" python3 -c "
+import json, os
+d = json.load(open('$work/bad_samples/report.json'))['samples']
+names = os.listdir('$work/bad_samples/samples')
+assert not any(n.startswith('c3_flaw1_0_z16') for n in names), names
+assert not any(n.startswith('c3_') and os.path.isfile(os.path.join('$work/bad_samples/samples', n)) for n in names), names
+assert 'c3_flaw1_0_intensity.png could not be written' in d['note'] and d['frames_skipped'] > 0, d
+assert os.path.isdir('$work/bad_samples/samples/c3_flaw1_0_intensity.png'), 'the folder in the way is not removed'
+assert any(n.startswith('mt_') for n in names) and d['files'] == sum(n.endswith('.png') and os.path.isfile(os.path.join('$work/bad_samples/samples', n)) for n in names), d"
+check "a sample that cannot be written is said on stderr" grep -q "c3_flaw1_0_intensity.png could not be written" "$work/bad_samples.txt"
 # flaws.at_ends: a billet's first flaw starts at the head margin, its second ends at the tail's
 # (the head flaw has no 2D descriptor, its patch reaching past the head; the tail flaw's misses
 # Eq. 3's threshold on this seed, 0.53 against 0.5)
