@@ -433,9 +433,10 @@ int runCommand(const RunOptions& o) {
             << f.deviation.covered_fraction << "\n";
       }
     std::ofstream gp(dir / "deviation.gp");
-    gp << "set terminal pngcairo size 1000,500 font 'Sans,11'\nset output '" << (dir / "deviation.png").string()
+    // noenhanced: a scenario's name is text ("billet_ends"), not a subscript.
+    gp << "set terminal pngcairo noenhanced size 1000,500 font 'Sans,11'\nset output '" << (dir / "deviation.png").string()
        << "'\nset title 'Scenario " << sc.name << " (" << sc.mode << "): centre-line deviation per flaw'\n"
-       << "set xlabel 'flaw'\nset ylabel '|d| (mm)'\nset grid\nset yrange [0:*]\n"
+       << "set xlabel 'flaw'\nset ylabel '|d| (mm)'\nset grid\nset yrange [0:*]\nset offsets 0.5, 0.5, 0, 0\nset xtics " << std::max(1, i / 20) << "\n"
        << "plot '" << (dir / "deviation.dat").string() << "' using 1:($2<0?NaN:$2) with points pt 7 ps 1.2 title 'mean |d|', "
        << "'' using 1:($3<0?NaN:$3) with points pt 2 ps 1.2 title 'max |d|'\n";
   }
