@@ -983,7 +983,16 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   // The manipulator stands at the chalk station: it moves with line.chalk_offset_m, or every
   // calibration dot and every flaw lies outside its workspace.
   t.line.twin.manipulator.T_world_M.translation().y() += t.line.twin.line.chalk_y_m - sim::LineConfig{}.chalk_y_m;
-  t.controller.pen_lead_s = s.pen_lead_ms >= 0.0 ? s.pen_lead_ms * 1e-3 : t.line.twin.manipulator.pen_time_s;
+  {
+    // The twin's pen moves its tip linearly over pen_lift_m in pen_time_s, down onto a target
+    // press_depth_m inside the surface: the chalk touches after (lift - depth) of the stroke, and
+    // after pen up it leaves once the tip has come back out by the depth (the controller scales
+    // that by the compression it reads).
+    const sim::ManipulatorConfig& mc = t.line.twin.manipulator;
+    const double depth = std::clamp(s.press_depth_mm * 1e-3 / mc.pen_lift_m, 0.0, 1.0);
+    t.controller.pen_lead_s = s.pen_lead_ms >= 0.0 ? s.pen_lead_ms * 1e-3 : mc.pen_time_s * (1.0 - depth);
+    t.controller.lift_lead_s = s.lift_lead_ms >= 0.0 ? s.lift_lead_ms * 1e-3 : mc.pen_time_s * depth;
+  }
   t.controller.overdraw_m = s.overdraw_mm * 1e-3;
   t.controller.move_speed_m_s = s.move_speed_m_s;
   t.controller.press_depth_m = s.press_depth_mm * 1e-3;

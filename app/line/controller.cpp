@@ -8,6 +8,7 @@
 #include <future>
 #include <memory>
 #include <iomanip>
+#include <limits>
 #include <sstream>
 #include <cstdio>
 #include <cstdlib>
@@ -218,6 +219,7 @@ struct Work {
   bool fallback_none = false;
   bool pen_down = false;
   double chalk_from_m = 0.0;           ///< along the billet: the chalk's holder is read from here
+  double chalk_compression_last_m = 0.0;  ///< the holder's last reading with the chalk on the surface (0: none)
   bool prepositioned = false;          ///< the manipulator was sent over its static target early
 };
 
@@ -286,6 +288,7 @@ std::string ControllerConfig::validate() const {
   if (!(e1_standstill_s > 0.0)) s << "controller.e1_standstill_s must be > 0; ";
   if (!(overdraw_m >= 0.0)) s << "controller.overdraw_m must be >= 0; ";
   if (!(pen_lead_s >= 0.0)) s << "controller.pen_lead_s must be >= 0; ";
+  if (!(lift_lead_s >= 0.0)) s << "controller.lift_lead_s must be >= 0; ";
   if (!(mt_standoff_m * 1e3 > camera_a.face_max_x2d_mm - camera_a.face_min_x2d_mm)) {
     s << "controller.mt_standoff_m must exceed the face's width; ";
   }
@@ -867,7 +870,7 @@ struct LineController::Impl {
       }
       const auto st = dev.manipulator->state();
       if (!st.ok() || *st.value != hal::ManipulatorState::kIdle) continue;
-      if (dev.manipulator->moveTo(r.targets_m.front(), cfg.move_speed_m_s) == hal::Status::kOk) {
+      if (moveArm(r.targets_m.front()) == hal::Status::kOk) {
         w.retarget = false;
         r.commanded.push_back({now, r.targets_m.front(), w.points_frame_s});
       }
@@ -1139,7 +1142,7 @@ struct LineController::Impl {
     pressIn(t);
     // Asked once: a refusal (outside the workspace, a fault) is the claim's to report, and a
     // real device is not sent the same refused move every tick.
-    if (dev.manipulator->moveTo(t.front(), cfg.move_speed_m_s) != hal::Status::kBusy) w.prepositioned = true;
+    if (moveArm(t.front()) != hal::Status::kBusy) w.prepositioned = true;
   }
 
   /// The flaw that reaches the chalk next among those not done: only it may claim the chalk.
@@ -1160,7 +1163,19 @@ struct LineController::Impl {
     return best;
   }
 
+  /// The pen is commanded at its due time, not at the first tick past it (a tick is 10 mm of
+  /// travel at 2 m/s): stepMarking asks to be woken then (pen_wake_s), and takes an event due
+  /// within kPenSlackS as due: a clock that wakes on its own grid (the twin's 1 ms physics step)
+  /// serves it from kPenSlackS early to the rest of a step late.
+  static constexpr double kPenSlackS = 0.5e-3;
+  double pen_wake_s = std::numeric_limits<double>::infinity();
+  /// Asks to be woken `s_from_now` from `now` for a pen event (a first wake, kPenSlackS early).
+  void wakeForPen(double now, double s_from_now) {
+    if (s_from_now > kPenSlackS) pen_wake_s = std::min(pen_wake_s, now + s_from_now - kPenSlackS);
+  }
+
   void stepMarking(double now, std::int64_t e2) {
+    pen_wake_s = std::numeric_limits<double>::infinity();
     if (cfg.preposition && cfg.static_calibrated && manipulator_owner < 0) preposition();
     // The manipulator serves one flaw at a time, in order of arrival at the chalk.
     const int next = manipulator_owner >= 0 ? manipulator_owner : nextInLine();
@@ -1191,7 +1206,11 @@ struct LineController::Impl {
             for (const auto& p : w.points_cam) r.targets_m.push_back(cfg.cam3d_to_manip.apply(p));
           }
           pressIn(r.targets_m);
-          const hal::Status s = dev.manipulator->moveTo(r.targets_m.front(), cfg.move_speed_m_s);
+          // Over its static target already (prepositioned): nothing to move.
+          const auto arm = dev.manipulator->state();
+          const bool there = arm_target_m && *arm_target_m == r.targets_m.front() && arm.ok() &&
+                             *arm.value != hal::ManipulatorState::kFault;
+          const hal::Status s = there ? hal::Status::kOk : moveArm(r.targets_m.front());
           if (s == hal::Status::kOk) r.commanded.push_back({now, r.targets_m.front(), w.points_frame_s});
           if (s == hal::Status::kBusy) {
             // Still finishing the last move: try again next tick, while there is time.
@@ -1217,7 +1236,9 @@ struct LineController::Impl {
         if (!past) continue;
         const double press_at = pressAt(r);
         const double lead_m = cfg.pen_lead_s * lineSpeed();
-        if (*past + lead_m >= press_at) {
+        if (*past + lead_m + kPenSlackS * lineSpeed() < press_at) {
+          wakeForPen(now, (press_at - lead_m - *past) / std::max(1e-3, lineSpeed()));
+        } else {
           if (*past > end + cfg.chalk_offset_m) {
             manipulator_owner = -1;
             unmark(w, "the flaw passed the chalk before the manipulator was ready");
@@ -1257,11 +1278,23 @@ struct LineController::Impl {
           const Eigen::Vector3d target = (1 - t) * r.targets_m[i] + t * r.targets_m[i + 1];
           auto st = dev.manipulator->state();
           if (st.ok() && *st.value == hal::ManipulatorState::kIdle) {
-            dev.manipulator->moveTo(target, cfg.move_speed_m_s);
+            moveArm(target);
           }
         }
-        if (const double along = *past - cfg.chalk_offset_m; along >= w.chalk_from_m && along <= end) readChalk(r);
-        if (*past >= end + cfg.chalk_offset_m + cfg.overdraw_m) {
+        if (const double along = *past - cfg.chalk_offset_m; along >= w.chalk_from_m && along <= end) {
+          if (const double c = readChalk(r); c > 0.0) w.chalk_compression_last_m = c;
+        }
+        // The chalk leaves the surface once the retracting tip has taken up the holder's
+        // compression: lift_lead_s at the press depth, scaled by the compression the holder last
+        // read (a billet riding lower than its target leaves the chalk sooner). Without a reading
+        // the lift is not led: the line may end a little late, never early.
+        double lift_lead_s = 0.0;
+        if (w.chalk_compression_last_m > 0.0 && cfg.press_depth_m > 0.0)
+          lift_lead_s = cfg.lift_lead_s * std::min(w.chalk_compression_last_m / cfg.press_depth_m, kMaxLiftLeadScale);
+        const double lift_at = end + cfg.chalk_offset_m + cfg.overdraw_m - lift_lead_s * lineSpeed();
+        if (*past + kPenSlackS * lineSpeed() < lift_at) {
+          wakeForPen(now, (lift_at - *past) / std::max(1e-3, lineSpeed()));
+        } else {
           dev.manipulator->penUp();
           r.t_lift_s = now;
           manipulator_owner = -1;
@@ -1291,28 +1324,43 @@ struct LineController::Impl {
   bool chalk_unsupported = false;
   std::string chalk_unsupported_why;
 
-  /// One reading of the chalk holder into the flaw's counts.
-  void readChalk(FlawRecord& r) {
-    if (chalk_unsupported) return;
+  /// The last move the manipulator accepted (a target already reached is not sent again: a
+  /// real arm would make a small move of its repeatability, with its acceleration and settling).
+  std::optional<Eigen::Vector3d> arm_target_m;
+  hal::Status moveArm(const Eigen::Vector3d& target_m) {
+    const hal::Status s = dev.manipulator->moveTo(target_m, cfg.move_speed_m_s);
+    arm_target_m = s == hal::Status::kOk ? std::optional<Eigen::Vector3d>(target_m) : std::nullopt;
+    return s;
+  }
+
+  /// The holder's compression scales the lift lead up to this (its travel is about 4 press depths).
+  static constexpr double kMaxLiftLeadScale = 4.0;
+
+  /// One reading of the chalk holder into the flaw's counts; its compression when the chalk is
+  /// on the surface, else 0.
+  double readChalk(FlawRecord& r) {
+    if (chalk_unsupported) return 0.0;
     const auto c = dev.manipulator->chalk();
     if (c.status == hal::Status::kUnsupported) {
       chalk_unsupported = true;
       chalk_unsupported_why = c.message.empty() ? "the manipulator has no chalk holder sensor" : c.message;
-      return;
+      return 0.0;
     }
     if (!c.ok()) {
       if (r.chalk_read_failures++ == 0) r.chalk_note = std::string("chalk holder: ") + hal::toString(c.status) +
                                                         (c.message.empty() ? "" : " (" + c.message + ")");
-      return;
+      return 0.0;
     }
     ++r.chalk_readings;
-    if (const double x = c.value->compression_m; x >= cfg.chalk_contact_min_m) {
+    const double x = c.value->compression_m;
+    if (x >= cfg.chalk_contact_min_m) {
       r.chalk_compression_min_m = r.chalk_touching == 0 ? x : std::min(r.chalk_compression_min_m, x);
       r.chalk_compression_max_m = r.chalk_touching == 0 ? x : std::max(r.chalk_compression_max_m, x);
       r.chalk_compression_sum_m += x;
       ++r.chalk_touching;
     }
     if (c.value->bottomed_out) ++r.chalk_bottomed;
+    return x >= cfg.chalk_contact_min_m ? x : 0.0;
   }
 
   /// After the stroke, from the holder's readings: why the chalk did not draw it (it was off the
@@ -1445,7 +1493,15 @@ std::string LineController::run(double t_end_s, const std::function<bool()>& don
       m.stepRefresh(now, *e2);
       m.stepMarking(m.dev.clock->nowS(), *e2);
     }
-    m.dev.clock->waitUntil(std::max(m.dev.clock->nowS(), now + m.cfg.tick_s));
+    // A pen event due before the next tick is served at its time: E2 read, the marking stepped.
+    const double next_tick = now + m.cfg.tick_s;
+    for (int k = 0; k < 4 && m.pen_wake_s < next_tick && m.dev.clock->nowS() < t_end_s; ++k) {
+      m.dev.clock->waitUntil(std::max(m.dev.clock->nowS(), m.pen_wake_s));
+      m.pen_wake_s = std::numeric_limits<double>::infinity();
+      if (const auto e2w = m.readCount(m.dev.e2)) m.stepMarking(m.dev.clock->nowS(), *e2w);
+    }
+    m.pen_wake_s = std::numeric_limits<double>::infinity();
+    m.dev.clock->waitUntil(std::max(m.dev.clock->nowS(), next_tick));
   }
   // Settle: whatever is still open is reported, never dropped.
   for (auto& b : m.billets) m.finishDetectors(b);

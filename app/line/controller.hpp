@@ -92,7 +92,11 @@ struct ControllerConfig {
   double e1_standstill_s = 0.05;
   double acquisition_timeout_s = 3.0;  ///< a 3D acquisition that takes longer is a failure
   double overdraw_m = 0.005;       ///< the chalk starts this early and ends this late, m
-  double pen_lead_s = 0.15;        ///< pen down is commanded this long before the start arrives
+  double pen_lead_s = 0.13;   ///< pen down is commanded this long before the chalk is to touch (the start less
+                              ///< the overdraw reaching the chalk), s: the pen's time from hover to the surface
+  double lift_lead_s = 0.02;  ///< the pen's time to take up the press depth after pen up, s: the lift is
+                              ///< commanded this much ahead of the end plus the overdraw, scaled by the
+                              ///< compression the chalk holder last read (not led without a reading)
   double max_late_start_m = 0.05;  ///< a flaw whose start is further past the chalk when the pen
                                    ///< could go down is left unmarked (never chalked from mid-flaw)
   double stroke_gap_m = 0.05;      ///< two strokes on one billet closer than this along (overdraw

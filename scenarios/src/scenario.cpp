@@ -247,6 +247,7 @@ const std::map<std::string, Field>& schema() {
       {"fusion.h2_mm", number(&Scenario::fusion_h2_mm, 0.01, 100)},
       {"marking.overdraw_mm", number(&Scenario::overdraw_mm, 0, 100)},
       {"marking.pen_lead_ms", number(&Scenario::pen_lead_ms, 0, 5000)},
+      {"marking.lift_lead_ms", number(&Scenario::lift_lead_ms, 0, 5000)},
       {"marking.move_speed_m_s", number(&Scenario::move_speed_m_s, 0.01, 5)},
       {"marking.press_depth_mm", number(&Scenario::press_depth_mm, 0, 50)},
       {"marking.chalk_contact_min_mm", number(&Scenario::chalk_contact_min_mm, 0, 50)},

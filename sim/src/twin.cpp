@@ -155,6 +155,7 @@ struct Twin::Impl {
     Eigen::Vector3d last_contact_b = Eigen::Vector3d::Zero();
     bool has_last_contact = false;
     bool touched_last_step = false;  // the open stroke's previous step was in contact
+    bool lifting = false;  // pen up commanded: the open stroke ends when the chalk leaves the surface
   };
 
   TwinConfig config;
@@ -572,6 +573,9 @@ void Twin::Impl::updateChalk() {
     ++rec->missed_steps;
   }
   manip.touched_last_step = c.touching;
+  // After pen up the chalk stays on the surface until the tip has retracted past it (its
+  // holder's compression): the line ends there, not at the command.
+  if (manip.lifting && (!c.touching || manip.pen <= 0.0)) closeStroke();
 }
 
 void Twin::Impl::closeStroke() {
@@ -580,6 +584,7 @@ void Twin::Impl::closeStroke() {
   if (manip.has_last_contact) rec.stroke.points.push_back(manip.last_contact_b);  // end exactly
   manip.has_last_contact = false;
   manip.touched_last_step = false;
+  manip.lifting = false;
   rec.open = false;
   rec.end_time_s = time_s;
   manip.open_stroke = -1;
@@ -733,6 +738,9 @@ void Twin::retireBillet(int id) {
   Impl& im = *impl_;
   Impl::Billet& b = im.billet(id);
   if (b.retired) return;
+  if (im.manip.lifting && im.manip.open_stroke >= 0 &&
+      im.strokes[static_cast<std::size_t>(im.manip.open_stroke)].billet_id == id)
+    im.closeStroke();  // the chalk leaving the surface: its line ends here
   if (im.manip.open_stroke >= 0 && im.strokes[static_cast<std::size_t>(im.manip.open_stroke)].billet_id == id)
     throw std::logic_error("billet " + std::to_string(id) + " cannot be retired while the chalk draws on it");
   im.world->removeRigidBody(b.body.get());
@@ -872,7 +880,10 @@ void Twin::penDown(int flaw_id) {
   m.pen_target = 1.0;
   m.state.pen_down_commanded = true;
   if (m.state.status != ManipulatorStatus::kFault) m.state.status = ManipulatorStatus::kMoving;
-  if (m.open_stroke >= 0) return;  // already down: the stroke goes on
+  if (m.open_stroke >= 0 && m.lifting && im.strokes[static_cast<std::size_t>(m.open_stroke)].stroke.flaw_id != flaw_id)
+    im.closeStroke();  // another flaw's line, while the last one's chalk was still leaving
+  m.lifting = false;
+  if (m.open_stroke >= 0) return;  // already down (or still on the surface): the stroke goes on
   ChalkStrokeRecord rec;
   rec.stroke.flaw_id = flaw_id;
   rec.stroke.width_m = im.config.manipulator.chalk_width_m;
@@ -887,7 +898,8 @@ void Twin::penUp() {
   im.manip.state.pen_down_commanded = false;
   if (im.manip.state.status != ManipulatorStatus::kFault && im.manip.pen != 0.0)
     im.manip.state.status = ManipulatorStatus::kMoving;
-  im.closeStroke();
+  // The stroke stays open while the chalk is still on the surface (updateChalk closes it).
+  if (im.manip.open_stroke >= 0) im.manip.lifting = true;
 }
 
 void Twin::stopMotion() {

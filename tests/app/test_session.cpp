@@ -28,7 +28,10 @@ namespace {
 app::TrialSpec sessionLine() {
   app::TrialSpec spec = app::scenarioTrialSpec(scenarios::loadScenario(
       std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml",
-      {"billet.length_m=6", "flaws.per_billet=2", "latency.model=fixed_ms", "latency.fixed_ms=400"}));
+      // The lift not led: its time then depends on nothing the chalk holder reads, so that a
+      // recording without the holder's readings replays whole (below).
+      {"billet.length_m=6", "flaws.per_billet=2", "latency.model=fixed_ms", "latency.fixed_ms=400",
+       "marking.lift_lead_ms=0"}));
   return spec;
 }
 
@@ -139,12 +142,18 @@ TEST(Session, AChangedControllerIsCaughtAtTheFirstCallItChanges) {
   ASSERT_EQ(rep.error, "");
   EXPECT_GT(rep.calls_diverged, 0);
   ASSERT_FALSE(rep.divergences.empty());
-  EXPECT_NE(rep.divergences.front().find("manipulator"), std::string::npos) << rep.divergences.front();
-  // The detections are the recording's (the frames are), the strokes start earlier.
+  // The first call it changes is the wait for the first flaw's pen, 15 ms earlier (the pen is
+  // commanded at its time, between two ticks).
+  EXPECT_EQ(rep.divergences.front().rfind("clock: ", 0), 0u) << rep.divergences.front();
+  // The detections are the recording's (the frames are); the first stroke starts earlier. From
+  // the divergence on, the devices answer as recorded at the time asked (the arm's state among
+  // them), so a later stroke starts no later than the recording's.
   ASSERT_EQ(rep.records.size(), rec.result.records.size());
+  ASSERT_FALSE(rep.records.empty());
+  EXPECT_NEAR(rep.records[0].t_press_s, rec.result.records[0].t_press_s - 0.015, 0.002);
   for (size_t i = 0; i < rep.records.size(); ++i) {
     EXPECT_EQ(rep.records[i].detection.x2d_mm, rec.result.records[i].detection.x2d_mm);
-    EXPECT_NEAR(rep.records[i].t_press_s, rec.result.records[i].t_press_s - 0.015, 0.006);
+    EXPECT_LE(rep.records[i].t_press_s, rec.result.records[i].t_press_s + 1e-9) << i;
   }
 }
 

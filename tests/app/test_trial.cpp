@@ -431,6 +431,38 @@ TEST(TrialAccuracy, AFlawWhoseStartPassedTheChalkIsNotChalkedFromMidway) {
 // is left unmarked with the holder's word, which the twin's own audit of the chalk confirms; 15 mm
 // down, the holder bottoms out and the operator is told. Where it is not knocked, every reading
 // has the chalk on the surface.
+// The chalk lies on the surface from the overdraw before the flaw's detected start to the
+// overdraw past its detected end, at any line speed: the pen is commanded ahead by its times to
+// the surface and back off it (130 ms of its 150 ms stroke, and 20 ms at the 4 mm press, scaled
+// by the compression the holder reads), and at the time due, not at the next tick of the
+// controller (5 ms, 10 mm at 2 m/s). What is left is the billet's head seen by the photo-eyes at E1 and
+// E2 at a tick each (their difference is within a tick of travel either way). Before, the pen was
+// commanded a whole stroke ahead at the first tick past its time, and its chalk touched 20 ms
+// early: 4 mm at 0.2 m/s, 40 mm at 2 m/s.
+TEST(TrialAccuracy, TheChalkStartsAndEndsTheOverdrawBeyondTheFlawAtAnyLineSpeed) {
+  for (const double speed : {0.2, 1.0, 2.0}) {
+    std::ostringstream set;
+    set << "line.speed_m_s=" << speed;
+    SCOPED_TRACE(set.str());
+    const app::TrialSpec spec = shortLine("fused", {set.str()});
+    const app::TrialResult r = calibrateAndRun(spec);
+    ASSERT_EQ(r.error, "");
+    ASSERT_EQ(r.flaws.size(), 1u);
+    const app::FlawResult& f = r.flaws[0];
+    ASSERT_TRUE(f.record.has_value());
+    EXPECT_EQ(f.outcome.rfind("marked", 0), 0u) << f.reason;
+    EXPECT_TRUE(f.deviation.fully_covered) << f.deviation.covered_fraction;
+    // Where the chalk began and ended along the billet, against where the detection put the flaw.
+    const double chalk_start_m = f.truth.start_m + f.deviation.start_offset_m;
+    const double chalk_end_m = f.truth.start_m + f.truth.length_m + f.deviation.end_offset_m;
+    const double detected_start_m = f.record->detection.start_mm * 1e-3;
+    const double detected_end_m = detected_start_m + f.record->detection.length_mm * 1e-3;
+    const double tolerance_m = 0.0015 + speed * spec.controller.tick_s;
+    EXPECT_NEAR(chalk_start_m - detected_start_m, -spec.controller.overdraw_m, tolerance_m) << f.record->method;
+    EXPECT_NEAR(chalk_end_m - detected_end_m, spec.controller.overdraw_m, tolerance_m) << f.record->method;
+  }
+}
+
 TEST(TrialAccuracy, AChalkThatNeverReachesTheSurfaceLeavesTheFlawUnmarked) {
   const app::TrialSpec spec = shortLine("fused");
   app::CalibrationProcedure one_placement;
@@ -511,6 +543,19 @@ TEST(TrialAccuracy, WithoutTheChalkHoldersSensorTheStrokeIsNotJudged) {
   EXPECT_EQ(blind.flaws[0].record->chalk_readings, 0);
   EXPECT_EQ(blind.flaws[0].record->chalk_note, "not measured: the manipulator has no chalk holder travel sensor");
 
+  // Without the holder's readings the lift is not led (the compression it would be scaled by is
+  // not known): the chalk leaves the surface past the overdraw by the press's take-up, 20 ms or
+  // 4 mm at 0.2 m/s, never before it.
+  const app::TrialResult blind_on = run({"sensors.chalk_sensor=false"}, 0.0);
+  ASSERT_EQ(blind_on.error, "");
+  ASSERT_EQ(blind_on.flaws.size(), 1u);
+  ASSERT_TRUE(blind_on.flaws[0].record.has_value());
+  const app::FlawResult& b = blind_on.flaws[0];
+  const double detected_end_m = (b.record->detection.start_mm + b.record->detection.length_mm) * 1e-3;
+  const double chalk_end_m = b.truth.start_m + b.truth.length_m + b.deviation.end_offset_m;
+  EXPECT_NEAR(chalk_end_m - detected_end_m, 0.005 + 0.004, 0.0015);
+  EXPECT_TRUE(b.deviation.fully_covered);
+
   const app::TrialResult flaky = run({"sensors.chalk_sensor_fail_probability=0.3"}, 0.0);
   ASSERT_EQ(flaky.error, "");
   ASSERT_EQ(flaky.flaws.size(), 1u);
@@ -541,7 +586,12 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_EQ(defaults.controller.line_samples, base.line_samples);
   EXPECT_DOUBLE_EQ(defaults.controller.detection.edge_search_mm, base.detection.edge_search_mm);
   EXPECT_DOUBLE_EQ(defaults.controller.detection.edge_pair_tolerance_mm, base.detection.edge_pair_tolerance_mm);
-  EXPECT_DOUBLE_EQ(defaults.controller.pen_lead_s, defaults.line.twin.manipulator.pen_time_s);
+  // The twin pen's time to the surface and back off it: 26 and 4 of its 30 mm at the 4 mm press.
+  const sim::ManipulatorConfig& pen = defaults.line.twin.manipulator;
+  EXPECT_NEAR(defaults.controller.pen_lead_s, pen.pen_time_s * (pen.pen_lift_m - 0.004) / pen.pen_lift_m, 1e-12);
+  EXPECT_NEAR(defaults.controller.lift_lead_s, pen.pen_time_s * 0.004 / pen.pen_lift_m, 1e-12);
+  EXPECT_NEAR(defaults.controller.pen_lead_s, 0.130, 1e-9);
+  EXPECT_NEAR(defaults.controller.lift_lead_s, 0.020, 1e-9);
   EXPECT_DOUBLE_EQ(defaults.controller.tail_frames_grace_s, base.tail_frames_grace_s);
   EXPECT_DOUBLE_EQ(defaults.controller.coverage_tolerance_mm, base.coverage_tolerance_mm);
   EXPECT_DOUBLE_EQ(defaults.controller.e1_standstill_s, base.e1_standstill_s);
@@ -549,7 +599,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_TRUE(defaults.line.e1_at_detection_eye);
 
   const app::TrialSpec set = app::scenarioTrialSpec(scenarios::loadScenario(
-      nominal, {"marking.overdraw_mm=8", "marking.pen_lead_ms=220", "marking.move_speed_m_s=0.6",
+      nominal, {"marking.overdraw_mm=8", "marking.pen_lead_ms=220", "marking.lift_lead_ms=35", "marking.move_speed_m_s=0.6",
                 "marking.press_depth_mm=3", "marking.chalk_contact_min_mm=1.5", "marking.chalk_min_contact_fraction=0.6",
                 "marking.max_late_start_mm=20", "sensors.acquisition_timeout_ms=1500", "relocalization.line_frames=5",
                 "refresh.lead_s=3", "refresh.min_s=1.5", "refresh.guard_s=0.5", "refresh.max_shift_mm=6",
@@ -558,6 +608,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
                 "sensors.trigger_from_head=false", "sensors.e1_at_detection_eye=false"}));
   EXPECT_DOUBLE_EQ(set.controller.overdraw_m, 0.008);
   EXPECT_DOUBLE_EQ(set.controller.pen_lead_s, 0.22);
+  EXPECT_DOUBLE_EQ(set.controller.lift_lead_s, 0.035);
   EXPECT_DOUBLE_EQ(set.controller.move_speed_m_s, 0.6);
   EXPECT_DOUBLE_EQ(set.controller.press_depth_m, 0.003);
   EXPECT_DOUBLE_EQ(set.controller.chalk_contact_min_m, 0.0015);

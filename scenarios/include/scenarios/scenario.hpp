@@ -111,7 +111,10 @@ struct Scenario {
   double e1_standstill_ms = 50.0;       ///< E1 still this long before the tail: its wheel left first
   // marking (the controller's chalk; a site tunes these to its manipulator and pen)
   double overdraw_mm = 5.0;           ///< the chalk starts this early and ends this late
-  double pen_lead_ms = -1.0;          ///< pen down commanded this long before the start; < 0: the pen's own time
+  double pen_lead_ms = -1.0;   ///< pen down commanded this long before the chalk is to touch; < 0: the twin pen's
+                               ///< time to the surface (its stroke less the press depth)
+  double lift_lead_ms = -1.0;  ///< the pen's time to take up the press depth after pen up (the lift is led by it,
+                               ///< scaled by the holder's compression); < 0: the twin pen's
   double move_speed_m_s = 0.4;        ///< manipulator speed for moves to a flaw
   double press_depth_mm = 4.0;        ///< target this far into the surface (the holder takes it up)
   double chalk_contact_min_mm = 0.1;  ///< the holder pushed in this far: the chalk is on the surface

@@ -127,12 +127,12 @@ struct ChalkStrokeRecord {
   ChalkStroke stroke;         ///< flaw id, chalk width, contact points on the billet (B)
   int billet_id = -1;         ///< the billet the points lie on (-1: never touched one)
   double start_time_s = 0.0;  ///< pen down (or the switch to this billet), s
-  double end_time_s = 0.0;    ///< pen up, or the last step so far, s
+  double end_time_s = 0.0;    ///< the chalk leaving the surface after pen up, or the last step so far, s
   int touching_steps = 0;     ///< steps with the chalk on the surface
   int missed_steps = 0;       ///< steps with the pen fully down and no surface within reach
   int bottomed_out_steps = 0;  ///< steps with compression beyond the holder's travel
   double max_compression_m = 0.0;
-  bool open = true;  ///< the pen is still down on it
+  bool open = true;  ///< the pen is still down on it, or its chalk still on the surface after pen up
 };
 
 /// Result of Twin::run().
@@ -226,7 +226,8 @@ class Twin {
   std::string moveTo(const Eigen::Vector3d& tool_tip_in_m, double speed_m_s, MoveRefusal* refusal = nullptr);
   /// Lowers the pen (over pen_time_s) and starts a stroke for `flaw_id` (-1: none).
   void penDown(int flaw_id = -1);
-  /// Lifts the pen and closes the stroke.
+  /// Lifts the pen (over pen_time_s); the stroke closes at the first step the chalk is off the
+  /// surface, as the retracting tip takes up the holder's compression first.
   void penUp();
   /// Stops a move with the acceleration limit; the target is then where it stopped.
   void stopMotion();
