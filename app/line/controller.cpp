@@ -812,7 +812,7 @@ struct LineController::Impl {
       // A result must come while it can still move the chalk: before the press, or (tracking)
       // before the lift.
       const double end = (r.detection.start_mm + r.detection.length_mm) * 1e-3;
-      const double to_lift_s = (end + cfg.chalk_offset_m + cfg.overdraw_m - *past) / v;
+      const double to_lift_s = (end + cfg.chalk_offset_m + cfg.overdraw_m - cfg.lift_lead_s * v - *past) / v;
       const double left_s = tracking ? to_lift_s : to_press_s;
       if (b->e1_tail && *past > static_cast<double>(*b->e1_tail - b->e1_head) / cpmE1() - 0.1) {
         if (r.refreshes == 0) r.refresh_note = "no refresh: the section under the 3D camera is off the billet";
@@ -1168,6 +1168,8 @@ struct LineController::Impl {
   /// within kPenSlackS as due: a clock that wakes on its own grid (the twin's 1 ms physics step)
   /// serves it from kPenSlackS early to the rest of a step late.
   static constexpr double kPenSlackS = 0.5e-3;
+  /// A pen due while the arm still moves to its target: looked at again this much later.
+  static constexpr double kMoveRecheckS = 1.0e-3;
   double pen_wake_s = std::numeric_limits<double>::infinity();
   /// Asks to be woken `s_from_now` from `now` for a pen event (a first wake, kPenSlackS early).
   void wakeForPen(double now, double s_from_now) {
@@ -1236,8 +1238,8 @@ struct LineController::Impl {
         if (!past) continue;
         const double press_at = pressAt(r);
         const double lead_m = cfg.pen_lead_s * lineSpeed();
-        if (*past + lead_m + kPenSlackS * lineSpeed() < press_at) {
-          wakeForPen(now, (press_at - lead_m - *past) / std::max(1e-3, lineSpeed()));
+        if (const double due_s = (press_at - lead_m - *past) / std::max(1e-3, lineSpeed()); due_s > kPenSlackS) {
+          wakeForPen(now, due_s);
         } else {
           if (*past > end + cfg.chalk_offset_m) {
             manipulator_owner = -1;
@@ -1246,7 +1248,10 @@ struct LineController::Impl {
           }
           // The pen goes down over the flaw, never on the way to it: while the hover move runs,
           // wait (the start's lateness is judged when the chalk can land).
-          if (const auto st = dev.manipulator->state(); st.ok() && *st.value == hal::ManipulatorState::kMoving) continue;
+          if (const auto st = dev.manipulator->state(); st.ok() && *st.value == hal::ManipulatorState::kMoving) {
+            wakeForPen(now, kMoveRecheckS);  // down as soon as the move ends, not at the next tick
+            continue;
+          }
           // Where the chalk would touch down: the billet moves on while the pen goes down.
           if (const double late_m = *past + lead_m - (start + cfg.chalk_offset_m); late_m > cfg.max_late_start_m) {
             // A chalk begun in mid-flaw would hide where the flaw starts (and a line detected
@@ -1292,8 +1297,8 @@ struct LineController::Impl {
         if (w.chalk_compression_last_m > 0.0 && cfg.press_depth_m > 0.0)
           lift_lead_s = cfg.lift_lead_s * std::min(w.chalk_compression_last_m / cfg.press_depth_m, kMaxLiftLeadScale);
         const double lift_at = end + cfg.chalk_offset_m + cfg.overdraw_m - lift_lead_s * lineSpeed();
-        if (*past + kPenSlackS * lineSpeed() < lift_at) {
-          wakeForPen(now, (lift_at - *past) / std::max(1e-3, lineSpeed()));
+        if (const double due_s = (lift_at - *past) / std::max(1e-3, lineSpeed()); due_s > kPenSlackS) {
+          wakeForPen(now, due_s);
         } else {
           dev.manipulator->penUp();
           r.t_lift_s = now;

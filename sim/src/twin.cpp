@@ -537,7 +537,9 @@ void Twin::Impl::updateChalk() {
   ChalkStrokeRecord* rec = &strokes[static_cast<std::size_t>(manip.open_stroke)];
   if (c.touching && rec->billet_id >= 0 && rec->billet_id != c.billet_id) {
     const int flaw = rec->stroke.flaw_id;
+    const bool lifting = manip.lifting;  // the next billet's part of a lifting stroke ends as it does
     closeStroke();
+    manip.lifting = lifting;
     ChalkStrokeRecord next;
     next.stroke.flaw_id = flaw;
     next.stroke.width_m = mc.chalk_width_m;
@@ -880,8 +882,10 @@ void Twin::penDown(int flaw_id) {
   m.pen_target = 1.0;
   m.state.pen_down_commanded = true;
   if (m.state.status != ManipulatorStatus::kFault) m.state.status = ManipulatorStatus::kMoving;
+  // Another flaw's line while the last one's chalk is still leaving (a caller that names its
+  // flaws; the line's HAL names none, and waits for the pen to be up).
   if (m.open_stroke >= 0 && m.lifting && im.strokes[static_cast<std::size_t>(m.open_stroke)].stroke.flaw_id != flaw_id)
-    im.closeStroke();  // another flaw's line, while the last one's chalk was still leaving
+    im.closeStroke();
   m.lifting = false;
   if (m.open_stroke >= 0) return;  // already down (or still on the surface): the stroke goes on
   ChalkStrokeRecord rec;

@@ -153,6 +153,8 @@ TEST(Session, AChangedControllerIsCaughtAtTheFirstCallItChanges) {
   EXPECT_NEAR(rep.records[0].t_press_s, rec.result.records[0].t_press_s - 0.015, 0.002);
   for (size_t i = 0; i < rep.records.size(); ++i) {
     EXPECT_EQ(rep.records[i].detection.x2d_mm, rec.result.records[i].detection.x2d_mm);
+    EXPECT_EQ(rep.records[i].outcome, rec.result.records[i].outcome) << i;
+    EXPECT_GT(rep.records[i].t_press_s, 0.0) << i << ": pressed";
     EXPECT_LE(rep.records[i].t_press_s, rec.result.records[i].t_press_s + 1e-9) << i;
   }
 }

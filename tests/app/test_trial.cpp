@@ -425,12 +425,6 @@ TEST(TrialAccuracy, AFlawWhoseStartPassedTheChalkIsNotChalkedFromMidway) {
   EXPECT_LT(lenient.flaws[1].deviation.covered_fraction, 1.0) << "chalked from midway";
 }
 
-// The chalk holder's travel sensor tells the controller whether the chalk drew. The
-// manipulator's base is knocked after the calibration: 20 mm up along the tool axis, the chalk
-// stops short of the surface (the holder takes up 4 mm of press and travels 15 mm), and the flaw
-// is left unmarked with the holder's word, which the twin's own audit of the chalk confirms; 15 mm
-// down, the holder bottoms out and the operator is told. Where it is not knocked, every reading
-// has the chalk on the surface.
 // The chalk lies on the surface from the overdraw before the flaw's detected start to the
 // overdraw past its detected end, at any line speed: the pen is commanded ahead by its times to
 // the surface and back off it (130 ms of its 150 ms stroke, and 20 ms at the 4 mm press, scaled
@@ -440,6 +434,7 @@ TEST(TrialAccuracy, AFlawWhoseStartPassedTheChalkIsNotChalkedFromMidway) {
 // commanded a whole stroke ahead at the first tick past its time, and its chalk touched 20 ms
 // early: 4 mm at 0.2 m/s, 40 mm at 2 m/s.
 TEST(TrialAccuracy, TheChalkStartsAndEndsTheOverdrawBeyondTheFlawAtAnyLineSpeed) {
+  int off_phase = 0;  // trials whose pen down and up fall at different phases of the tick
   for (const double speed : {0.2, 1.0, 2.0}) {
     std::ostringstream set;
     set << "line.speed_m_s=" << speed;
@@ -460,9 +455,21 @@ TEST(TrialAccuracy, TheChalkStartsAndEndsTheOverdrawBeyondTheFlawAtAnyLineSpeed)
     const double tolerance_m = 0.0015 + speed * spec.controller.tick_s;
     EXPECT_NEAR(chalk_start_m - detected_start_m, -spec.controller.overdraw_m, tolerance_m) << f.record->method;
     EXPECT_NEAR(chalk_end_m - detected_end_m, spec.controller.overdraw_m, tolerance_m) << f.record->method;
+    // Served between the controller's ticks: a pen commanded only at its ticks would go down
+    // and up at the same phase of the 5 ms tick (the twin's steps are whole milliseconds).
+    const double between_ms = (f.record->t_lift_s - f.record->t_press_s) * 1e3;
+    const long tick_ms = std::lround(spec.controller.tick_s * 1e3);
+    off_phase += std::lround(between_ms) % tick_ms != 0;
   }
+  EXPECT_GT(off_phase, 0);
 }
 
+// The chalk holder's travel sensor tells the controller whether the chalk drew. The
+// manipulator's base is knocked after the calibration: 20 mm up along the tool axis, the chalk
+// stops short of the surface (the holder takes up 4 mm of press and travels 15 mm), and the flaw
+// is left unmarked with the holder's word, which the twin's own audit of the chalk confirms; 15 mm
+// down, the holder bottoms out and the operator is told. Where it is not knocked, every reading
+// has the chalk on the surface.
 TEST(TrialAccuracy, AChalkThatNeverReachesTheSurfaceLeavesTheFlawUnmarked) {
   const app::TrialSpec spec = shortLine("fused");
   app::CalibrationProcedure one_placement;

@@ -173,6 +173,55 @@ TEST(TwinManipulator, ChalkTraceIsRecordedOnTheBilletInItsOwnCoordinates) {
   EXPECT_NEAR(pts.front().y() - pts.back().y(), 0.2 * rec.touching_steps * 0.001, 0.002);
 }
 
+// After pen up the chalk stays on the surface until the retracting tip has taken up the
+// holder's compression: the line ends then (5 mm of a 30 mm, 150 ms lift: 25 ms), not at the
+// command. A pen that never touched closes its stroke at once, and pen down for another flaw
+// while the chalk is still leaving starts that flaw's own stroke.
+TEST(TwinManipulator, AChalkLineEndsWhereTheChalkLeavesTheSurface) {
+  MarkingRig rig(0.005);
+  Twin& twin = *rig.twin;
+  const ManipulatorConfig& mc = rig.config.manipulator;
+  twin.penDown(7);
+  twin.stepFor(0.5);
+  ASSERT_TRUE(twin.manipulatorState().chalk.touching);
+  const double compression_m = twin.manipulatorState().chalk.compression_m;
+  const double t_up = twin.timeS();
+  twin.penUp();
+  twin.step();
+  ASSERT_EQ(twin.chalkStrokes().size(), 1u);
+  EXPECT_TRUE(twin.chalkStrokes().front().open) << "the chalk is still on the surface";
+  twin.stepFor(0.3);
+  const ChalkStrokeRecord& rec = twin.chalkStrokes().front();
+  EXPECT_FALSE(rec.open);
+  const double take_up_s = mc.pen_time_s * compression_m / mc.pen_lift_m;
+  EXPECT_NEAR(rec.end_time_s - t_up, take_up_s, 0.0021) << "compression " << compression_m;
+  EXPECT_GT(rec.end_time_s - t_up, 0.015);
+  // The last point lies where the billet was under the chalk as it left: 0.2 m/s on.
+  const std::vector<Eigen::Vector3d>& pts = rec.stroke.points;
+  ASSERT_GT(pts.size(), 10u);
+  EXPECT_NEAR(pts.front().y() - pts.back().y(), 0.2 * rec.touching_steps * 0.001, 0.002);
+
+  MarkingRig short_of(-0.010);  // never touches
+  short_of.twin->penDown(3);
+  short_of.twin->stepFor(0.5);
+  short_of.twin->penUp();
+  short_of.twin->step();
+  ASSERT_EQ(short_of.twin->chalkStrokes().size(), 1u);
+  EXPECT_FALSE(short_of.twin->chalkStrokes().front().open);
+
+  MarkingRig again(0.005);
+  again.twin->penDown(1);
+  again.twin->stepFor(0.5);
+  again.twin->penUp();
+  again.twin->step();
+  again.twin->penDown(2);
+  again.twin->stepFor(0.5);
+  ASSERT_EQ(again.twin->chalkStrokes().size(), 2u);
+  EXPECT_FALSE(again.twin->chalkStrokes()[0].open);
+  EXPECT_EQ(again.twin->chalkStrokes()[1].stroke.flaw_id, 2);
+  EXPECT_TRUE(again.twin->chalkStrokes()[1].open);
+}
+
 TEST(TwinManipulator, AFastLinesChalkTraceHasNoGaps) {
   // At 2 m/s a 1 ms step moves the billet 2 mm under the chalk: the line drawn between two
   // steps' contacts is in the trace too, so the metrics see the mark the chalk made.
