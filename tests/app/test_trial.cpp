@@ -525,6 +525,22 @@ TEST(TrialAccuracy, AChalkThatNeverReachesTheSurfaceLeavesTheFlawUnmarked) {
   EXPECT_TRUE(std::any_of(low.alarms.begin(), low.alarms.end(), [](const std::string& a) {
     return a.find("chalk holder bottomed out") != std::string::npos;
   }));
+
+  // 6 mm further in than planned (10 mm of the holder's 15 mm), the chalk takes longer to come off
+  // the surface after pen up: 50 ms, not 20. The lift is led by the compression the holder read,
+  // so the line still ends at the overdraw past the flaw, where the lead of the planned press
+  // alone would end it 6 mm later.
+  const app::TrialResult deep = knocked(-0.006);
+  ASSERT_EQ(deep.error, "");
+  ASSERT_EQ(deep.flaws.size(), 1u);
+  ASSERT_TRUE(deep.flaws[0].record.has_value());
+  const app::FlawResult& fd = deep.flaws[0];
+  EXPECT_EQ(fd.outcome, "marked") << fd.reason;
+  EXPECT_EQ(fd.record->chalk_bottomed, 0);
+  const double deep_end_m = fd.truth.start_m + fd.truth.length_m + fd.deviation.end_offset_m;
+  const double deep_detected_end_m = (fd.record->detection.start_mm + fd.record->detection.length_mm) * 1e-3;
+  EXPECT_NEAR(deep_end_m - deep_detected_end_m, spec.controller.overdraw_m, 0.0025)
+      << "compression " << fd.record->chalk_compression_sum_m / std::max(1, fd.record->chalk_touching) * 1e3 << " mm";
 }
 
 // A cell without the holder's sensor cannot tell: the knocked manipulator's flaw is reported as
