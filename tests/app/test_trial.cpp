@@ -62,6 +62,17 @@ app::TrialResult calibrateAndRun(const app::TrialSpec& spec, std::uint64_t seed 
   return app::runTrial(spec, cal, seed);
 }
 
+/// Where a flaw's chalk line began, before the detected start (negative: before), and ended, past
+/// the detected end, m: what the controller plans (the overdraw either side). The deviation's
+/// offsets are against the true flaw. `f` must have a record.
+double chalkStartPastDetected(const app::FlawResult& f) {
+  return f.truth.start_m + f.deviation.start_offset_m - f.record->detection.start_mm * 1e-3;
+}
+double chalkEndPastDetected(const app::FlawResult& f) {
+  return f.truth.start_m + f.truth.length_m + f.deviation.end_offset_m -
+         (f.record->detection.start_mm + f.record->detection.length_mm) * 1e-3;
+}
+
 }  // namespace
 
 TEST(TrialAccuracy, LineModeChalksAlongTheMeasuredLine) {
@@ -447,14 +458,9 @@ TEST(TrialAccuracy, TheChalkStartsAndEndsTheOverdrawBeyondTheFlawAtAnyLineSpeed)
     ASSERT_TRUE(f.record.has_value());
     EXPECT_EQ(f.outcome.rfind("marked", 0), 0u) << f.reason;
     EXPECT_TRUE(f.deviation.fully_covered) << f.deviation.covered_fraction;
-    // Where the chalk began and ended along the billet, against where the detection put the flaw.
-    const double chalk_start_m = f.truth.start_m + f.deviation.start_offset_m;
-    const double chalk_end_m = f.truth.start_m + f.truth.length_m + f.deviation.end_offset_m;
-    const double detected_start_m = f.record->detection.start_mm * 1e-3;
-    const double detected_end_m = detected_start_m + f.record->detection.length_mm * 1e-3;
     const double tolerance_m = 0.0015 + speed * spec.controller.tick_s;
-    EXPECT_NEAR(chalk_start_m - detected_start_m, -spec.controller.overdraw_m, tolerance_m) << f.record->method;
-    EXPECT_NEAR(chalk_end_m - detected_end_m, spec.controller.overdraw_m, tolerance_m) << f.record->method;
+    EXPECT_NEAR(chalkStartPastDetected(f), -spec.controller.overdraw_m, tolerance_m) << f.record->method;
+    EXPECT_NEAR(chalkEndPastDetected(f), spec.controller.overdraw_m, tolerance_m) << f.record->method;
     // Served between the controller's ticks: a pen commanded only at its ticks would go down
     // and up at the same phase of the 5 ms tick (the twin's steps are whole milliseconds).
     const double between_ms = (f.record->t_lift_s - f.record->t_press_s) * 1e3;
@@ -537,9 +543,7 @@ TEST(TrialAccuracy, AChalkThatNeverReachesTheSurfaceLeavesTheFlawUnmarked) {
   const app::FlawResult& fd = deep.flaws[0];
   EXPECT_EQ(fd.outcome, "marked") << fd.reason;
   EXPECT_EQ(fd.record->chalk_bottomed, 0);
-  const double deep_end_m = fd.truth.start_m + fd.truth.length_m + fd.deviation.end_offset_m;
-  const double deep_detected_end_m = (fd.record->detection.start_mm + fd.record->detection.length_mm) * 1e-3;
-  EXPECT_NEAR(deep_end_m - deep_detected_end_m, spec.controller.overdraw_m, 0.0025)
+  EXPECT_NEAR(chalkEndPastDetected(fd), spec.controller.overdraw_m, 0.0025)
       << "compression " << fd.record->chalk_compression_sum_m / std::max(1, fd.record->chalk_touching) * 1e3 << " mm";
 }
 
@@ -574,9 +578,7 @@ TEST(TrialAccuracy, WithoutTheChalkHoldersSensorTheStrokeIsNotJudged) {
   ASSERT_EQ(blind_on.flaws.size(), 1u);
   ASSERT_TRUE(blind_on.flaws[0].record.has_value());
   const app::FlawResult& b = blind_on.flaws[0];
-  const double detected_end_m = (b.record->detection.start_mm + b.record->detection.length_mm) * 1e-3;
-  const double chalk_end_m = b.truth.start_m + b.truth.length_m + b.deviation.end_offset_m;
-  EXPECT_NEAR(chalk_end_m - detected_end_m, 0.005 + 0.004, 0.0015);
+  EXPECT_NEAR(chalkEndPastDetected(b), 0.005 + 0.004, 0.0015);
   EXPECT_TRUE(b.deviation.fully_covered);
 
   const app::TrialResult flaky = run({"sensors.chalk_sensor_fail_probability=0.3"}, 0.0);
