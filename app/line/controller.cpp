@@ -621,7 +621,10 @@ struct LineController::Impl {
                                                              (e1_seen_s - b.e1_head_s)
                                                        : 0.0;
           const double missed_m = std::max(0.0, v_m_s * stood_s);
-          if (stood_s > cfg.e1_standstill_s && missed_m * cpmE1() > 2.0) {
+          // E1 must still read what it read when it last moved: reads that failed meanwhile
+          // (not taken as E1's) leave e1_seen behind a wheel that went on counting.
+          const bool e1_unmoved = std::llabs(*c - e1_seen) <= 2;
+          if (e1_unmoved && stood_s > cfg.e1_standstill_s && missed_m * cpmE1() > 2.0) {
             *b.e1_tail += static_cast<std::int64_t>(std::llround(missed_m * cpmE1()));
             std::ostringstream m;
             m << std::fixed << std::setprecision(2) << "encoder " << dev.e1->name() << " stood still for " << stood_s
