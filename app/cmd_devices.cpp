@@ -144,6 +144,20 @@ Probe probeEncoder(hal::Encoder& e) {
     p.ok = r.ok();
     p.detail = r.ok() ? "count " + std::to_string(r.value->count) + " (" + std::to_string(e.countsPerMm()) + " counts/mm)"
                       : "read: " + why(e, r.status, r.message);
+    if (!r.ok()) return;
+    // Its latch of the station's photo-eye: not having one is no fault, failing to read it is.
+    const auto l = e.latch();
+    if (l.ok()) {
+      p.detail += ", latch: " + (l.value->sequence == 0 ? std::string("no edge yet")
+                                                        : std::string(l.value->rising ? "rising" : "falling") +
+                                                              " edge number " + std::to_string(l.value->sequence) +
+                                                              " at count " + std::to_string(l.value->count));
+    } else if (l.status == hal::Status::kUnsupported) {
+      p.detail += ", latch: none (edges at the count read)";
+    } else {
+      p.ok = false;
+      p.detail += ", latch: " + why(e, l.status, l.message);
+    }
   });
 }
 

@@ -945,6 +945,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.line.trigger_every_mm = s.trigger_every_mm;
   t.line.trigger_from_head = s.trigger_from_head;
   t.line.e1_at_detection_eye = s.e1_at_detection_eye;
+  t.line.latch_eyes = s.latch_eyes;
   t.line.acquisition_s = s.acquisition_ms * 1e-3;
   t.line.camera3d_fail_probability = s.camera3d_fail_probability;
   t.line.chalk_sensor = s.chalk_sensor;

@@ -332,6 +332,16 @@ struct LineController::Impl {
   } watch_a, watch_b;
   bool eye_detection = false, eye_camera3d = false;
   double detection_clear_s = 0.0;  ///< the detection eye's last reading without a billet
+  double detection_read_s = 0.0, camera3d_read_s = 0.0;  ///< each eye's last reading
+  /// An encoder's latch of its eye's edges (Encoder::latch): the last edge taken, and whether a
+  /// latch that could not be used has been said (once, until one can be again).
+  struct LatchWatch {
+    std::uint64_t sequence = 0;
+    bool said = false;
+  } latch_e1, latch_e2;
+  /// Line speeds no billet line reaches: a latched count further behind the count read than
+  /// this speed carries a billet since the eye's last reading is not the edge just seen.
+  static constexpr double kLatchMaxSpeedMps = 5.0;
   std::int64_t e1_seen = 0;  ///< E1's count when it last moved while the detection eye saw a billet
   double e1_seen_s = 0.0;    ///< ... and when
   bool a_tail_left_e2 = false;  ///< some billet's tail has left E2 (BilletTrack::e2_tail)
@@ -406,6 +416,39 @@ struct LineController::Impl {
       return std::nullopt;
     }
     return r.value->count;
+  }
+
+  /// Where the edge of an eye just seen came, on encoder `e` (read_now: its count read now;
+  /// since_s: the eye's time since its last reading): the count its module latched at the edge,
+  /// when it has a new one in this direction, else read_now, up to a tick of travel after the
+  /// edge.
+  std::int64_t edgeCount(hal::Encoder* e, LatchWatch& w, bool rising, std::int64_t read_now, double cpm,
+                         double since_s) {
+    const auto l = e->latch();
+    std::string why;
+    if (!l.ok()) {
+      if (l.status != hal::Status::kUnsupported)
+        why = std::string("its latch could not be read: ") + hal::toString(l.status) + (l.message.empty() ? "" : ": " + l.message);
+    } else {
+      const std::int64_t lag = read_now - l.value->count;
+      const double max_lag = kLatchMaxSpeedMps * (std::max(0.0, since_s) + cfg.tick_s) * cpm + 2.0;
+      if (l.value->sequence != 0 && l.value->sequence != w.sequence && l.value->rising == rising && lag >= -2 &&
+          static_cast<double>(lag) <= max_lag) {
+        w.sequence = l.value->sequence;
+        w.said = false;
+        return l.value->count;
+      }
+      std::ostringstream m;
+      m << "it latched no new " << (rising ? "rising" : "falling") << " edge (its last: number " << l.value->sequence
+        << ", " << (l.value->rising ? "rising" : "falling") << ", " << lag << " counts behind the count read)";
+      why = m.str();
+    }
+    if (!why.empty() && !w.said) {
+      alarms.push_back("encoder " + e->name() + ": the eye's " + (rising ? "rising" : "falling") + " edge is placed at the count read: " +
+                       why + "; its edges may be up to a tick of travel late until it latches again");
+      w.said = true;
+    }
+    return read_now;
   }
 
   /// Head of billet b past the 3D camera's plane y_3d = 0, m (nullopt before it got there).
@@ -583,17 +626,19 @@ struct LineController::Impl {
     auto eye = dev.io->photoEye("detection");
     if (eye.ok()) {
       const bool now = *eye.value;
+      const double t_eye = dev.clock->nowS();
       if (now && !eye_detection) {
         if (auto c = readCount(dev.e1)) {
+          const std::int64_t head = edgeCount(dev.e1, latch_e1, true, *c, cpmE1(), t_eye - detection_read_s);
           BilletTrack b;
           b.index = next_billet++;
-          b.e1_head = *c + static_cast<std::int64_t>(std::llround(cfg.detection_offset_m * cpmE1()));
+          b.e1_head = head + static_cast<std::int64_t>(std::llround(cfg.detection_offset_m * cpmE1()));
           pipeline::DetectionCameraConfig ca = cfg.camera_a, cb = cfg.camera_b;
           ca.head_count = cb.head_count = b.e1_head;
           ca.counts_per_mm = cb.counts_per_mm = cpmE1() * 1e-3;
           b.det_a = std::make_unique<pipeline::FlawDetector>(pipeline::Face::kA, ca, cfg.detection);
           b.det_b = std::make_unique<pipeline::FlawDetector>(pipeline::Face::kB, cb, cfg.detection);
-          b.e1_head_raw = *c;
+          b.e1_head_raw = head;
           b.e1_head_s = dev.clock->nowS();
           b.e1_clear_s = detection_clear_s;
           e1_seen = *c;
@@ -607,7 +652,8 @@ struct LineController::Impl {
       } else if (!now && eye_detection && !billets.empty()) {
         if (auto c = readCount(dev.e1)) {
           BilletTrack& b = billets.back();
-          b.e1_tail = *c + static_cast<std::int64_t>(std::llround(cfg.detection_offset_m * cpmE1()));
+          const std::int64_t tail = edgeCount(dev.e1, latch_e1, false, *c, cpmE1(), t_eye - detection_read_s);
+          b.e1_tail = tail + static_cast<std::int64_t>(std::llround(cfg.detection_offset_m * cpmE1()));
           b.e1_tail_s = dev.clock->nowS();
           // E1 stood still while the eye still saw the billet: its wheel left the billet first
           // (it stands upstream of the eye). The billet moved on at the speed E1 measured over
@@ -642,6 +688,7 @@ struct LineController::Impl {
         }
       }
       eye_detection = now;
+      detection_read_s = t_eye;
       if (!now) detection_clear_s = dev.clock->nowS();
     }
     // While the eye sees a billet, when E1 last moved (its wheel may leave the billet first).
@@ -725,11 +772,13 @@ struct LineController::Impl {
     auto eye = dev.io->photoEye("camera3d");
     if (eye.ok()) {
       const bool now = *eye.value;
+      const double t_eye = dev.clock->nowS();
       if (now && !eye_camera3d) {
         if (auto c = readCount(dev.e2)) {
+          const std::int64_t head = edgeCount(dev.e2, latch_e2, true, *c, cpmE2(), t_eye - camera3d_read_s);
           for (auto& b : billets) {
             if (!b.e2_head) {
-              b.e2_head = *c;
+              b.e2_head = head;
               break;
             }
           }
@@ -737,10 +786,14 @@ struct LineController::Impl {
       }
       if (!now && eye_camera3d) {
         if (auto c = readCount(dev.e2)) {
+          const std::int64_t tail = edgeCount(dev.e2, latch_e2, false, *c, cpmE2(), t_eye - camera3d_read_s);
           for (auto& b : billets) {
             if (b.e2_head && !b.e2_tail) {
-              b.e2_tail = *c;
-              b.e2_tail_s = dev.clock->nowS();
+              b.e2_tail = tail;
+              // The tail left the eye when E2 counted what it latched: the travel since, back at
+              // the line's speed (E2 may have left the billet first and stood still).
+              const double back_s = speed_m_s > 0.0 ? static_cast<double>(*c - tail) / cpmE2() / speed_m_s : 0.0;
+              b.e2_tail_s = t_eye - std::clamp(back_s, 0.0, std::max(0.0, t_eye - camera3d_read_s));
               b.e2_tail_speed_m_s = speed_m_s;
               a_tail_left_e2 = true;
               break;
@@ -749,6 +802,7 @@ struct LineController::Impl {
         }
       }
       eye_camera3d = now;
+      camera3d_read_s = t_eye;
     }
   }
 

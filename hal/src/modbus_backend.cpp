@@ -157,6 +157,7 @@ class ModbusEncoder final : public ModbusDevice<Encoder> {
     bool input = true;
     bool high_first = true;
     double counts_per_mm = 0.0;
+    int latch_reg = -1;  ///< first of the latch's 3 registers; -1: the device latches nothing
   };
   ModbusEncoder(std::string name, Endpoint ep, Config c, Clock* clock)
       : ModbusDevice(std::move(name), std::move(ep), clock), cfg_(c) {}
@@ -177,17 +178,56 @@ class ModbusEncoder final : public ModbusDevice<Encoder> {
     if (rc != 2)
       return Result<EncoderSample>::failure(Status::kDeviceError,
                                             name_ + ": the device returned " + std::to_string(rc) + " registers, not 2");
-    const std::uint32_t hi = cfg_.high_first ? regs[0] : regs[1];
-    const std::uint32_t lo = cfg_.high_first ? regs[1] : regs[0];
     EncoderSample e;
-    e.count = unwrap_.update((hi << 16) | lo);
+    e.count = unwrap_.update(join(regs));
     e.timestamp_s = now();
+    last_count_ = e.count;
     return Result<EncoderSample>::success(e);
   }
 
+  Result<EncoderLatch> latch() override {
+    if (cfg_.latch_reg < 0) return Encoder::latch();
+    std::lock_guard<std::mutex> lock(mu_);
+    std::string why;
+    if (const Status s = ready(why); s != Status::kOk) return Result<EncoderLatch>::failure(s, why);
+    std::uint16_t regs[3] = {0, 0, 0};
+    const int rc = cfg_.input ? modbus_read_input_registers(conn_.ctx(), cfg_.latch_reg, 3, regs)
+                              : modbus_read_registers(conn_.ctx(), cfg_.latch_reg, 3, regs);
+    if (rc == -1) {
+      const std::string what =
+          name_ + ": reading latch registers " + std::to_string(cfg_.latch_reg) + "-" + std::to_string(cfg_.latch_reg + 2);
+      const Status s = conn_.failed(what, why);
+      return Result<EncoderLatch>::failure(s, why);
+    }
+    if (rc != 3)
+      return Result<EncoderLatch>::failure(Status::kDeviceError,
+                                           name_ + ": the device returned " + std::to_string(rc) + " latch registers, not 3");
+    // The edge word: bits 0-14 the device's edge number (0 until its first edge), bit 15 set
+    // for a rising edge. Any new number is a new edge (edges between two reads are not counted).
+    const std::uint16_t edge = regs[2] & 0x7fff;
+    if (edge != 0 && edge != last_edge_) ++sequence_;
+    last_edge_ = edge;
+    EncoderLatch l;
+    l.sequence = sequence_;
+    l.rising = (regs[2] & 0x8000) != 0;
+    // The 32-bit latched count, taken the short way round from the last count read.
+    const std::uint32_t raw = join(regs);
+    l.count = unwrap_.primed() ? last_count_ + static_cast<std::int32_t>(raw - static_cast<std::uint32_t>(last_count_))
+                               : static_cast<std::int64_t>(raw);
+    return Result<EncoderLatch>::success(l);
+  }
+
  private:
+  std::uint32_t join(const std::uint16_t* regs) const {
+    const std::uint32_t hi = cfg_.high_first ? regs[0] : regs[1];
+    const std::uint32_t lo = cfg_.high_first ? regs[1] : regs[0];
+    return (hi << 16) | lo;
+  }
   Config cfg_;
   CounterUnwrapper unwrap_;
+  std::int64_t last_count_ = 0;   ///< the last count read (unwrapped)
+  std::uint16_t last_edge_ = 0;   ///< the edge number the latch read last
+  std::uint64_t sequence_ = 0;    ///< edges seen by the latch's reads
 };
 
 class ModbusIo final : public ModbusDevice<IoBus> {
@@ -376,6 +416,7 @@ DeviceHandle makeModbus(const BackendContext& ctx, std::string& error) {
     c.input = s.choice("register_type", {"input", "holding"}) == "input";
     c.high_first = s.choice("word_order", {"high_first", "low_first"}) == "high_first";
     c.counts_per_mm = s.requiredNumber("counts_per_mm", 1e-6, 1e9);
+    c.latch_reg = s.integer("latch_register", 0, 65533, -1);
     s.refuseUnknown("modbus");
     if (s.ok()) dev = std::make_unique<ModbusEncoder>(name, ep, c, ctx.clock);
   } else if (ctx.role == Role::kManipulator) {

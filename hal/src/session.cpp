@@ -199,6 +199,15 @@ struct RecEncoder : RecDevice<Encoder> {
     log.write(t, "read", "", r.status, payload, r.message);
     return r;
   }
+  Result<EncoderLatch> latch() override {
+    const double t = now();
+    Result<EncoderLatch> r = in->latch();
+    const std::string payload = r.ok() ? std::to_string(r.value->count) + (r.value->rising ? " 1 " : " 0 ") +
+                                             std::to_string(r.value->sequence)
+                                       : "";
+    log.write(t, "latch", "", r.status, payload, r.message);
+    return r;
+  }
   double countsPerMm() const override { return in->countsPerMm(); }
 };
 
@@ -580,7 +589,31 @@ struct ReplayEncoder : ReplayDevice<Encoder> {
     s.count = count;
     return Result<EncoderSample>::success(s);
   }
+  Result<EncoderLatch> latch() override {
+    // A session recorded before the latches were read has no latch call: its encoders answer as
+    // ones without a latch input did, and the replay keeps to the recording.
+    if (!recorded_latch) {
+      recorded_latch = std::any_of(log.calls.begin(), log.calls.end(), [](const Call& k) { return k.kind == "latch"; });
+    }
+    if (!*recorded_latch) {
+      last_error = "replay: the recording has no latched counts (recorded before they were read)";
+      return Result<EncoderLatch>::failure(Status::kUnsupported, last_error);
+    }
+    const Call* c = take("latch", "");
+    if (!c || c->status != static_cast<int>(Status::kOk)) return failed<EncoderLatch>(c);
+    const auto w = words(c->payload);
+    EncoderLatch l;
+    long long count = 0, rising = 0, seq = 0;
+    if (w.size() != 3 || !toInt(w[0], count) || !toInt(w[1], rising) || rising < 0 || rising > 1 || !toInt(w[2], seq) ||
+        seq < 0)
+      return Result<EncoderLatch>::failure(Status::kDeviceError, bad(*c));
+    l.count = count;
+    l.rising = rising == 1;
+    l.sequence = static_cast<std::uint64_t>(seq);
+    return Result<EncoderLatch>::success(l);
+  }
   double countsPerMm() const override { return log.counts_per_mm; }
+  std::optional<bool> recorded_latch;  ///< whether the recording has latch calls (looked up once)
 };
 
 struct ReplayManipulator : ReplayDevice<Manipulator> {

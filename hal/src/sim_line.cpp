@@ -250,6 +250,19 @@ struct SimLine::Impl {
       if (s != Status::kOk) return Result<EncoderSample>::failure(s, "encoder not running");
       return Result<EncoderSample>::success({value(), m->twin.timeS()});
     }
+    EncoderLatch latched;  ///< the last edge of its eye (afterStep), at the physics step it came
+    bool eye_seen = false;  ///< its eye at the last physics step
+    /// The eye's state after a physics step: an edge latches the count of that step.
+    void watchEye(bool eye) {
+      if (eye != eye_seen) latched = {value(), eye, latched.sequence + 1};
+      eye_seen = eye;
+    }
+    Result<EncoderLatch> latch() override {
+      const Status s = check();
+      if (s != Status::kOk) return Result<EncoderLatch>::failure(s, "encoder not running");
+      if (!m->cfg.latch_eyes) return Encoder::latch();
+      return Result<EncoderLatch>::success(latched);
+    }
     double countsPerMm() const override { return hal::countsPerMm(m->cfg.twin.encoders[static_cast<size_t>(k)]); }
   };
   Enc e1, e2;
@@ -445,8 +458,12 @@ struct SimLine::Impl {
   void afterStep() {
     recordPoses();
     const std::int64_t c = e1.value();
-    // The detection eye just saw a head: the trigger counts from here, and takes a frame.
     const bool eye = billetAt(eye_y);
+    // Each encoder latches the edges of its station's eye: E1 the detection eye's, E2 the 3D
+    // camera's.
+    e1.watchEye(eye);
+    e2.watchEye(billetAt(cfg.camera3d.T_world_camera.translation().y()));
+    // The detection eye just saw a head: the trigger counts from here, and takes a frame.
     const bool onto_billet = eye && !last_eye_detection;
     last_eye_detection = eye;
     if (!trigger_primed || (onto_billet && cfg.trigger_from_head)) {

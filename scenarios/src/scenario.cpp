@@ -215,6 +215,7 @@ const std::map<std::string, Field>& schema() {
       {"sensors.trigger_every_mm", number(&Scenario::trigger_every_mm, 10, 1000)},
       {"sensors.trigger_from_head", boolean(&Scenario::trigger_from_head)},
       {"sensors.e1_at_detection_eye", boolean(&Scenario::e1_at_detection_eye)},
+      {"sensors.latch_eyes", boolean(&Scenario::latch_eyes)},
       {"sensors.acquisition_ms", number(&Scenario::acquisition_ms, 0, 10000)},
       {"sensors.camera3d_fail_probability", number(&Scenario::camera3d_fail_probability, 0, 1)},
       {"sensors.chalk_sensor", boolean(&Scenario::chalk_sensor)},

@@ -189,6 +189,50 @@ TEST(Session, ASessionRecordedWithoutChalkReadingsReplaysAsACellWithoutTheSensor
   }
 }
 
+// A session recorded before the controller read the encoders' latches has no latch calls: its
+// encoders replay as ones without a latch input, whose edges the controller places at the counts
+// it read, as it did then. Made here from a line whose encoders latch nothing, its latch calls
+// (answered "unsupported") taken out.
+TEST(Session, ASessionRecordedWithoutLatchesReplaysAsEncodersWithoutThem) {
+  const Recorded& latched = recorded();
+  ASSERT_EQ(latched.result.error, "");
+  for (const char* e : {"calls_e1.tsv", "calls_e2.tsv"}) {
+    const auto calls = linesOf(fs::path(latched.dir) / e);
+    EXPECT_GE(std::count_if(calls.begin(), calls.end(),
+                            [](const std::string& l) { return l.find("\tlatch\t") != std::string::npos; }),
+              2)
+        << e << ": the twin's encoders latched the head and the tail";
+  }
+  app::TrialSpec spec = sessionLine();
+  spec.line.latch_eyes = false;
+  const std::string dir = tempPath("billetmark_session_no_latch").string();
+  fs::remove_all(dir);
+  spec.record_dir = dir;
+  const app::TrialResult rec = app::runTrial(spec, calibration(), 1000);
+  ASSERT_EQ(rec.error, "");
+  ASSERT_EQ(rec.records.size(), 2u);
+  for (const char* e : {"calls_e1.tsv", "calls_e2.tsv"}) {
+    auto calls = linesOf(fs::path(dir) / e);
+    const size_t before = calls.size();
+    calls.erase(std::remove_if(calls.begin(), calls.end(),
+                               [](const std::string& l) { return l.find("\tlatch\t") != std::string::npos; }),
+                calls.end());
+    ASSERT_LT(calls.size(), before) << e << ": the recording had latch calls to take out";
+    writeLines(fs::path(dir) / e, calls);
+  }
+  const app::ReplayResult rep =
+      app::replayTrial(sessionLine(), calibration(), dir, {rec.record_t_end_s, rec.record_done_event});
+  ASSERT_EQ(rep.error, "");
+  EXPECT_EQ(rep.calls_diverged, 0) << (rep.divergences.empty() ? "" : rep.divergences.front());
+  EXPECT_TRUE(rep.unreplayed.empty()) << rep.unreplayed.front();
+  ASSERT_EQ(rep.records.size(), rec.records.size());
+  for (size_t i = 0; i < rep.records.size(); ++i) {
+    EXPECT_EQ(rep.records[i].detection.start_mm, rec.records[i].detection.start_mm);
+    EXPECT_EQ(rep.records[i].outcome, rec.records[i].outcome);
+    EXPECT_EQ(rep.records[i].t_press_s, rec.records[i].t_press_s);
+  }
+}
+
 TEST(Session, ASessionThatIsNotWholeIsRefusedByName) {
   const Recorded& rec = recorded();
   ASSERT_EQ(rec.result.error, "");

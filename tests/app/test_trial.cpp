@@ -458,7 +458,9 @@ TEST(TrialAccuracy, TheChalkStartsAndEndsTheOverdrawBeyondTheFlawAtAnyLineSpeed)
     ASSERT_TRUE(f.record.has_value());
     EXPECT_EQ(f.outcome.rfind("marked", 0), 0u) << f.reason;
     EXPECT_TRUE(f.deviation.fully_covered) << f.deviation.covered_fraction;
-    const double tolerance_m = 0.0015 + speed * spec.controller.tick_s;
+    // The encoders latch their eyes' edges, and the pen is served at its time: what is left is
+    // the twin's 1 ms physics step, twice (the edge and the pen).
+    const double tolerance_m = 0.0015 + 2.0 * speed * spec.line.twin.physics.time_step_s;
     EXPECT_NEAR(chalkStartPastDetected(f), -spec.controller.overdraw_m, tolerance_m) << f.record->method;
     EXPECT_NEAR(chalkEndPastDetected(f), spec.controller.overdraw_m, tolerance_m) << f.record->method;
     // Served between the controller's ticks: a pen commanded only at its ticks would go down
@@ -468,6 +470,52 @@ TEST(TrialAccuracy, TheChalkStartsAndEndsTheOverdrawBeyondTheFlawAtAnyLineSpeed)
     off_phase += std::lround(between_ms) % tick_ms != 0;
   }
   EXPECT_GT(off_phase, 0);
+}
+
+// Where a billet's edges fall between the controller's 5 ms ticks does not move its chalk when
+// the encoders latch the eyes' edges: the billet starts a quarter of a tick's travel further
+// back each time (2 m/s, 10 mm a tick). Without the latches each edge is placed at the count
+// read at the next tick, and the start moves with the phase.
+TEST(TrialAccuracy, TheLatchedEdgesKeepTheChalkWhereverTheEdgesFallBetweenTicks) {
+  const double speed = 2.0;
+  auto starts = [&](bool latch, int phases) {
+    // Mode none: the 3D result comes too late at 2 m/s, or not, with the CPU's load; where the
+    // edges are placed is the same in every mode.
+    app::TrialSpec spec = shortLine("none", {"line.speed_m_s=2", std::string("sensors.latch_eyes=") + (latch ? "true" : "false")});
+    const double y0 = spec.head_start_y_m;
+    std::vector<double> out;
+    for (int k = 0; k < phases; ++k) {
+      SCOPED_TRACE("latch " + std::to_string(latch) + ", phase " + std::to_string(k));
+      spec.head_start_y_m = y0 - k * speed * spec.controller.tick_s / 4;
+      const app::TrialResult r = calibrateAndRun(spec);
+      EXPECT_EQ(r.error, "");
+      if (r.flaws.size() != 1 || !r.flaws[0].record) {
+        ADD_FAILURE() << "no flaw recorded";
+        continue;
+      }
+      const app::FlawResult& f = r.flaws[0];
+      EXPECT_EQ(f.outcome, "marked") << f.reason;
+      const double start_m = chalkStartPastDetected(f) + spec.controller.overdraw_m;
+      out.push_back(start_m);
+      if (latch) {
+        const double tolerance_m = 0.0015 + 2.0 * speed * spec.line.twin.physics.time_step_s;
+        EXPECT_NEAR(start_m, 0.0, tolerance_m);
+        EXPECT_NEAR(chalkEndPastDetected(f) - spec.controller.overdraw_m, 0.0, tolerance_m);
+        EXPECT_TRUE(f.deviation.fully_covered) << f.deviation.covered_fraction;
+        EXPECT_TRUE(r.alarms.empty()) << r.alarms.front();
+      }
+    }
+    return out;
+  };
+  auto spread = [](const std::vector<double>& v) {
+    return v.empty() ? 0.0 : *std::max_element(v.begin(), v.end()) - *std::min_element(v.begin(), v.end());
+  };
+  const std::vector<double> latched = starts(true, 4);
+  const std::vector<double> unlatched = starts(false, 2);
+  ASSERT_EQ(latched.size(), 4u);
+  ASSERT_EQ(unlatched.size(), 2u);
+  EXPECT_LT(spread(latched), 0.002);
+  EXPECT_GT(spread(unlatched), spread(latched) + 0.003) << "the phase of the edges moves an unlatched start";
 }
 
 // The chalk holder's travel sensor tells the controller whether the chalk drew. The
@@ -1156,3 +1204,4 @@ TEST(TrialSpecFromScenario, EveryNumericKeyAtEitherEndIsRefusedByNameOrTakenByTh
   EXPECT_GT(taken, refused);
   EXPECT_GT(refused, 0);
 }
+

@@ -174,6 +174,55 @@ TEST_F(PlantBackends, ModbusEncoderReadsTheCountAcrossTheCountersWrap) {
   EXPECT_EQ(d.e1->close(), Status::kOk);
 }
 
+// The latch of a station's photo-eye (latch_register): the count at the edge, its direction,
+// and a sequence that steps with every new edge number, the count taken the short way round
+// from the last one read.
+TEST_F(PlantBackends, ModbusEncoderReadsTheCountLatchedAtThePhotoEyesEdge) {
+  ModbusServer server;
+  server.setInputRegisters(2, 0xFFFF, 0xFFF0);  // the count now: 2^32 - 16
+  server.setInputRegisters(6, 0x0000, 0x0000);  // no edge latched yet
+  server.setInputRegisters(8, 0x0000, 0x0000);
+  ASSERT_EQ(assemble(encoderSite(server.port(), ", latch_register: 6")), "");
+  ASSERT_EQ(d.e1->latch().status, Status::kNotOpen);
+  ASSERT_EQ(d.e1->open(), Status::kOk) << d.e1->lastError();
+  ASSERT_EQ(d.e1->start(), Status::kOk);
+  ASSERT_TRUE(d.e1->read().ok());
+  auto none = d.e1->latch();
+  ASSERT_TRUE(none.ok()) << none.message;
+  EXPECT_EQ(none.value->sequence, 0u) << "edge number 0: nothing latched yet";
+
+  // A billet came (bit 15) at count 2^32 - 32, edge number 1.
+  server.setInputRegisters(6, 0xFFFF, 0xFFE0);
+  server.setInputRegisters(8, 0x8001, 0x0000);
+  auto up = d.e1->latch();
+  ASSERT_TRUE(up.ok()) << up.message;
+  EXPECT_EQ(up.value->count, 4294967264LL);
+  EXPECT_TRUE(up.value->rising);
+  EXPECT_EQ(up.value->sequence, 1u);
+  auto again = d.e1->latch();
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again.value->sequence, 1u) << "the same edge read twice is one edge";
+
+  // Through the counter's wrap: the count read is 2^32 + 16, the tail latched at 2^32 - 6, on
+  // the other side of the wrap.
+  server.setInputRegisters(2, 0x0000, 0x0010);
+  auto now = d.e1->read();
+  ASSERT_TRUE(now.ok());
+  ASSERT_EQ(now.value->count, 4294967312LL);
+  server.setInputRegisters(6, 0xFFFF, 0xFFFA);
+  server.setInputRegisters(8, 0x0002, 0x0000);
+  auto down = d.e1->latch();
+  ASSERT_TRUE(down.ok()) << down.message;
+  EXPECT_EQ(down.value->count, 4294967290LL);
+  EXPECT_FALSE(down.value->rising);
+  EXPECT_EQ(down.value->sequence, 2u);
+
+  ASSERT_EQ(assemble(encoderSite(server.port())), "");
+  ASSERT_EQ(d.e1->open(), Status::kOk);
+  ASSERT_EQ(d.e1->start(), Status::kOk);
+  EXPECT_EQ(d.e1->latch().status, Status::kUnsupported) << "no latch_register: the device latches nothing";
+}
+
 TEST_F(PlantBackends, ModbusEncoderHoldingRegistersLowWordFirst) {
   ModbusServer server;
   server.setHoldingRegisters(2, 0x5678, 0x1234);
@@ -481,6 +530,9 @@ TEST_F(PlantBackends, BadSettingsAreRefusedByName) {
             std::string::npos);
   EXPECT_NE(err("e1: {backend: modbus, address: plc, register: 0, counts_per_mm: 4, word_order: big}").find("word_order: 'big'"),
             std::string::npos);
+  EXPECT_NE(err("e1: {backend: modbus, address: plc, register: 0, counts_per_mm: 4, latch_register: 65534}")
+                .find("latch_register: 65534 is out of range"),
+            std::string::npos);
   EXPECT_NE(err("e1: {backend: modbus, address: plc, register: 0, counts_per_mm: 4, timout_ms: 5}")
                 .find("unknown setting 'timout_ms' for the modbus backend"),
             std::string::npos);
@@ -747,4 +799,61 @@ TEST_F(PlantBackends, TheLineControllerSaysWhichPlantDeviceDidNotStart) {
   EXPECT_NE(err.find("device " + plant.e1->name() + " could not be opened: device_error: cannot connect to 127.0.0.1:1"),
             std::string::npos)
       << err;
+}
+
+namespace {
+/// The twin's E1, with a latch that answers what `latch_answer` says.
+struct OddLatch : hal::Encoder {
+  hal::Encoder* in = nullptr;
+  hal::Result<hal::EncoderLatch> latch_answer = hal::Result<hal::EncoderLatch>::failure(Status::kTimeout, "no answer");
+  int latch_reads = 0;
+  const std::string& name() const override { return in->name(); }
+  std::string lastError() const override { return in->lastError(); }
+  Status open() override { return in->open(); }
+  Status close() override { return in->close(); }
+  Status start() override { return in->start(); }
+  Status stop() override { return in->stop(); }
+  hal::Result<hal::EncoderSample> read() override { return in->read(); }
+  double countsPerMm() const override { return in->countsPerMm(); }
+  hal::Result<hal::EncoderLatch> latch() override {
+    ++latch_reads;
+    return latch_answer;
+  }
+};
+}  // namespace
+
+// A latch that does not answer, or answers with an edge that is not the one the eye just showed
+// (an old one: far behind the count), is not taken: the edge is placed at the count read, and
+// the operator is told which encoder and why.
+TEST_F(PlantBackends, TheControllerPlacesAnEdgeAtTheCountReadWhenTheLatchCannotBeUsed) {
+  const app::TrialSpec spec = app::scenarioTrialSpec(
+      scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {}));
+  app::CalibrationOutcome cal;
+  cal.static_calibrated = false;
+  const auto stale = hal::Result<hal::EncoderLatch>::success({-1000000, true, 7});  // 250 m back
+  for (const auto& answer : {hal::Result<hal::EncoderLatch>::failure(Status::kTimeout, "no answer"), stale}) {
+    const bool timeout = !answer.ok();
+    SCOPED_TRACE(timeout ? "a latch that times out" : "an old edge");
+    hal::SimLine twin{hal::SimLineConfig{}, 7};
+    sim::BilletGeometry g;
+    g.length_m = 6.0;
+    twin.twin().addBillet(g, {}, -0.05);
+    OddLatch e1;
+    e1.in = &twin.e1();
+    e1.latch_answer = answer;
+    line::LineController ctl(app::trialControllerConfig(spec, cal),
+                             {&twin.clock(), &twin.cameraA(), &twin.cameraB(), &twin.camera3d(), &e1, &twin.e2(),
+                              &twin.manipulator(), &twin.io()});
+    ASSERT_EQ(ctl.run(1.0), "");
+    EXPECT_EQ(e1.latch_reads, 1) << "read once, at the head's edge";
+    int said = 0;
+    for (const auto& a : ctl.alarms()) {
+      if (a.rfind("encoder " + e1.name() + ": the eye's rising edge is placed at the count read: ", 0) != 0) continue;
+      ++said;
+      EXPECT_NE(a.find(timeout ? "its latch could not be read: timeout: no answer" : "it latched no new rising edge (its last: number 7"),
+                std::string::npos)
+          << a;
+    }
+    EXPECT_EQ(said, 1);
+  }
 }

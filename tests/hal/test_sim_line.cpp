@@ -82,3 +82,75 @@ TEST(SimLineTrigger, EachBilletsFramesStartAtItsHeadAndE1CountsItWhole) {
   ASSERT_EQ(before.size(), 2u);
   for (const BilletSeen& s : before) EXPECT_LT(static_cast<double>(s.tail - s.head) / per_mm, 4950.0);
 }
+
+// E1 latches its count at the detection eye's edges, E2 at the 3D camera's eye's, in the
+// physics step of the edge: read at every step, the latch is the count of the step that saw
+// the edge; read at the controller's 5 ms, the count read is up to 5 ms of travel past it.
+TEST(SimLineLatch, EachEncoderLatchesItsEyesEdgesInThePhysicsStepTheyCome) {
+  const hal::SimLineConfig c;
+  const double y3d = c.camera3d.T_world_camera.translation().y();
+  const double eye = 0.5 * (hal::mtCameraGeometry(c.camera_a, sim::BilletFace::kA, c.layout).row0_y_m +
+                            hal::mtCameraGeometry(c.camera_b, sim::BilletFace::kB, c.layout).row0_y_m);
+  for (const double poll_s : {c.twin.physics.time_step_s, 0.005}) {
+    SCOPED_TRACE("eyes read every " + std::to_string(poll_s * 1e3) + " ms");
+    hal::SimLine line(c, 3);
+    sim::BilletGeometry g;
+    g.length_m = 5.0;
+    line.twin().addBillet(g, {}, eye - 0.05);  // its head 50 mm short of the detection eye...
+    line.twin().addBillet(g, {}, y3d - 0.05);  // ... and this one's of the 3D camera's
+    for (hal::Device* d : std::initializer_list<hal::Device*>{&line.e1(), &line.e2(), &line.io()}) {
+      ASSERT_EQ(d->open(), hal::Status::kOk);
+      ASSERT_EQ(d->start(), hal::Status::kOk);
+    }
+    struct Station {
+      const char* eye;
+      hal::Encoder* e;
+      bool seen = false;
+      std::uint64_t sequence = 0;
+      int edges = 0, behind = 0;
+    };
+    Station st[2] = {{"detection", &line.e1()}, {"camera3d", &line.e2()}};
+    for (Station& s : st) {
+      ASSERT_FALSE(*line.io().photoEye(s.eye).value) << s.eye;
+      EXPECT_EQ(s.e->latch().value->sequence, 0u) << s.eye << ": no edge yet";
+    }
+    const double per_step_mm = 0.2 * c.twin.physics.time_step_s * 1e3;
+    while (line.clock().nowS() < 26.5) {
+      line.clock().waitUntil(line.clock().nowS() + poll_s);
+      for (Station& s : st) {
+        const bool now = *line.io().photoEye(s.eye).value;
+        const auto l = s.e->latch();
+        ASSERT_TRUE(l.ok()) << l.message;
+        if (now == s.seen) {
+          EXPECT_EQ(l.value->sequence, s.sequence) << s.eye << ": no edge, nothing latched";
+          continue;
+        }
+        SCOPED_TRACE(std::string(s.eye) + (now ? " rising" : " falling"));
+        s.seen = now;
+        ++s.edges;
+        EXPECT_EQ(l.value->sequence, s.sequence + 1);
+        EXPECT_EQ(l.value->rising, now);
+        s.sequence = l.value->sequence;
+        const std::int64_t read = s.e->read().value->count;
+        const double behind_mm = static_cast<double>(read - l.value->count) / s.e->countsPerMm();
+        if (poll_s < 0.002) {
+          EXPECT_EQ(l.value->count, read) << "latched in the step the eye saw it";
+        } else {
+          EXPECT_GE(behind_mm, 0.0);
+          EXPECT_LE(behind_mm, 0.2 * poll_s * 1e3 * 1.2 + per_step_mm);
+          s.behind += behind_mm > 0.0;
+        }
+      }
+    }
+    for (const Station& s : st) {
+      EXPECT_EQ(s.edges, 2) << s.eye << ": its billet's head and tail";
+      if (poll_s > 0.002) EXPECT_GE(s.behind, 1) << s.eye << ": a latch placed an edge before the reading";
+    }
+  }
+  hal::SimLineConfig off = c;
+  off.latch_eyes = false;
+  hal::SimLine line(off, 3);
+  ASSERT_EQ(line.e1().open(), hal::Status::kOk);
+  ASSERT_EQ(line.e1().start(), hal::Status::kOk);
+  EXPECT_EQ(line.e1().latch().status, hal::Status::kUnsupported);
+}

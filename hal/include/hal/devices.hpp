@@ -132,10 +132,24 @@ struct EncoderSample {
   double timestamp_s = 0.0;
 };
 
+/// The count an encoder module latched at an edge of the photo-eye wired to its latch input:
+/// the count at the edge itself, not at the controller's next reading of the eye.
+struct EncoderLatch {
+  std::int64_t count = 0;      ///< unwrapped, at the edge
+  bool rising = true;          ///< the eye saw a billet come (false: it saw one leave)
+  std::uint64_t sequence = 0;  ///< steps at every edge; 0 while none has been latched
+};
+
 class Encoder : public Device {
  public:
   virtual Result<EncoderSample> read() = 0;
   virtual double countsPerMm() const = 0;
+  /// The last edge latched. An encoder without a latch input answers kUnsupported (the
+  /// default): the controller then takes the count it reads when it sees the eye's edge, up to
+  /// a tick of travel after it.
+  virtual Result<EncoderLatch> latch() {
+    return Result<EncoderLatch>::failure(Status::kUnsupported, "the encoder latches no photo-eye edge");
+  }
 };
 
 enum class ManipulatorState { kIdle, kMoving, kFault };

@@ -18,6 +18,13 @@
 //   word_order     high_first or low_first: which register holds the count's upper 16 bits
 //                  (high_first)
 //   counts_per_mm  counts per millimetre of billet travel (required, > 0)
+//   latch_register first of 3 registers (of register_type) where the device latches the count
+//                  at an edge of its station's photo-eye (e1: the detection eye, e2: the 3D
+//                  camera's), wired to its latch input: the count (two registers, word_order),
+//                  then the edge word: bits 0-14 its edge number (1-32767 and round again; 0
+//                  until the first edge), bit 15 set for a rising edge (a billet came). Unset:
+//                  the device latches nothing, and an edge is placed at the count read when the
+//                  controller sees the eye change, up to a tick of travel after it
 //   io:
 //   eye_<station>  discrete input of the photo-eye at a station (detection, camera3d, chalk)
 //   alarm_<code>   coil that shows alarm <code> (a code without one is refused)

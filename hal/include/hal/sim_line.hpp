@@ -8,7 +8,8 @@
 //   sees a head (trigger_from_head).
 // - Camera3D: trigger() freezes the scene at exposure; fetch() returns it rendered once
 //   acquisition_s has passed (structured light takes 0.5-1 s).
-// - Encoders: the twin's 32-bit counters, unwrapped to 64 bits.
+// - Encoders: the twin's 32-bit counters, unwrapped to 64 bits; each latches its count at the
+//   edges of its station's photo-eye (latch_eyes).
 // - Manipulator: the twin's robot in its own frame M.
 // - IoBus: photo-eyes at the detection station (the 2D cameras' row 0), under the 3D camera
 //   (its plane y_3d = 0) and at the chalk.
@@ -47,6 +48,9 @@ struct SimLineConfig {
   /// frames reach upstream of it). A wheel further upstream stops while the last stretch of the
   /// billet is still to pass the cameras.
   bool e1_at_detection_eye = true;
+  /// E1 latches its count at the detection eye's edges and E2 at the 3D camera's eye's
+  /// (Encoder::latch), at the physics step of the edge; else the encoders latch nothing.
+  bool latch_eyes = true;
   double acquisition_s = 0.7;                 ///< 3D acquisition time
   bool camera3d_fails = false;                ///< sensor dropout: every 3D fetch fails
   double camera3d_fail_probability = 0.0;     ///< ... or this share of them

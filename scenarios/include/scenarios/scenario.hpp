@@ -77,6 +77,7 @@ struct Scenario {
   double trigger_every_mm = 100.0;
   bool trigger_from_head = true;    ///< the 2D trigger restarts, with a frame, at each billet's head
   bool e1_at_detection_eye = true;  ///< E1's wheel at the detection photo-eye (hal::SimLineConfig)
+  bool latch_eyes = true;  ///< E1 and E2 latch their count at their eyes' edges (hal::SimLineConfig)
   double acquisition_ms = 700.0;
   double camera3d_fail_probability = 0.0;
   double camera2d_drop_probability = 0.0;
