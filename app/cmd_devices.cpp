@@ -149,8 +149,7 @@ Probe probeEncoder(hal::Encoder& e) {
     const auto l = e.latch();
     if (l.ok()) {
       p.detail += ", latch: " + (l.value->sequence == 0 ? std::string("no edge yet")
-                                                        : std::string(l.value->rising ? "rising" : "falling") +
-                                                              " edge number " + std::to_string(l.value->sequence) +
+                                                        : std::string("last edge ") + (l.value->rising ? "rising" : "falling") +
                                                               " at count " + std::to_string(l.value->count));
     } else if (l.status == hal::Status::kUnsupported) {
       p.detail += ", latch: none (edges at the count read)";

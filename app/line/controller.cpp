@@ -332,7 +332,9 @@ struct LineController::Impl {
   } watch_a, watch_b;
   bool eye_detection = false, eye_camera3d = false;
   double detection_clear_s = 0.0;  ///< the detection eye's last reading without a billet
-  double detection_read_s = 0.0, camera3d_read_s = 0.0;  ///< each eye's last reading
+  /// Each eye's last reading, at its tick's time (-inf before the first).
+  double detection_read_s = -std::numeric_limits<double>::infinity();
+  double camera3d_read_s = -std::numeric_limits<double>::infinity();
   /// An encoder's latch of its eye's edges (Encoder::latch): the last edge taken, and whether a
   /// latch that could not be used has been said (once, until one can be again).
   struct LatchWatch {
@@ -419,9 +421,9 @@ struct LineController::Impl {
   }
 
   /// Where the edge of an eye just seen came, on encoder `e` (read_now: its count read now;
-  /// since_s: the eye's time since its last reading): the count its module latched at the edge,
-  /// when it has a new one in this direction, else read_now, up to a tick of travel after the
-  /// edge.
+  /// since_s: the eye's time since its last reading, a tick before the first): the count its
+  /// module latched at the edge, when it has a new one in this direction within the travel a
+  /// billet can make since that reading, else read_now, up to a tick of travel after the edge.
   std::int64_t edgeCount(hal::Encoder* e, LatchWatch& w, bool rising, std::int64_t read_now, double cpm,
                          double since_s) {
     const auto l = e->latch();
@@ -430,17 +432,24 @@ struct LineController::Impl {
       if (l.status != hal::Status::kUnsupported)
         why = std::string("its latch could not be read: ") + hal::toString(l.status) + (l.message.empty() ? "" : ": " + l.message);
     } else {
-      const std::int64_t lag = read_now - l.value->count;
-      const double max_lag = kLatchMaxSpeedMps * (std::max(0.0, since_s) + cfg.tick_s) * cpm + 2.0;
-      if (l.value->sequence != 0 && l.value->sequence != w.sequence && l.value->rising == rising && lag >= -2 &&
-          static_cast<double>(lag) <= max_lag) {
-        w.sequence = l.value->sequence;
-        w.said = false;
-        return l.value->count;
-      }
+      const hal::EncoderLatch& v = *l.value;
+      const std::int64_t lag = read_now - v.count;
+      const double since = std::isfinite(since_s) ? std::max(0.0, since_s) : cfg.tick_s;
+      const double max_lag = kLatchMaxSpeedMps * (since + cfg.tick_s) * cpm + 2.0;
       std::ostringstream m;
-      m << "it latched no new " << (rising ? "rising" : "falling") << " edge (its last: number " << l.value->sequence
-        << ", " << (l.value->rising ? "rising" : "falling") << ", " << lag << " counts behind the count read)";
+      if (v.sequence == 0) {
+        m << "it has latched no edge";
+      } else if (v.sequence == w.sequence) {
+        m << "its latch still holds the edge taken before";
+      } else if (v.rising != rising) {
+        m << "its last latched edge was " << (v.rising ? "rising" : "falling");
+      } else if (lag < -2 || static_cast<double>(lag) > max_lag) {
+        m << "its latched count lies " << lag << " counts behind the count read, more than a billet travels between two readings of the eye";
+      } else {
+        w.sequence = v.sequence;
+        w.said = false;
+        return v.count;
+      }
       why = m.str();
     }
     if (!why.empty() && !w.said) {
@@ -622,11 +631,13 @@ struct LineController::Impl {
     }
   }
 
-  void pollDetection() {
+  /// tick_s: the tick's time (the clock is not read again for the eyes: a recorded session
+  /// replays by the clock's events).
+  void pollDetection(double tick_s) {
     auto eye = dev.io->photoEye("detection");
     if (eye.ok()) {
       const bool now = *eye.value;
-      const double t_eye = dev.clock->nowS();
+      const double t_eye = tick_s;
       if (now && !eye_detection) {
         if (auto c = readCount(dev.e1)) {
           const std::int64_t head = edgeCount(dev.e1, latch_e1, true, *c, cpmE1(), t_eye - detection_read_s);
@@ -638,7 +649,7 @@ struct LineController::Impl {
           ca.counts_per_mm = cb.counts_per_mm = cpmE1() * 1e-3;
           b.det_a = std::make_unique<pipeline::FlawDetector>(pipeline::Face::kA, ca, cfg.detection);
           b.det_b = std::make_unique<pipeline::FlawDetector>(pipeline::Face::kB, cb, cfg.detection);
-          b.e1_head_raw = head;
+          b.e1_head_raw = *c;  // with e1_head_s, for E1's speed over the billet
           b.e1_head_s = dev.clock->nowS();
           b.e1_clear_s = detection_clear_s;
           e1_seen = *c;
@@ -726,7 +737,8 @@ struct LineController::Impl {
         const std::int64_t count = *f.value->encoder_count;
         // The billet the frame shows: the latest whose head E1 had counted at its exposure, or
         // that the eye saw come between its last two readings before the exposure (the frame the
-        // eye's edge triggers: its count lies short of the head's, read up to a tick later). A
+        // eye's edge triggers: without a latch, its count lies short of the head's, read up to a
+        // tick later). A
         // frame exposed before a tail and delivered after the next head is still its billet's.
         BilletTrack* shown = nullptr;
         for (auto it = billets.rbegin(); it != billets.rend() && !shown; ++it)
@@ -768,11 +780,11 @@ struct LineController::Impl {
       if (!b.detection_finished) collectFlaws(b);
   }
 
-  void poll3dStation() {
+  void poll3dStation(double tick_s) {
     auto eye = dev.io->photoEye("camera3d");
     if (eye.ok()) {
       const bool now = *eye.value;
-      const double t_eye = dev.clock->nowS();
+      const double t_eye = tick_s;
       if (now && !eye_camera3d) {
         if (auto c = readCount(dev.e2)) {
           const std::int64_t head = edgeCount(dev.e2, latch_e2, true, *c, cpmE2(), t_eye - camera3d_read_s);
@@ -791,9 +803,12 @@ struct LineController::Impl {
             if (b.e2_head && !b.e2_tail) {
               b.e2_tail = tail;
               // The tail left the eye when E2 counted what it latched: the travel since, back at
-              // the line's speed (E2 may have left the billet first and stood still).
+              // the line's speed (E2 may have left the billet first and stood still), and no
+              // further back than the eye's last reading.
+              const double t_read = dev.clock->nowS();
               const double back_s = speed_m_s > 0.0 ? static_cast<double>(*c - tail) / cpmE2() / speed_m_s : 0.0;
-              b.e2_tail_s = t_eye - std::clamp(back_s, 0.0, std::max(0.0, t_eye - camera3d_read_s));
+              const double since_s = std::isfinite(camera3d_read_s) ? std::max(0.0, t_read - camera3d_read_s) : cfg.tick_s;
+              b.e2_tail_s = t_read - std::clamp(back_s, 0.0, since_s);
               b.e2_tail_speed_m_s = speed_m_s;
               a_tail_left_e2 = true;
               break;
@@ -1545,8 +1560,8 @@ std::string LineController::run(double t_end_s, const std::function<bool()>& don
   }
   while (m.dev.clock->nowS() < t_end_s && !(done && done())) {
     const double now = m.dev.clock->nowS();
-    m.pollDetection();
-    m.poll3dStation();
+    m.pollDetection(now);
+    m.poll3dStation(now);
     m.resolveConflicts();
     const auto e2 = m.readCount(m.dev.e2);
     if (e2) {

@@ -204,11 +204,12 @@ class ModbusEncoder final : public ModbusDevice<Encoder> {
                                            name_ + ": the device returned " + std::to_string(rc) + " latch registers, not 3");
     // The edge word: bits 0-14 the device's edge number (0 until its first edge), bit 15 set
     // for a rising edge. Any new number is a new edge (edges between two reads are not counted).
+    // Edge number 0 after others: the module started again, and holds no edge.
     const std::uint16_t edge = regs[2] & 0x7fff;
     if (edge != 0 && edge != last_edge_) ++sequence_;
     last_edge_ = edge;
     EncoderLatch l;
-    l.sequence = sequence_;
+    l.sequence = edge == 0 ? 0 : sequence_;
     l.rising = (regs[2] & 0x8000) != 0;
     // The 32-bit latched count, taken the short way round from the last count read.
     const std::uint32_t raw = join(regs);
@@ -417,6 +418,9 @@ DeviceHandle makeModbus(const BackendContext& ctx, std::string& error) {
     c.high_first = s.choice("word_order", {"high_first", "low_first"}) == "high_first";
     c.counts_per_mm = s.requiredNumber("counts_per_mm", 1e-6, 1e9);
     c.latch_reg = s.integer("latch_register", 0, 65533, -1);
+    if (c.latch_reg >= 0 && c.latch_reg <= c.reg + 1 && c.reg <= c.latch_reg + 2)
+      s.fail("latch_register: " + std::to_string(c.latch_reg) + "-" + std::to_string(c.latch_reg + 2) +
+             " overlaps the count's registers " + std::to_string(c.reg) + "-" + std::to_string(c.reg + 1));
     s.refuseUnknown("modbus");
     if (s.ok()) dev = std::make_unique<ModbusEncoder>(name, ep, c, ctx.clock);
   } else if (ctx.role == Role::kManipulator) {

@@ -191,8 +191,9 @@ TEST(Session, ASessionRecordedWithoutChalkReadingsReplaysAsACellWithoutTheSensor
 
 // A session recorded before the controller read the encoders' latches has no latch calls: its
 // encoders replay as ones without a latch input, whose edges the controller places at the counts
-// it read, as it did then. Made here from a line whose encoders latch nothing, its latch calls
-// (answered "unsupported") taken out.
+// it read, as it did then. Made here as such a session would have been: from a line whose
+// encoders latch nothing, its latch calls (answered "unsupported") taken out. (The controller
+// reads the clock no more often for the latches, so nothing else of the recording differs.)
 TEST(Session, ASessionRecordedWithoutLatchesReplaysAsEncodersWithoutThem) {
   const Recorded& latched = recorded();
   ASSERT_EQ(latched.result.error, "");

@@ -474,8 +474,9 @@ TEST(TrialAccuracy, TheChalkStartsAndEndsTheOverdrawBeyondTheFlawAtAnyLineSpeed)
 
 // Where a billet's edges fall between the controller's 5 ms ticks does not move its chalk when
 // the encoders latch the eyes' edges: the billet starts a quarter of a tick's travel further
-// back each time (2 m/s, 10 mm a tick). Without the latches each edge is placed at the count
-// read at the next tick, and the start moves with the phase.
+// back each time (2 m/s, 10 mm a tick), over a whole tick. Without the latches each edge is
+// placed at the count read at the next tick: the start is off by the difference of the E2 and
+// E1 edges' lateness, which changes as one of them crosses a tick within the sweep.
 TEST(TrialAccuracy, TheLatchedEdgesKeepTheChalkWhereverTheEdgesFallBetweenTicks) {
   const double speed = 2.0;
   auto starts = [&](bool latch, int phases) {
@@ -511,9 +512,9 @@ TEST(TrialAccuracy, TheLatchedEdgesKeepTheChalkWhereverTheEdgesFallBetweenTicks)
     return v.empty() ? 0.0 : *std::max_element(v.begin(), v.end()) - *std::min_element(v.begin(), v.end());
   };
   const std::vector<double> latched = starts(true, 4);
-  const std::vector<double> unlatched = starts(false, 2);
+  const std::vector<double> unlatched = starts(false, 4);
   ASSERT_EQ(latched.size(), 4u);
-  ASSERT_EQ(unlatched.size(), 2u);
+  ASSERT_EQ(unlatched.size(), 4u);
   EXPECT_LT(spread(latched), 0.002);
   EXPECT_GT(spread(unlatched), spread(latched) + 0.003) << "the phase of the edges moves an unlatched start";
 }
@@ -670,6 +671,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(defaults.controller.e1_standstill_s, base.e1_standstill_s);
   EXPECT_TRUE(defaults.line.trigger_from_head);
   EXPECT_TRUE(defaults.line.e1_at_detection_eye);
+  EXPECT_TRUE(defaults.line.latch_eyes);
 
   const app::TrialSpec set = app::scenarioTrialSpec(scenarios::loadScenario(
       nominal, {"marking.overdraw_mm=8", "marking.pen_lead_ms=220", "marking.lift_lead_ms=35", "marking.move_speed_m_s=0.6",
@@ -678,7 +680,8 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
                 "refresh.lead_s=3", "refresh.min_s=1.5", "refresh.guard_s=0.5", "refresh.max_shift_mm=6",
                 "refresh.crop_half_mm=200", "refresh.pixel_step=3", "refresh.quantum_ms=50", "detection.edge_search_mm=30", "detection.edge_pair_tolerance_mm=2",
                 "detection.tail_frames_grace_ms=400", "detection.coverage_tolerance_mm=5", "detection.e1_standstill_ms=20",
-                "sensors.trigger_from_head=false", "sensors.e1_at_detection_eye=false"}));
+                "sensors.trigger_from_head=false", "sensors.e1_at_detection_eye=false",
+                "sensors.latch_eyes=false"}));
   EXPECT_DOUBLE_EQ(set.controller.overdraw_m, 0.008);
   EXPECT_DOUBLE_EQ(set.controller.pen_lead_s, 0.22);
   EXPECT_DOUBLE_EQ(set.controller.lift_lead_s, 0.035);
@@ -703,6 +706,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(set.controller.e1_standstill_s, 0.02);
   EXPECT_FALSE(set.line.trigger_from_head);
   EXPECT_FALSE(set.line.e1_at_detection_eye);
+  EXPECT_FALSE(set.line.latch_eyes);
   EXPECT_EQ(set.controller.validate(), "");
 }
 

@@ -217,6 +217,19 @@ TEST_F(PlantBackends, ModbusEncoderReadsTheCountLatchedAtThePhotoEyesEdge) {
   EXPECT_FALSE(down.value->rising);
   EXPECT_EQ(down.value->sequence, 2u);
 
+  // The edge numbers go round (32767, then 1); a module that starts again holds no edge (0).
+  server.setInputRegisters(8, 0xFFFF, 0x0000);
+  ASSERT_TRUE(d.e1->latch().ok());
+  server.setInputRegisters(8, 0x8001, 0x0000);
+  auto round = d.e1->latch();
+  ASSERT_TRUE(round.ok());
+  EXPECT_EQ(round.value->sequence, 4u);
+  EXPECT_TRUE(round.value->rising);
+  server.setInputRegisters(8, 0x0000, 0x0000);
+  auto reset = d.e1->latch();
+  ASSERT_TRUE(reset.ok());
+  EXPECT_EQ(reset.value->sequence, 0u);
+
   ASSERT_EQ(assemble(encoderSite(server.port())), "");
   ASSERT_EQ(d.e1->open(), Status::kOk);
   ASSERT_EQ(d.e1->start(), Status::kOk);
@@ -521,6 +534,33 @@ TEST_F(PlantBackends, TheDevicesCheckShowsTheChalkHoldersReading) {
   EXPECT_NE(out.find("bottomed-out register holds 7"), std::string::npos) << out;
 }
 
+// `billetmark devices` reads each encoder's latch too: the last edge, none yet, or no latch.
+TEST_F(PlantBackends, TheDevicesCheckShowsTheEncodersLatch) {
+  ModbusServer server;
+  server.setInputRegisters(0, 0x0000, 0x0400);  // the count: 1024
+  server.setInputRegisters(2, 0x0000, 0x03F0);  // a billet came at 1008, edge number 5
+  server.setInputRegisters(4, 0x8005, 0x0000);
+  const std::string site = "clock: steady\ndevices:\n  e1: {backend: modbus, address: 127.0.0.1, port: " +
+                           std::to_string(server.port()) + ", register: 0, counts_per_mm: 4.0";
+  auto [code, out] = devicesCheck(site + ", latch_register: 2}\n");
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_NE(out.find("count 1024 (4.000000 counts/mm), latch: last edge rising at count 1008"), std::string::npos) << out;
+
+  server.setInputRegisters(4, 0x0000, 0x0000);
+  std::tie(code, out) = devicesCheck(site + ", latch_register: 2}\n");
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_NE(out.find("latch: no edge yet"), std::string::npos) << out;
+
+  std::tie(code, out) = devicesCheck(site + "}\n");
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_NE(out.find("latch: none (edges at the count read)"), std::string::npos) << out;
+
+  std::tie(code, out) = devicesCheck(site + ", latch_register: 14}\n");  // past the server's 16 registers
+  EXPECT_EQ(code, 5) << out;
+  EXPECT_NE(out.find("latch: "), std::string::npos) << out;
+  EXPECT_NE(out.find("reading latch registers 14-16"), std::string::npos) << out;
+}
+
 TEST_F(PlantBackends, BadSettingsAreRefusedByName) {
   auto err = [&](const std::string& dev) { return assemble("clock: sim\ndevices:\n  " + dev + "\n"); };
   EXPECT_NE(err("e1: {backend: modbus, register: 0, counts_per_mm: 4}").find("devices.e1 (modbus): address: missing"),
@@ -532,6 +572,9 @@ TEST_F(PlantBackends, BadSettingsAreRefusedByName) {
             std::string::npos);
   EXPECT_NE(err("e1: {backend: modbus, address: plc, register: 0, counts_per_mm: 4, latch_register: 65534}")
                 .find("latch_register: 65534 is out of range"),
+            std::string::npos);
+  EXPECT_NE(err("e1: {backend: modbus, address: plc, register: 4, counts_per_mm: 4, latch_register: 2}")
+                .find("latch_register: 2-4 overlaps the count's registers 4-5"),
             std::string::npos);
   EXPECT_NE(err("e1: {backend: modbus, address: plc, register: 0, counts_per_mm: 4, timout_ms: 5}")
                 .find("unknown setting 'timout_ms' for the modbus backend"),
@@ -823,17 +866,28 @@ struct OddLatch : hal::Encoder {
 }  // namespace
 
 // A latch that does not answer, or answers with an edge that is not the one the eye just showed
-// (an old one: far behind the count), is not taken: the edge is placed at the count read, and
-// the operator is told which encoder and why.
-TEST_F(PlantBackends, TheControllerPlacesAnEdgeAtTheCountReadWhenTheLatchCannotBeUsed) {
+// (far behind the count, or of the other direction), is not taken: the edge is placed at the
+// count read, and the operator is told which encoder and why, once.
+TEST_F(PlantBackends, TheControllerSaysWhyAnEncodersLatchCannotBeUsed) {
   const app::TrialSpec spec = app::scenarioTrialSpec(
       scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {}));
   app::CalibrationOutcome cal;
   cal.static_calibrated = false;
-  const auto stale = hal::Result<hal::EncoderLatch>::success({-1000000, true, 7});  // 250 m back
-  for (const auto& answer : {hal::Result<hal::EncoderLatch>::failure(Status::kTimeout, "no answer"), stale}) {
-    const bool timeout = !answer.ok();
-    SCOPED_TRACE(timeout ? "a latch that times out" : "an old edge");
+  struct Case {
+    const char* what;
+    hal::Result<hal::EncoderLatch> answer;
+    const char* said;
+  };
+  const Case cases[] = {
+      {"a latch that times out", hal::Result<hal::EncoderLatch>::failure(Status::kTimeout, "no answer"),
+       "its latch could not be read: timeout: no answer"},
+      {"an old edge, 250 m back", hal::Result<hal::EncoderLatch>::success({-1000000, true, 7}),
+       "its latched count lies 10"},
+      {"a falling edge", hal::Result<hal::EncoderLatch>::success({0, false, 7}), "its last latched edge was falling"},
+  };
+  for (const Case& k : cases) {
+    const auto& answer = k.answer;
+    SCOPED_TRACE(k.what);
     hal::SimLine twin{hal::SimLineConfig{}, 7};
     sim::BilletGeometry g;
     g.length_m = 6.0;
@@ -850,9 +904,7 @@ TEST_F(PlantBackends, TheControllerPlacesAnEdgeAtTheCountReadWhenTheLatchCannotB
     for (const auto& a : ctl.alarms()) {
       if (a.rfind("encoder " + e1.name() + ": the eye's rising edge is placed at the count read: ", 0) != 0) continue;
       ++said;
-      EXPECT_NE(a.find(timeout ? "its latch could not be read: timeout: no answer" : "it latched no new rising edge (its last: number 7"),
-                std::string::npos)
-          << a;
+      EXPECT_NE(a.find(k.said), std::string::npos) << a;
     }
     EXPECT_EQ(said, 1);
   }

@@ -137,7 +137,9 @@ struct EncoderSample {
 struct EncoderLatch {
   std::int64_t count = 0;      ///< unwrapped, at the edge
   bool rising = true;          ///< the eye saw a billet come (false: it saw one leave)
-  std::uint64_t sequence = 0;  ///< steps at every edge; 0 while none has been latched
+  /// Changes when a new edge has been latched (edges between two reads may count as one); 0
+  /// while none is.
+  std::uint64_t sequence = 0;
 };
 
 class Encoder : public Device {

@@ -22,7 +22,8 @@
 //                  at an edge of its station's photo-eye (e1: the detection eye, e2: the 3D
 //                  camera's), wired to its latch input: the count (two registers, word_order),
 //                  then the edge word: bits 0-14 its edge number (1-32767 and round again; 0
-//                  until the first edge), bit 15 set for a rising edge (a billet came). Unset:
+//                  until the first edge, or after the module starts again), bit 15 set for a
+//                  rising edge (a billet came); it may not overlap `register`'s two. Unset:
 //                  the device latches nothing, and an edge is placed at the count read when the
 //                  controller sees the eye change, up to a tick of travel after it
 //   io:
