@@ -410,12 +410,31 @@ struct LineController::Impl {
   double cpmE1() const { return dev.e1->countsPerMm() * 1000.0; }  // counts per metre
   double cpmE2() const { return dev.e2->countsPerMm() * 1000.0; }
 
+  /// An encoder's reads: a failure is said once, not at every tick it lasts, and when the
+  /// encoder answers again, with the reads that failed meanwhile.
+  struct ReadWatch {
+    long failed = 0;         ///< reads failed since the last that did not
+    double since_s = 0.0;    ///< the tick of the first of them
+  } reads_e1, reads_e2;
+  double tick_now_s = 0.0;  ///< the current tick's time (the clock is not read again for this)
+
   std::optional<std::int64_t> readCount(hal::Encoder* e) {
+    ReadWatch& w = e == dev.e1 ? reads_e1 : reads_e2;
     auto r = e->read();
     if (!r.ok()) {
-      alarms.push_back(std::string("encoder ") + e->name() + ": " + hal::toString(r.status) + ": " +
-                       r.message);
+      if (w.failed++ == 0) {
+        w.since_s = tick_now_s;
+        alarms.push_back(std::string("encoder ") + e->name() + ": " + hal::toString(r.status) + ": " + r.message +
+                         " (said once; and again when it answers)");
+      }
       return std::nullopt;
+    }
+    if (w.failed > 0) {
+      std::ostringstream m;
+      m << "encoder " << e->name() << " answers again, after " << w.failed << " failed read" << (w.failed == 1 ? "" : "s")
+        << " over " << std::fixed << std::setprecision(3) << std::max(0.0, tick_now_s - w.since_s) << " s";
+      alarms.push_back(m.str());
+      w.failed = 0;
     }
     return r.value->count;
   }
@@ -704,9 +723,9 @@ struct LineController::Impl {
     }
     // While the eye sees a billet, when E1 last moved (its wheel may leave the billet first).
     if (eye_detection) {
-      const auto r = dev.e1->read();
-      if (r.ok() && r.value->count != e1_seen) {
-        e1_seen = r.value->count;
+      const auto c = readCount(dev.e1);
+      if (c && *c != e1_seen) {
+        e1_seen = *c;
         e1_seen_s = dev.clock->nowS();
       }
     }
@@ -1560,6 +1579,7 @@ std::string LineController::run(double t_end_s, const std::function<bool()>& don
   }
   while (m.dev.clock->nowS() < t_end_s && !(done && done())) {
     const double now = m.dev.clock->nowS();
+    m.tick_now_s = now;
     m.pollDetection(now);
     m.poll3dStation(now);
     m.resolveConflicts();

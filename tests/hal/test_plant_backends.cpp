@@ -909,3 +909,59 @@ TEST_F(PlantBackends, TheControllerSaysWhyAnEncodersLatchCannotBeUsed) {
     EXPECT_EQ(said, 1);
   }
 }
+
+namespace {
+/// The twin's E2, whose reads time out from `from_s` to `to_s` of the line's clock.
+struct FailingReads : hal::Encoder {
+  hal::Encoder* in = nullptr;
+  hal::Clock* clock = nullptr;
+  double from_s = 0.0, to_s = 0.0;
+  int failed = 0;
+  const std::string& name() const override { return in->name(); }
+  std::string lastError() const override { return in->lastError(); }
+  Status open() override { return in->open(); }
+  Status close() override { return in->close(); }
+  Status start() override { return in->start(); }
+  Status stop() override { return in->stop(); }
+  hal::Result<hal::EncoderSample> read() override {
+    const double t = clock->nowS();
+    if (t >= from_s && t < to_s) {
+      ++failed;
+      return hal::Result<hal::EncoderSample>::failure(Status::kTimeout, "no answer within 100 ms");
+    }
+    return in->read();
+  }
+  double countsPerMm() const override { return in->countsPerMm(); }
+  hal::Result<hal::EncoderLatch> latch() override { return in->latch(); }
+};
+}  // namespace
+
+// An encoder that stops answering for 0.2 s (40 ticks) is said once, and once more when it
+// answers again, with the reads that failed: not an alarm at every tick.
+TEST_F(PlantBackends, AnEncoderThatStopsAnsweringIsSaidOnceAndAgainWhenItAnswers) {
+  const app::TrialSpec spec = app::scenarioTrialSpec(
+      scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {}));
+  app::CalibrationOutcome cal;
+  cal.static_calibrated = false;
+  hal::SimLine twin{hal::SimLineConfig{}, 7};
+  sim::BilletGeometry g;
+  g.length_m = 6.0;
+  twin.twin().addBillet(g, {}, -0.05);
+  FailingReads e2;
+  e2.in = &twin.e2();
+  e2.clock = &twin.clock();
+  e2.from_s = 0.5;
+  e2.to_s = 0.7;
+  line::LineController ctl(app::trialControllerConfig(spec, cal),
+                           {&twin.clock(), &twin.cameraA(), &twin.cameraB(), &twin.camera3d(), &twin.e1(), &e2,
+                            &twin.manipulator(), &twin.io()});
+  ASSERT_EQ(ctl.run(1.0), "");
+  EXPECT_GE(e2.failed, 40) << "read at every tick";
+  std::vector<std::string> said;
+  for (const auto& a : ctl.alarms())
+    if (a.rfind("encoder " + e2.name(), 0) == 0) said.push_back(a);
+  ASSERT_EQ(said.size(), 2u) << (said.empty() ? "" : said.front());
+  EXPECT_EQ(said[0], "encoder " + e2.name() + ": timeout: no answer within 100 ms (said once; and again when it answers)");
+  EXPECT_EQ(said[1].rfind("encoder " + e2.name() + " answers again, after " + std::to_string(e2.failed) + " failed reads over 0.", 0), 0u)
+      << said[1];
+}
