@@ -570,21 +570,8 @@ hal::SimLineConfig trialLineConfig(const TrialSpec& spec) {
   return line;
 }
 
-TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::uint64_t seed) {
-  TrialResult res;
-  const auto wall0 = std::chrono::steady_clock::now();
-  const std::string err = spec.validate();
-  if (!err.empty()) {
-    res.error = err;
-    return res;
-  }
-  if (!cal.error.empty()) {
-    res.error = cal.error;
-    return res;
-  }
-  hal::SimLine simline(trialLineConfig(spec), seed);
-  sim::Twin& twin = simline.twin();
-  // Flaws: given, or random on faces A and B, 50-500 mm long, never overlapping on a face.
+std::vector<std::vector<sim::FlawLine>> trialFlaws(const TrialSpec& spec, std::uint64_t seed,
+                                                   std::vector<std::string>& alarms) {
   std::mt19937_64 rng(seed * 2654435761u + 17);
   std::uniform_real_distribution<double> u01(0.0, 1.0);
   const sim::BilletGeometry& g = spec.billet;
@@ -636,9 +623,28 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
       std::ostringstream a;
       a << "billet " << b << ": only " << fl.size() << " of the " << spec.random_flaws << " random flaws asked for fit on it, "
         << kFlawClearanceM << " m apart between the margins (flaws.per_billet, flaws.max_length_mm)";
-      res.alarms.push_back(a.str());
+      alarms.push_back(a.str());
     }
   }
+  return per_billet;
+}
+
+TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::uint64_t seed) {
+  TrialResult res;
+  const auto wall0 = std::chrono::steady_clock::now();
+  const std::string err = spec.validate();
+  if (!err.empty()) {
+    res.error = err;
+    return res;
+  }
+  if (!cal.error.empty()) {
+    res.error = cal.error;
+    return res;
+  }
+  hal::SimLine simline(trialLineConfig(spec), seed);
+  sim::Twin& twin = simline.twin();
+  const std::vector<std::vector<sim::FlawLine>> per_billet = trialFlaws(spec, seed, res.alarms);
+  const sim::BilletGeometry& g = spec.billet;
   // The train comes onto the line one billet at a time: each where the first starts, gap_m
   // behind the one before (admit(), below); and each leaves the physics once its tail is
   // kRetirePastChalkM past the chalk (retire()). A billet waiting upstream or gone downstream

@@ -172,6 +172,12 @@ struct TrialResult {
 /// The line a trial runs on: spec.line with rollers for its whole train of billets.
 hal::SimLineConfig trialLineConfig(const TrialSpec& spec);
 TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& calibration, std::uint64_t seed);
+/// The flaws of each of a trial's billets: spec.flaws on every one (ids numbered on), or
+/// spec.random_flaws drawn from `seed` (faces, lengths, places, widths, contrasts), never within
+/// the clearance of another on the billet; with flaws_at_ends, the first (pair) at the head margin
+/// and the second at the tail margin. A billet that cannot take them all gets an alarm.
+std::vector<std::vector<sim::FlawLine>> trialFlaws(const TrialSpec& spec, std::uint64_t seed,
+                                                   std::vector<std::string>& alarms);
 
 /// The controller's settings for a trial: the spec's, with the calibration and the 2D cameras'
 /// geometry on the billet's faces.

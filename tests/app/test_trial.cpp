@@ -1209,3 +1209,66 @@ TEST(TrialSpecFromScenario, EveryNumericKeyAtEitherEndIsRefusedByNameOrTakenByTh
   EXPECT_GT(refused, 0);
 }
 
+
+// More random flaws than fit on a billet, the clearance apart between the margins: those that
+// fit are drawn, and the billet's alarm says how many of how many; none is placed too close.
+TEST(TrialFlaws, MoreRandomFlawsThanFitAreSaidNotCrowdedOn) {
+  const app::TrialSpec spec = app::scenarioTrialSpec(scenarios::loadScenario(
+      std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {"billet.length_m=6", "flaws.per_billet=12", "billet.count=2"}));
+  ASSERT_EQ(spec.validate(), "");
+  std::vector<std::string> alarms;
+  const auto flaws = app::trialFlaws(spec, 1000, alarms);
+  ASSERT_EQ(flaws.size(), 2u);
+  ASSERT_EQ(alarms.size(), 2u) << "one for each billet";
+  for (size_t b = 0; b < flaws.size(); ++b) {
+    const auto& fl = flaws[b];
+    EXPECT_LT(fl.size(), 12u);
+    EXPECT_GE(fl.size(), 3u);
+    EXPECT_EQ(alarms[b], "billet " + std::to_string(b) + ": only " + std::to_string(fl.size()) +
+                             " of the 12 random flaws asked for fit on it, 0.35 m apart between the margins "
+                             "(flaws.per_billet, flaws.max_length_mm)");
+    for (size_t i = 0; i < fl.size(); ++i) {
+      EXPECT_GE(fl[i].start_m, spec.flaw_head_margin_m - 1e-12);
+      EXPECT_LE(fl[i].start_m + fl[i].length_m, spec.billet.length_m - spec.flaw_tail_margin_m + 1e-12);
+      for (size_t j = 0; j < i; ++j) {
+        const bool apart = fl[i].start_m >= fl[j].start_m + fl[j].length_m + 0.35 - 1e-12 ||
+                           fl[j].start_m >= fl[i].start_m + fl[i].length_m + 0.35 - 1e-12;
+        EXPECT_TRUE(apart) << "flaws " << fl[j].id << " and " << fl[i].id;
+      }
+    }
+  }
+  std::vector<std::string> again;
+  const auto same = app::trialFlaws(spec, 1000, again);
+  ASSERT_EQ(same.size(), flaws.size());
+  for (size_t b = 0; b < same.size(); ++b) {
+    ASSERT_EQ(same[b].size(), flaws[b].size());
+    for (size_t i = 0; i < same[b].size(); ++i) EXPECT_EQ(same[b][i].start_m, flaws[b][i].start_m) << "the same seed";
+  }
+}
+
+// flaws.at_ends with faces: pairs: the first pair at the head margin and the second at the tail
+// margin, each partner on the other face within 20 mm of it and inside the margins.
+TEST(TrialFlaws, PairsAtTheEndsSitAtTheMargins) {
+  const app::TrialSpec spec = app::scenarioTrialSpec(scenarios::loadScenario(
+      std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml",
+      {"flaws.per_billet=4", "flaws.faces=pairs", "flaws.at_ends=true", "billet.count=3"}));
+  ASSERT_EQ(spec.validate(), "");
+  std::vector<std::string> alarms;
+  const auto flaws = app::trialFlaws(spec, 1000, alarms);
+  EXPECT_TRUE(alarms.empty()) << alarms.front();
+  const double head = spec.flaw_head_margin_m, tail_end = spec.billet.length_m - spec.flaw_tail_margin_m;
+  for (const auto& fl : flaws) {
+    ASSERT_EQ(fl.size(), 4u);
+    EXPECT_DOUBLE_EQ(fl[0].start_m, head);
+    EXPECT_DOUBLE_EQ(fl[2].start_m + fl[2].length_m, tail_end);
+    for (int p : {0, 2}) {
+      const sim::FlawLine& a = fl[static_cast<size_t>(p)];
+      const sim::FlawLine& b = fl[static_cast<size_t>(p + 1)];
+      EXPECT_NE(a.face, b.face);
+      EXPECT_EQ(a.length_m, b.length_m);
+      EXPECT_LE(std::abs(b.start_m - a.start_m), 0.02 + 1e-12);
+      EXPECT_GE(b.start_m, head - 1e-12);
+      EXPECT_LE(b.start_m + b.length_m, tail_end + 1e-12);
+    }
+  }
+}
