@@ -183,6 +183,9 @@ struct BilletTrack {
   /// next billet, after the gap).
   std::optional<std::int64_t> e2_tail;
   double e2_tail_s = 0.0, e2_tail_speed_m_s = 0.0;
+  /// Its head reached the 3D camera's eye while E2 did not answer: it cannot be placed there,
+  /// and the next head seen there is the next billet's.
+  bool e2_head_lost = false;
   std::unique_ptr<pipeline::FlawDetector> det_a, det_b;
   bool detection_finished = false;
 };
@@ -339,8 +342,12 @@ struct LineController::Impl {
   /// latch that could not be used has been said (once, until one can be again).
   struct LatchWatch {
     std::uint64_t sequence = 0;
-    bool said = false;
+    std::string said;            ///< the reason said last (each new one is said once)
+    double retry_s = -std::numeric_limits<double>::infinity();  ///< not read before (it failed)
   } latch_e1, latch_e2;
+  /// A latch that did not answer is not read again for this long: each read that times out
+  /// would hold the controller's tick.
+  static constexpr double kLatchRetryS = 30.0;
   /// Line speeds no billet line reaches: a latched count further behind the count read than
   /// this speed carries a billet since the eye's last reading is not the edge just seen.
   static constexpr double kLatchMaxSpeedMps = 5.0;
@@ -413,8 +420,11 @@ struct LineController::Impl {
   /// An encoder's reads: a failure is said once, not at every tick it lasts, and when the
   /// encoder answers again, with the reads that failed meanwhile.
   struct ReadWatch {
-    long failed = 0;         ///< reads failed since the last that did not
-    double since_s = 0.0;    ///< the tick of the first of them
+    long failed = 0;             ///< reads failed since the last that did not
+    double since_s = 0.0, last_s = 0.0;  ///< the ticks of the first and the last of them
+    std::string said;            ///< the failure said last (another kind is said too)
+    std::optional<std::int64_t> last_count;  ///< the last count read, at the tick last_count_s
+    double last_count_s = 0.0;
   } reads_e1, reads_e2;
   double tick_now_s = 0.0;  ///< the current tick's time (the clock is not read again for this)
 
@@ -422,21 +432,44 @@ struct LineController::Impl {
     ReadWatch& w = e == dev.e1 ? reads_e1 : reads_e2;
     auto r = e->read();
     if (!r.ok()) {
-      if (w.failed++ == 0) {
-        w.since_s = tick_now_s;
-        alarms.push_back(std::string("encoder ") + e->name() + ": " + hal::toString(r.status) + ": " + r.message +
-                         " (said once; and again when it answers)");
+      if (w.failed++ == 0) w.since_s = tick_now_s;
+      w.last_s = tick_now_s;
+      const std::string kind = hal::toString(r.status);  // a failure of each kind is said once
+      if (kind != w.said) {
+        alarms.push_back("encoder " + e->name() + ": " + kind + ": " + r.message + " (said once; and again when it answers)");
+        w.said = kind;
       }
       return std::nullopt;
     }
-    if (w.failed > 0) {
-      std::ostringstream m;
-      m << "encoder " << e->name() << " answers again, after " << w.failed << " failed read" << (w.failed == 1 ? "" : "s")
-        << " over " << std::fixed << std::setprecision(3) << std::max(0.0, tick_now_s - w.since_s) << " s";
-      alarms.push_back(m.str());
-      w.failed = 0;
-    }
+    if (w.failed > 0) alarms.push_back(readsFailed(e, w, "answers again, after"));
+    w.failed = 0;
+    w.said.clear();
+    w.last_count = r.value->count;
+    w.last_count_s = tick_now_s;
     return r.value->count;
+  }
+
+  /// An edge seen while its encoder does not answer: the count it would read now, from the last
+  /// it read and the travel since at `speed_m_s` (nullopt: it has read none).
+  std::optional<std::int64_t> countByTravel(const ReadWatch& w, double cpm, double speed_m_s) const {
+    if (!w.last_count) return std::nullopt;
+    return *w.last_count + static_cast<std::int64_t>(std::llround(std::max(0.0, speed_m_s) *
+                                                                  std::max(0.0, tick_now_s - w.last_count_s) * cpm));
+  }
+
+  std::string e2HeadLost() const {
+    return "its billet's head reached the 3D camera while encoder " + dev.e2->name() +
+           " did not answer: it cannot be placed there";
+  }
+
+  /// "encoder E <verb> N failed reads at t_first-t_last s".
+  static std::string readsFailed(hal::Encoder* e, const ReadWatch& w, const char* verb) {
+    std::ostringstream m;
+    m << "encoder " << e->name() << " " << verb << " " << w.failed << " failed read" << (w.failed == 1 ? "" : "s")
+      << std::fixed << std::setprecision(3) << ", at " << w.since_s;
+    if (w.failed > 1) m << "-" << w.last_s;
+    m << " s";
+    return m.str();
   }
 
   /// Where the edge of an eye just seen came, on encoder `e` (read_now: its count read now;
@@ -445,11 +478,18 @@ struct LineController::Impl {
   /// billet can make since that reading, else read_now, up to a tick of travel after the edge.
   std::int64_t edgeCount(hal::Encoder* e, LatchWatch& w, bool rising, std::int64_t read_now, double cpm,
                          double since_s) {
+    if (tick_now_s < w.retry_s) return read_now;  // it did not answer lately: said then
     const auto l = e->latch();
-    std::string why;
+    std::string why, kind;  // kind: what is said once
     if (!l.ok()) {
-      if (l.status != hal::Status::kUnsupported)
-        why = std::string("its latch could not be read: ") + hal::toString(l.status) + (l.message.empty() ? "" : ": " + l.message);
+      if (l.status != hal::Status::kUnsupported) {
+        kind = std::string("read ") + hal::toString(l.status);
+        std::ostringstream m;
+        m << "its latch could not be read: " << hal::toString(l.status) << (l.message.empty() ? "" : ": " + l.message)
+          << "; it is not read again for " << kLatchRetryS << " s";
+        why = m.str();
+        w.retry_s = tick_now_s + kLatchRetryS;
+      }
     } else {
       const hal::EncoderLatch& v = *l.value;
       const std::int64_t lag = read_now - v.count;
@@ -457,24 +497,28 @@ struct LineController::Impl {
       const double max_lag = kLatchMaxSpeedMps * (since + cfg.tick_s) * cpm + 2.0;
       std::ostringstream m;
       if (v.sequence == 0) {
+        kind = "none";
         m << "it has latched no edge";
       } else if (v.sequence == w.sequence) {
+        kind = "same";
         m << "its latch still holds the edge taken before";
       } else if (v.rising != rising) {
+        kind = "direction";
         m << "its last latched edge was " << (v.rising ? "rising" : "falling");
       } else if (lag < -2 || static_cast<double>(lag) > max_lag) {
+        kind = "lag";
         m << "its latched count lies " << lag << " counts behind the count read, more than a billet travels between two readings of the eye";
       } else {
         w.sequence = v.sequence;
-        w.said = false;
+        w.said.clear();
         return v.count;
       }
       why = m.str();
     }
-    if (!why.empty() && !w.said) {
+    if (!why.empty() && kind != w.said) {
       alarms.push_back("encoder " + e->name() + ": the eye's " + (rising ? "rising" : "falling") + " edge is placed at the count read: " +
                        why + "; its edges may be up to a tick of travel late until it latches again");
-      w.said = true;
+      w.said = kind;
     }
     return read_now;
   }
@@ -646,6 +690,7 @@ struct LineController::Impl {
         }
         if (cfg.mode == RelocMode::kNone) w.stage = Stage::kScheduled;
         work.push_back(std::move(w));
+        if (b.e2_head_lost) unmark(work.back(), e2HeadLost());
       }
     }
   }
@@ -658,8 +703,19 @@ struct LineController::Impl {
       const bool now = *eye.value;
       const double t_eye = tick_s;
       if (now && !eye_detection) {
-        if (auto c = readCount(dev.e1)) {
-          const std::int64_t head = edgeCount(dev.e1, latch_e1, true, *c, cpmE1(), t_eye - detection_read_s);
+        std::optional<std::int64_t> c = readCount(dev.e1);
+        const bool by_last = !c;
+        if (by_last) {
+          // E1 stands still between billets (its wheel rolls on them): its last count is where
+          // this head came. Placed there, the billet keeps its place in the line's order.
+          c = reads_e1.last_count;
+          alarms.push_back("the detection eye saw a billet's head while encoder " + dev.e1->name() + " did not answer: " +
+                           (c ? "it is placed at E1's last count"
+                              : "the billet cannot be placed, and its flaws are not looked for"));
+        }
+        if (c) {
+          const double t_read = by_last ? tick_now_s : dev.clock->nowS();
+          const std::int64_t head = by_last ? *c : edgeCount(dev.e1, latch_e1, true, *c, cpmE1(), t_eye - detection_read_s);
           BilletTrack b;
           b.index = next_billet++;
           b.e1_head = head + static_cast<std::int64_t>(std::llround(cfg.detection_offset_m * cpmE1()));
@@ -669,7 +725,7 @@ struct LineController::Impl {
           b.det_a = std::make_unique<pipeline::FlawDetector>(pipeline::Face::kA, ca, cfg.detection);
           b.det_b = std::make_unique<pipeline::FlawDetector>(pipeline::Face::kB, cb, cfg.detection);
           b.e1_head_raw = *c;  // with e1_head_s, for E1's speed over the billet
-          b.e1_head_s = dev.clock->nowS();
+          b.e1_head_s = t_read;
           b.e1_clear_s = detection_clear_s;
           e1_seen = *c;
           e1_seen_s = b.e1_head_s;
@@ -679,12 +735,30 @@ struct LineController::Impl {
           }
           billets.push_back(std::move(b));
         }
+      } else if (!now && eye_detection && !billets.empty() && billets.back().e1_tail) {
+        alarms.push_back("the detection eye saw the tail of a billet whose head was not placed");
       } else if (!now && eye_detection && !billets.empty()) {
-        if (auto c = readCount(dev.e1)) {
+        std::optional<std::int64_t> c = readCount(dev.e1);
+        const bool by_travel = !c;
+        if (by_travel) {
+          // Carried on from E1's last count at the speed it measured over the billet.
+          const BilletTrack& b = billets.back();
+          const double v = e1_seen_s > b.e1_head_s ? static_cast<double>(e1_seen - b.e1_head_raw) / cpmE1() /
+                                                         (e1_seen_s - b.e1_head_s)
+                                                   : speed_m_s;
+          c = countByTravel(reads_e1, cpmE1(), v);
+          alarms.push_back("the detection eye saw billet " + std::to_string(b.index) + "'s tail while encoder " +
+                           dev.e1->name() + " did not answer: " +
+                           (c ? "its tail is placed by its speed from E1's last count"
+                              : "its length is not known, and its detection ends with the run"));
+        }
+        if (c) {
           BilletTrack& b = billets.back();
-          const std::int64_t tail = edgeCount(dev.e1, latch_e1, false, *c, cpmE1(), t_eye - detection_read_s);
+          const double t_read = by_travel ? tick_now_s : dev.clock->nowS();
+          const std::int64_t tail =
+              by_travel ? *c : edgeCount(dev.e1, latch_e1, false, *c, cpmE1(), t_eye - detection_read_s);
           b.e1_tail = tail + static_cast<std::int64_t>(std::llround(cfg.detection_offset_m * cpmE1()));
-          b.e1_tail_s = dev.clock->nowS();
+          b.e1_tail_s = t_read;
           // E1 stood still while the eye still saw the billet: its wheel left the billet first
           // (it stands upstream of the eye). The billet moved on at the speed E1 measured over
           // it, and its length is read with that travel; its frames stopped with the wheel.
@@ -699,7 +773,7 @@ struct LineController::Impl {
           const double missed_m = std::max(0.0, v_m_s * stood_s);
           // E1 must still read what it read when it last moved: reads that failed meanwhile
           // (not taken as E1's) leave e1_seen behind a wheel that went on counting.
-          const bool e1_unmoved = std::llabs(*c - e1_seen) <= 2;
+          const bool e1_unmoved = !by_travel && std::llabs(*c - e1_seen) <= 2;
           if (e1_unmoved && stood_s > cfg.e1_standstill_s && missed_m * cpmE1() > 2.0) {
             *b.e1_tail += static_cast<std::int64_t>(std::llround(missed_m * cpmE1()));
             std::ostringstream m;
@@ -805,26 +879,41 @@ struct LineController::Impl {
       const bool now = *eye.value;
       const double t_eye = tick_s;
       if (now && !eye_camera3d) {
-        if (auto c = readCount(dev.e2)) {
-          const std::int64_t head = edgeCount(dev.e2, latch_e2, true, *c, cpmE2(), t_eye - camera3d_read_s);
-          for (auto& b : billets) {
-            if (!b.e2_head) {
-              b.e2_head = head;
-              break;
+        const auto c = readCount(dev.e2);
+        const std::int64_t head = c ? edgeCount(dev.e2, latch_e2, true, *c, cpmE2(), t_eye - camera3d_read_s) : 0;
+        for (auto& b : billets) {
+          if (b.e2_head || b.e2_head_lost) continue;
+          if (c) {
+            b.e2_head = head;
+          } else {
+            // Its flaws cannot be placed under the 3D camera or the chalk.
+            b.e2_head_lost = true;
+            for (Work& w : work) {
+              if (w.stage != Stage::kDone && records[w.record].billet == b.index)
+                unmark(w, e2HeadLost());
             }
           }
+          break;
         }
       }
       if (!now && eye_camera3d) {
-        if (auto c = readCount(dev.e2)) {
-          const std::int64_t tail = edgeCount(dev.e2, latch_e2, false, *c, cpmE2(), t_eye - camera3d_read_s);
+        std::optional<std::int64_t> c = readCount(dev.e2);
+        const bool by_travel = !c;
+        if (by_travel) {
+          c = countByTravel(reads_e2, cpmE2(), speed_m_s);
+          alarms.push_back("the 3D camera's eye saw a billet's tail while encoder " + dev.e2->name() + " did not answer: " +
+                           (c ? "it is placed by the line speed from E2's last count" : "it cannot be placed"));
+        }
+        if (c) {
+          const double t_read = by_travel ? tick_now_s : dev.clock->nowS();
+          const std::int64_t tail =
+              by_travel ? *c : edgeCount(dev.e2, latch_e2, false, *c, cpmE2(), t_eye - camera3d_read_s);
           for (auto& b : billets) {
             if (b.e2_head && !b.e2_tail) {
               b.e2_tail = tail;
               // The tail left the eye when E2 counted what it latched: the travel since, back at
               // the line's speed (E2 may have left the billet first and stood still), and no
               // further back than the eye's last reading.
-              const double t_read = dev.clock->nowS();
               const double back_s = speed_m_s > 0.0 ? static_cast<double>(*c - tail) / cpmE2() / speed_m_s : 0.0;
               const double since_s = std::isfinite(camera3d_read_s) ? std::max(0.0, t_read - camera3d_read_s) : cfg.tick_s;
               b.e2_tail_s = t_read - std::clamp(back_s, 0.0, since_s);
@@ -1601,6 +1690,9 @@ std::string LineController::run(double t_end_s, const std::function<bool()>& don
     m.dev.clock->waitUntil(std::max(m.dev.clock->nowS(), next_tick));
   }
   // Settle: whatever is still open is reported, never dropped.
+  for (auto [e, w] : {std::pair{m.dev.e1, &m.reads_e1}, std::pair{m.dev.e2, &m.reads_e2}}) {
+    if (w->failed > 0) m.alarms.push_back(Impl::readsFailed(e, *w, "had not answered again by the end of the run, after"));
+  }
   for (auto& b : m.billets) m.finishDetectors(b);
   for (auto& w : m.work) {
     if (w.stage == Stage::kDone) continue;

@@ -480,8 +480,9 @@ TEST(TrialAccuracy, TheChalkStartsAndEndsTheOverdrawBeyondTheFlawAtAnyLineSpeed)
 TEST(TrialAccuracy, TheLatchedEdgesKeepTheChalkWhereverTheEdgesFallBetweenTicks) {
   const double speed = 2.0;
   auto starts = [&](bool latch, int phases) {
-    // Mode none: the 3D result comes too late at 2 m/s, or not, with the CPU's load; where the
-    // edges are placed is the same in every mode.
+    // Mode none: at 2 m/s the 3D result comes too late for the chalk (0.7 s of acquisition
+    // against 0.9 s of travel) and falls back to its target; where the edges are placed is the
+    // same in every mode.
     app::TrialSpec spec = shortLine("none", {"line.speed_m_s=2", std::string("sensors.latch_eyes=") + (latch ? "true" : "false")});
     const double y0 = spec.head_start_y_m;
     std::vector<double> out;
@@ -515,7 +516,11 @@ TEST(TrialAccuracy, TheLatchedEdgesKeepTheChalkWhereverTheEdgesFallBetweenTicks)
   const std::vector<double> unlatched = starts(false, 4);
   ASSERT_EQ(latched.size(), 4u);
   ASSERT_EQ(unlatched.size(), 4u);
-  EXPECT_LT(spread(latched), 0.002);
+  // Latched, the edges are placed at the twin's 1 ms physics steps: the starts may differ by
+  // two steps' travel (the E1 and E2 edges), not by the ticks'.
+  const double step_m = speed * app::scenarioTrialSpec(scenarios::loadScenario(
+                                    std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {})).line.twin.physics.time_step_s;
+  EXPECT_LE(spread(latched), 2.0 * step_m + 1e-4);
   EXPECT_GT(spread(unlatched), spread(latched) + 0.003) << "the phase of the edges moves an unlatched start";
 }
 

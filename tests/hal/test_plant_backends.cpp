@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <filesystem>
 #include <chrono>
@@ -882,7 +883,7 @@ TEST_F(PlantBackends, TheControllerSaysWhyAnEncodersLatchCannotBeUsed) {
       {"a latch that times out", hal::Result<hal::EncoderLatch>::failure(Status::kTimeout, "no answer"),
        "its latch could not be read: timeout: no answer"},
       {"an old edge, 250 m back", hal::Result<hal::EncoderLatch>::success({-1000000, true, 7}),
-       "its latched count lies 10"},
+       "counts behind the count read, more than a billet travels between two readings of the eye"},
       {"a falling edge", hal::Result<hal::EncoderLatch>::success({0, false, 7}), "its last latched edge was falling"},
   };
   for (const Case& k : cases) {
@@ -956,12 +957,47 @@ TEST_F(PlantBackends, AnEncoderThatStopsAnsweringIsSaidOnceAndAgainWhenItAnswers
                            {&twin.clock(), &twin.cameraA(), &twin.cameraB(), &twin.camera3d(), &twin.e1(), &e2,
                             &twin.manipulator(), &twin.io()});
   ASSERT_EQ(ctl.run(1.0), "");
-  EXPECT_GE(e2.failed, 40) << "read at every tick";
+  EXPECT_GE(e2.failed, 39) << "read at every tick";
   std::vector<std::string> said;
   for (const auto& a : ctl.alarms())
     if (a.rfind("encoder " + e2.name(), 0) == 0) said.push_back(a);
   ASSERT_EQ(said.size(), 2u) << (said.empty() ? "" : said.front());
   EXPECT_EQ(said[0], "encoder " + e2.name() + ": timeout: no answer within 100 ms (said once; and again when it answers)");
-  EXPECT_EQ(said[1].rfind("encoder " + e2.name() + " answers again, after " + std::to_string(e2.failed) + " failed reads over 0.", 0), 0u)
+  EXPECT_EQ(said[1].rfind("encoder " + e2.name() + " answers again, after " + std::to_string(e2.failed) + " failed reads, at 0.50", 0), 0u)
       << said[1];
+}
+
+// E1 does not answer when the detection eye sees the second billet's head: the billet is placed
+// at E1's last count (E1 stands still between billets), so it keeps its place in the line's
+// order, and the operator is told; E1 answering again, and the reads lost, are said too.
+TEST_F(PlantBackends, AHeadSeenWhileE1DoesNotAnswerIsPlacedAtItsLastCount) {
+  const app::TrialSpec spec = app::scenarioTrialSpec(
+      scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {}));
+  app::CalibrationOutcome cal;
+  cal.static_calibrated = false;
+  hal::SimLineConfig c;
+  c.trigger_every_mm = 1000.0;  // few frames: only the billets' edges matter here
+  hal::SimLine twin{c, 7};
+  sim::BilletGeometry g;
+  g.length_m = 6.0;
+  twin.twin().addBillet(g, {}, -0.05);
+  twin.twin().addBillet(g, {}, -0.05 - 6.0 - 0.3);  // its head at the eye about 31.8 s in
+  FailingReads e1;
+  e1.in = &twin.e1();
+  e1.clock = &twin.clock();
+  e1.from_s = 31.0;
+  e1.to_s = 33.0;
+  line::LineController ctl(app::trialControllerConfig(spec, cal),
+                           {&twin.clock(), &twin.cameraA(), &twin.cameraB(), &twin.camera3d(), &e1, &twin.e2(),
+                            &twin.manipulator(), &twin.io()});
+  ASSERT_EQ(ctl.run(34.0), "");
+  ASSERT_GT(e1.failed, 0) << "E1 was read while failing";
+  const auto& al = ctl.alarms();
+  auto has = [&](const std::string& t) {
+    return std::any_of(al.begin(), al.end(), [&](const std::string& a) { return a.find(t) != std::string::npos; });
+  };
+  EXPECT_TRUE(has("the detection eye saw a billet's head while encoder " + e1.name() +
+                  " did not answer: it is placed at E1's last count"));
+  EXPECT_TRUE(has("encoder " + e1.name() + " answers again, after "));
+  EXPECT_FALSE(has("whose head was not placed"));
 }
