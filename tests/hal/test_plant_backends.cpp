@@ -846,6 +846,21 @@ TEST_F(PlantBackends, TheLineControllerSaysWhichPlantDeviceDidNotStart) {
 }
 
 namespace {
+/// The line controller of the nominal scenario (calibrated for the 3D camera only) on the twin's
+/// devices, with `e1` and `e2` in place of its encoders.
+std::unique_ptr<line::LineController> controllerOnTwin(hal::SimLine& twin, hal::Encoder* e1, hal::Encoder* e2) {
+  const app::TrialSpec spec = app::scenarioTrialSpec(
+      scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {}));
+  app::CalibrationOutcome cal;
+  cal.static_calibrated = false;
+  return std::make_unique<line::LineController>(
+      app::trialControllerConfig(spec, cal),
+      line::LineDevices{&twin.clock(), &twin.cameraA(), &twin.cameraB(), &twin.camera3d(), e1, e2, &twin.manipulator(),
+                        &twin.io()});
+}
+}  // namespace
+
+namespace {
 /// The twin's E1, with a latch that answers what `latch_answer` says.
 struct OddLatch : hal::Encoder {
   hal::Encoder* in = nullptr;
@@ -870,10 +885,6 @@ struct OddLatch : hal::Encoder {
 // (far behind the count, or of the other direction), is not taken: the edge is placed at the
 // count read, and the operator is told which encoder and why, once.
 TEST_F(PlantBackends, TheControllerSaysWhyAnEncodersLatchCannotBeUsed) {
-  const app::TrialSpec spec = app::scenarioTrialSpec(
-      scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {}));
-  app::CalibrationOutcome cal;
-  cal.static_calibrated = false;
   struct Case {
     const char* what;
     hal::Result<hal::EncoderLatch> answer;
@@ -896,13 +907,11 @@ TEST_F(PlantBackends, TheControllerSaysWhyAnEncodersLatchCannotBeUsed) {
     OddLatch e1;
     e1.in = &twin.e1();
     e1.latch_answer = answer;
-    line::LineController ctl(app::trialControllerConfig(spec, cal),
-                             {&twin.clock(), &twin.cameraA(), &twin.cameraB(), &twin.camera3d(), &e1, &twin.e2(),
-                              &twin.manipulator(), &twin.io()});
-    ASSERT_EQ(ctl.run(1.0), "");
+    const auto ctl = controllerOnTwin(twin, &e1, &twin.e2());
+    ASSERT_EQ(ctl->run(1.0), "");
     EXPECT_EQ(e1.latch_reads, 1) << "read once, at the head's edge";
     int said = 0;
-    for (const auto& a : ctl.alarms()) {
+    for (const auto& a : ctl->alarms()) {
       if (a.rfind("encoder " + e1.name() + ": the eye's rising edge is placed at the count read: ", 0) != 0) continue;
       ++said;
       EXPECT_NE(a.find(k.said), std::string::npos) << a;
@@ -940,10 +949,6 @@ struct FailingReads : hal::Encoder {
 // An encoder that stops answering for 0.2 s (40 ticks) is said once, and once more when it
 // answers again, with the reads that failed: not an alarm at every tick.
 TEST_F(PlantBackends, AnEncoderThatStopsAnsweringIsSaidOnceAndAgainWhenItAnswers) {
-  const app::TrialSpec spec = app::scenarioTrialSpec(
-      scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {}));
-  app::CalibrationOutcome cal;
-  cal.static_calibrated = false;
   hal::SimLine twin{hal::SimLineConfig{}, 7};
   sim::BilletGeometry g;
   g.length_m = 6.0;
@@ -953,13 +958,11 @@ TEST_F(PlantBackends, AnEncoderThatStopsAnsweringIsSaidOnceAndAgainWhenItAnswers
   e2.clock = &twin.clock();
   e2.from_s = 0.5;
   e2.to_s = 0.7;
-  line::LineController ctl(app::trialControllerConfig(spec, cal),
-                           {&twin.clock(), &twin.cameraA(), &twin.cameraB(), &twin.camera3d(), &twin.e1(), &e2,
-                            &twin.manipulator(), &twin.io()});
-  ASSERT_EQ(ctl.run(1.0), "");
+  const auto ctl = controllerOnTwin(twin, &twin.e1(), &e2);
+  ASSERT_EQ(ctl->run(1.0), "");
   EXPECT_GE(e2.failed, 39) << "read at every tick";
   std::vector<std::string> said;
-  for (const auto& a : ctl.alarms())
+  for (const auto& a : ctl->alarms())
     if (a.rfind("encoder " + e2.name(), 0) == 0) said.push_back(a);
   ASSERT_EQ(said.size(), 2u) << (said.empty() ? "" : said.front());
   EXPECT_EQ(said[0], "encoder " + e2.name() + ": timeout: no answer within 100 ms (said once; and again when it answers)");
@@ -971,10 +974,6 @@ TEST_F(PlantBackends, AnEncoderThatStopsAnsweringIsSaidOnceAndAgainWhenItAnswers
 // at E1's last count (E1 stands still between billets), so it keeps its place in the line's
 // order, and the operator is told; E1 answering again, and the reads lost, are said too.
 TEST_F(PlantBackends, AHeadSeenWhileE1DoesNotAnswerIsPlacedAtItsLastCount) {
-  const app::TrialSpec spec = app::scenarioTrialSpec(
-      scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {}));
-  app::CalibrationOutcome cal;
-  cal.static_calibrated = false;
   hal::SimLineConfig c;
   c.trigger_every_mm = 1000.0;  // few frames: only the billets' edges matter here
   hal::SimLine twin{c, 7};
@@ -987,12 +986,10 @@ TEST_F(PlantBackends, AHeadSeenWhileE1DoesNotAnswerIsPlacedAtItsLastCount) {
   e1.clock = &twin.clock();
   e1.from_s = 31.0;
   e1.to_s = 33.0;
-  line::LineController ctl(app::trialControllerConfig(spec, cal),
-                           {&twin.clock(), &twin.cameraA(), &twin.cameraB(), &twin.camera3d(), &e1, &twin.e2(),
-                            &twin.manipulator(), &twin.io()});
-  ASSERT_EQ(ctl.run(34.0), "");
+  const auto ctl = controllerOnTwin(twin, &e1, &twin.e2());
+  ASSERT_EQ(ctl->run(34.0), "");
   ASSERT_GT(e1.failed, 0) << "E1 was read while failing";
-  const auto& al = ctl.alarms();
+  const auto& al = ctl->alarms();
   auto has = [&](const std::string& t) {
     return std::any_of(al.begin(), al.end(), [&](const std::string& a) { return a.find(t) != std::string::npos; });
   };
