@@ -474,6 +474,18 @@ struct ReplayDevice : Base {
     last_error = c ? c->message : "replay: the recording has no " + std::string(kind) + " of " + toString(log.role) + " from here on";
     return c;
   }
+  /// A call this build makes that a recording of an earlier one may not have: false (with
+  /// last_error saying `what` is missing) when the recording has no `kind` call at all; the device
+  /// then answers as one without that function did, and the replay keeps to the recording.
+  bool recorded(const char* kind, const char* what) {
+    auto [it, fresh] = recorded_kinds.try_emplace(kind, false);
+    if (fresh)
+      it->second = std::any_of(log.calls.begin(), log.calls.end(), [&](const Call& k) { return k.kind == kind; });
+    if (!it->second)
+      last_error = std::string("replay: the recording has no ") + what + " (recorded before they were read)";
+    return it->second;
+  }
+  std::map<std::string, bool> recorded_kinds;  ///< recorded(), looked up once per kind
   Status status(const char* kind, const std::string& args = "") {
     const Call* c = take(kind, args);
     return c ? static_cast<Status>(c->status) : Status::kDeviceError;
@@ -590,15 +602,7 @@ struct ReplayEncoder : ReplayDevice<Encoder> {
     return Result<EncoderSample>::success(s);
   }
   Result<EncoderLatch> latch() override {
-    // A session recorded before the latches were read has no latch call: its encoders answer as
-    // ones without a latch input did, and the replay keeps to the recording.
-    if (!recorded_latch) {
-      recorded_latch = std::any_of(log.calls.begin(), log.calls.end(), [](const Call& k) { return k.kind == "latch"; });
-    }
-    if (!*recorded_latch) {
-      last_error = "replay: the recording has no latched counts (recorded before they were read)";
-      return Result<EncoderLatch>::failure(Status::kUnsupported, last_error);
-    }
+    if (!recorded("latch", "latched counts")) return Result<EncoderLatch>::failure(Status::kUnsupported, last_error);
     const Call* c = take("latch", "");
     if (!c || c->status != static_cast<int>(Status::kOk)) return failed<EncoderLatch>(c);
     const auto w = words(c->payload);
@@ -613,11 +617,9 @@ struct ReplayEncoder : ReplayDevice<Encoder> {
     return Result<EncoderLatch>::success(l);
   }
   double countsPerMm() const override { return log.counts_per_mm; }
-  std::optional<bool> recorded_latch;  ///< whether the recording has latch calls (looked up once)
 };
 
 struct ReplayManipulator : ReplayDevice<Manipulator> {
-  std::optional<bool> recorded_chalk;  ///< whether the recording has chalk calls (looked up once)
   Status moveTo(const Eigen::Vector3d& p, double speed) override {
     return status("moveTo", num(p.x()) + " " + num(p.y()) + " " + num(p.z()) + " " + num(speed));
   }
@@ -633,15 +635,7 @@ struct ReplayManipulator : ReplayDevice<Manipulator> {
     return Result<ManipulatorState>::success(static_cast<ManipulatorState>(v));
   }
   Result<ChalkReading> chalk() override {
-    // A session recorded before the chalk holder's sensor was read has no chalk call at all: its
-    // manipulator answers as one without the sensor did, and the replay keeps to the recording.
-    if (!recorded_chalk) {
-      recorded_chalk = std::any_of(log.calls.begin(), log.calls.end(), [](const Call& k) { return k.kind == "chalk"; });
-    }
-    if (!*recorded_chalk) {
-      last_error = "replay: the recording has no chalk holder readings (recorded before they were read)";
-      return Result<ChalkReading>::failure(Status::kUnsupported, last_error);
-    }
+    if (!recorded("chalk", "chalk holder readings")) return Result<ChalkReading>::failure(Status::kUnsupported, last_error);
     const Call* c = take("chalk", "");
     if (!c || c->status != static_cast<int>(Status::kOk)) return failed<ChalkReading>(c);
     const auto w = words(c->payload);

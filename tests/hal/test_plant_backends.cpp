@@ -16,6 +16,7 @@
 #include <cstring>
 #include <cerrno>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <tuple>
@@ -861,22 +862,33 @@ std::unique_ptr<line::LineController> controllerOnTwin(hal::SimLine& twin, hal::
 }  // namespace
 
 namespace {
-/// The twin's E1, with a latch that answers what `latch_answer` says.
-struct OddLatch : hal::Encoder {
+/// One of the twin's encoders, whose reads time out from `fail_from_s` to `fail_to_s` of the
+/// line's clock, and whose latch answers `latch_answer` when it is set.
+struct TwinEncoder : hal::Encoder {
   hal::Encoder* in = nullptr;
-  hal::Result<hal::EncoderLatch> latch_answer = hal::Result<hal::EncoderLatch>::failure(Status::kTimeout, "no answer");
-  int latch_reads = 0;
+  hal::Clock* clock = nullptr;
+  double fail_from_s = 0.0, fail_to_s = 0.0;
+  std::optional<hal::Result<hal::EncoderLatch>> latch_answer;
+  int failed = 0, latch_reads = 0;
+  TwinEncoder(hal::Encoder& e, hal::Clock& c) : in(&e), clock(&c) {}
   const std::string& name() const override { return in->name(); }
   std::string lastError() const override { return in->lastError(); }
   Status open() override { return in->open(); }
   Status close() override { return in->close(); }
   Status start() override { return in->start(); }
   Status stop() override { return in->stop(); }
-  hal::Result<hal::EncoderSample> read() override { return in->read(); }
+  hal::Result<hal::EncoderSample> read() override {
+    const double t = clock->nowS();
+    if (t >= fail_from_s && t < fail_to_s) {
+      ++failed;
+      return hal::Result<hal::EncoderSample>::failure(Status::kTimeout, "no answer within 100 ms");
+    }
+    return in->read();
+  }
   double countsPerMm() const override { return in->countsPerMm(); }
   hal::Result<hal::EncoderLatch> latch() override {
     ++latch_reads;
-    return latch_answer;
+    return latch_answer ? *latch_answer : in->latch();
   }
 };
 }  // namespace
@@ -904,8 +916,7 @@ TEST_F(PlantBackends, TheControllerSaysWhyAnEncodersLatchCannotBeUsed) {
     sim::BilletGeometry g;
     g.length_m = 6.0;
     twin.twin().addBillet(g, {}, -0.05);
-    OddLatch e1;
-    e1.in = &twin.e1();
+    TwinEncoder e1(twin.e1(), twin.clock());
     e1.latch_answer = answer;
     const auto ctl = controllerOnTwin(twin, &e1, &twin.e2());
     ASSERT_EQ(ctl->run(1.0), "");
@@ -920,32 +931,6 @@ TEST_F(PlantBackends, TheControllerSaysWhyAnEncodersLatchCannotBeUsed) {
   }
 }
 
-namespace {
-/// The twin's E2, whose reads time out from `from_s` to `to_s` of the line's clock.
-struct FailingReads : hal::Encoder {
-  hal::Encoder* in = nullptr;
-  hal::Clock* clock = nullptr;
-  double from_s = 0.0, to_s = 0.0;
-  int failed = 0;
-  const std::string& name() const override { return in->name(); }
-  std::string lastError() const override { return in->lastError(); }
-  Status open() override { return in->open(); }
-  Status close() override { return in->close(); }
-  Status start() override { return in->start(); }
-  Status stop() override { return in->stop(); }
-  hal::Result<hal::EncoderSample> read() override {
-    const double t = clock->nowS();
-    if (t >= from_s && t < to_s) {
-      ++failed;
-      return hal::Result<hal::EncoderSample>::failure(Status::kTimeout, "no answer within 100 ms");
-    }
-    return in->read();
-  }
-  double countsPerMm() const override { return in->countsPerMm(); }
-  hal::Result<hal::EncoderLatch> latch() override { return in->latch(); }
-};
-}  // namespace
-
 // An encoder that stops answering for 0.2 s (40 ticks) is said once, and once more when it
 // answers again, with the reads that failed: not an alarm at every tick.
 TEST_F(PlantBackends, AnEncoderThatStopsAnsweringIsSaidOnceAndAgainWhenItAnswers) {
@@ -953,11 +938,9 @@ TEST_F(PlantBackends, AnEncoderThatStopsAnsweringIsSaidOnceAndAgainWhenItAnswers
   sim::BilletGeometry g;
   g.length_m = 6.0;
   twin.twin().addBillet(g, {}, -0.05);
-  FailingReads e2;
-  e2.in = &twin.e2();
-  e2.clock = &twin.clock();
-  e2.from_s = 0.5;
-  e2.to_s = 0.7;
+  TwinEncoder e2(twin.e2(), twin.clock());
+  e2.fail_from_s = 0.5;
+  e2.fail_to_s = 0.7;
   const auto ctl = controllerOnTwin(twin, &twin.e1(), &e2);
   ASSERT_EQ(ctl->run(1.0), "");
   EXPECT_GE(e2.failed, 39) << "read at every tick";
@@ -981,11 +964,9 @@ TEST_F(PlantBackends, AHeadSeenWhileE1DoesNotAnswerIsPlacedAtItsLastCount) {
   g.length_m = 6.0;
   twin.twin().addBillet(g, {}, -0.05);
   twin.twin().addBillet(g, {}, -0.05 - 6.0 - 0.3);  // its head at the eye about 31.8 s in
-  FailingReads e1;
-  e1.in = &twin.e1();
-  e1.clock = &twin.clock();
-  e1.from_s = 31.0;
-  e1.to_s = 33.0;
+  TwinEncoder e1(twin.e1(), twin.clock());
+  e1.fail_from_s = 31.0;
+  e1.fail_to_s = 33.0;
   const auto ctl = controllerOnTwin(twin, &e1, &twin.e2());
   ASSERT_EQ(ctl->run(34.0), "");
   ASSERT_GT(e1.failed, 0) << "E1 was read while failing";
