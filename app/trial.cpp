@@ -1023,6 +1023,8 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
     d.smooth_mm = s.descriptor_smooth_mm;
     d.search_half_across_mm = d.search_half_along_mm = s.descriptor_search_half_mm;
     d.flaw_mask_half_width_mm = s.descriptor_mask_half_width_mm;
+    d.refine_grid = s.descriptor_refine_grid;
+    d.refine_half_mm = s.descriptor_refine_half_mm;
     t.controller.detection.descriptor = d;  // D_2d and D_3d alike
     t.controller.fusion.h2_m = s.fusion_h2_mm * 1e-3;
   }

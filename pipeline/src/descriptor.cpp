@@ -22,6 +22,23 @@ int windowSamples(double half_mm, double pitch_mm) {
   return static_cast<int>(std::ceil(half_mm / pitch_mm - 1e-9));
 }
 
+/// The refinement's descriptor over the coarse patch (p samples a side): refine_grid cells of
+/// p / refine_grid samples, the p' <= p samples they cover starting `offset` into the patch.
+struct FineLayout {
+  DescriptorConfig cfg;
+  int offset = 0;
+};
+FineLayout fineLayout(const DescriptorConfig& c) {
+  FineLayout f;
+  f.cfg = c;
+  const int p = c.grid * cellSamples(c);
+  const int cs = p / c.refine_grid;
+  f.cfg.grid = c.refine_grid;
+  f.cfg.cell_mm = cs * c.sample_mm;
+  f.offset = (p - c.refine_grid * cs) / 2;
+  return f;
+}
+
 /// Per-sample channels of Eq. 2 with integral images, so any cell sum is four lookups.
 struct Channels {
   int cols = 0, rows = 0;                 // of the grid
@@ -309,6 +326,12 @@ std::string DescriptorConfig::validate() const {
   if (!(min_valid_fraction >= 0.0 && min_valid_fraction <= 1.0)) {
     s << "descriptor.min_valid_fraction must be in [0, 1]; ";
   }
+  if (refine_grid < 0 || refine_grid > 32) s << "descriptor.refine_grid must be 0..32; ";
+  if (refine_grid > 0 && sample_mm > 0.0 && cell_mm >= 2.0 * sample_mm && grid >= 1 &&
+      grid * cellSamples(*this) < 2 * refine_grid) {
+    s << "descriptor.refine_grid must leave its cells 2 samples at least (grid x cell_mm / sample_mm / 2 at most); ";
+  }
+  if (!(refine_half_mm >= 0.0) || !std::isfinite(refine_half_mm)) s << "descriptor.refine_half_mm must be >= 0; ";
   if (depth_radius_px < 0) s << "descriptor.depth_radius_px must be >= 0; ";
   if (min_depth_samples < 1) s << "descriptor.min_depth_samples must be >= 1; ";
   std::string out = s.str();
@@ -486,6 +509,16 @@ std::optional<Descriptor> computeDescriptor(const FaceGrid& grid, const Descript
   d.grid = cfg.grid;
   d.harmonic_m = cfg.harmonic_m;
   if (!descriptorAt(ch, c0, r0, cfg, d.values, note)) return std::nullopt;
+  if (cfg.refine_grid > 0) {
+    const FineLayout fl = fineLayout(cfg);
+    // A patch that holds the coarse D holds the fine one; one that has no fine D (no texture
+    // in some cell arrangement) is matched without the refinement.
+    if (descriptorAt(ch, c0 + fl.offset, r0 + fl.offset, fl.cfg, d.fine, nullptr)) {
+      d.fine_grid = cfg.refine_grid;
+    } else {
+      d.fine.clear();
+    }
+  }
   return d;
 }
 
@@ -519,7 +552,33 @@ DescriptorMatch matchDescriptor(const Descriptor& reference, const FaceGrid& reg
       }
     }
   }
-  return pickBest(dist, wa, wl, region.pitch_mm, cfg.h1);
+  m = pickBest(dist, wa, wl, region.pitch_mm, cfg.h1);
+  m.coarse_across_mm = m.across_mm;
+  m.coarse_along_mm = m.along_mm;
+  if (!m.matched || cfg.refine_grid <= 0 || reference.fine_grid != cfg.refine_grid ||
+      reference.fine.size() != static_cast<size_t>(2 * cfg.refine_grid * cfg.refine_grid)) {
+    return m;
+  }
+  // The fine D over the same patch, at the samples within refine_half_mm of the coarse match's
+  // nearest sample; its own nearest, refined by the same parabolas, is the position.
+  const FineLayout fl = fineLayout(cfg);
+  const int bi = static_cast<int>(std::lround(m.across_mm / region.pitch_mm));
+  const int bj = static_cast<int>(std::lround(m.along_mm / region.pitch_mm));
+  const int wr = windowSamples(cfg.refine_half_mm, cfg.sample_mm);
+  std::vector<double> fine(static_cast<size_t>((2 * wr + 1) * (2 * wr + 1)), std::numeric_limits<double>::infinity());
+  for (int j = -wr; j <= wr; ++j) {
+    for (int i = -wr; i <= wr; ++i) {
+      if (descriptorAt(ch, c_mid + bi + i + fl.offset, r_mid + bj + j + fl.offset, fl.cfg, d, nullptr)) {
+        fine[static_cast<size_t>((j + wr) * (2 * wr + 1) + (i + wr))] = l2(d.data(), reference.fine.data(), d.size());
+      }
+    }
+  }
+  const DescriptorMatch f = pickBest(fine, wr, wr, region.pitch_mm, std::numeric_limits<double>::infinity());
+  if (f.candidates == 0) return m;
+  m.across_mm = bi * region.pitch_mm + f.across_mm;
+  m.along_mm = bj * region.pitch_mm + f.along_mm;
+  m.refined = true;
+  return m;
 }
 
 DescriptorMatch matchSiftBaseline(const FaceGrid& patch, const FaceGrid& region,

@@ -245,6 +245,8 @@ const std::map<std::string, Field>& schema() {
       {"descriptor.smooth_mm", number(&Scenario::descriptor_smooth_mm, 0, 5)},
       {"descriptor.search_half_mm", number(&Scenario::descriptor_search_half_mm, 0.5, 50)},
       {"descriptor.mask_half_width_mm", number(&Scenario::descriptor_mask_half_width_mm, 0, 20)},
+      {"descriptor.refine_grid", integer(&Scenario::descriptor_refine_grid, 0, 32)},
+      {"descriptor.refine_half_mm", number(&Scenario::descriptor_refine_half_mm, 0, 10)},
       {"fusion.h2_mm", number(&Scenario::fusion_h2_mm, 0.01, 100)},
       {"marking.overdraw_mm", number(&Scenario::overdraw_mm, 0, 100)},
       {"marking.pen_lead_ms", number(&Scenario::pen_lead_ms, 0, 5000)},

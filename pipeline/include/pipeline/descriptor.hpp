@@ -48,6 +48,13 @@ struct DescriptorConfig {
   double search_half_across_mm = 8.0;///< search window half-size across the face, mm
   double search_half_along_mm = 8.0; ///< search window half-size along the billet, mm
   double h1 = 0.5;                   ///< Eq. 3 threshold on the distance of unit descriptors
+  /// The matched position is then refined by a finer descriptor of the same patch:
+  /// refine_grid x refine_grid subdivisions (0 = off), searched within refine_half_mm of the
+  /// match. Eq. 3 and h1 decide the match on the coarse D, which is the more robust to lighting
+  /// and view; its 3 mm cells change little for a shift of a sample, so its minimum is flat and
+  /// its position noisy (0.2-0.27 mm sd across on the twin). The fine cells' minimum is sharp.
+  int refine_grid = 8;
+  double refine_half_mm = 1.2;
   double min_valid_fraction = 0.9;   ///< share of a patch's samples that must be present
   int depth_radius_px = 2;           ///< neighbourhood whose local plane gives the depth, pixels
   int min_depth_samples = 6;         ///< valid depths needed there, else the face plane is used
@@ -56,11 +63,15 @@ struct DescriptorConfig {
   double patchMm() const { return grid * cell_mm; }
 };
 
-/// D = {d_1 .. d_n}, flattened (cos, sin) pairs, unit length.
+/// D = {d_1 .. d_n}, flattened (cos, sin) pairs, unit length. `fine` is the same patch's D at
+/// refine_grid x refine_grid subdivisions (empty when the refinement is off), for the match's
+/// position only.
 struct Descriptor {
   std::vector<float> values;
   int grid = 0;
   int harmonic_m = 0;
+  std::vector<float> fine;
+  int fine_grid = 0;
 };
 
 /// Euclidean distance of Eq. 3; infinity when the two are not comparable.
@@ -127,10 +138,15 @@ struct DescriptorMatch {
   double across_mm = 0.0;      ///< offset of the best match from the region's centre, sub-pixel
   double along_mm = 0.0;
   int candidates = 0;          ///< positions evaluated
+  bool refined = false;        ///< position from the fine descriptor (refine_grid)
+  double coarse_across_mm = 0.0;  ///< the coarse match's position, before the refinement
+  double coarse_along_mm = 0.0;
 };
 
 /// Evaluates D at every sample of the window around the region's centre, takes the nearest to
-/// `reference`, refines it to sub-sample precision by a parabola through the distances.
+/// `reference`, refines it to sub-sample precision by a parabola through the distances. When
+/// the reference has a fine D and the match holds, the position is that of the fine D's nearest
+/// within refine_half_mm, refined the same way.
 DescriptorMatch matchDescriptor(const Descriptor& reference, const FaceGrid& region,
                                 const DescriptorConfig& config);
 

@@ -105,6 +105,8 @@ struct Scenario {
   double descriptor_smooth_mm = 0.5;  ///< Gaussian sigma before gradients (0: off)
   double descriptor_search_half_mm = 8.0;  ///< search window half-size, across and along
   double descriptor_mask_half_width_mm = 7.0;  ///< the flaw's own band left out of D (0: off)
+  int descriptor_refine_grid = 8;     ///< the finer D that refines the match's position (0: off)
+  double descriptor_refine_half_mm = 1.2;  ///< the refinement's search half-size around the match
   double fusion_h2_mm = 1.0;          ///< Eq. 6: P_sif is taken when within this of P_proj
   // a billet's ends at the detection station (line::ControllerConfig)
   double tail_frames_grace_ms = 200.0;  ///< after the tail, frames still on their way have this long
