@@ -728,12 +728,14 @@ TEST(TrialSpecFromScenario, DescriptorAndFusionKeysReachBothEndsOfTheMatch) {
   EXPECT_DOUBLE_EQ(defaults.controller.descriptor.search_half_across_mm, d0.search_half_across_mm);
   EXPECT_DOUBLE_EQ(defaults.controller.descriptor.search_half_along_mm, d0.search_half_along_mm);
   EXPECT_DOUBLE_EQ(defaults.controller.descriptor.flaw_mask_half_width_mm, d0.flaw_mask_half_width_mm);
+  EXPECT_EQ(defaults.controller.descriptor.refine_grid, d0.refine_grid);
+  EXPECT_DOUBLE_EQ(defaults.controller.descriptor.refine_half_mm, d0.refine_half_mm);
   EXPECT_DOUBLE_EQ(defaults.controller.fusion.h2_m, pipeline::FusionConfig{}.h2_m);
 
   const app::TrialSpec set = app::scenarioTrialSpec(scenarios::loadScenario(
       nominal, {"descriptor.h1=0.35", "descriptor.grid=6", "descriptor.harmonic_m=1", "descriptor.cell_mm=2",
                 "descriptor.smooth_mm=1", "descriptor.search_half_mm=5", "descriptor.mask_half_width_mm=3",
-                "fusion.h2_mm=2.5"}));
+                "descriptor.refine_grid=5", "descriptor.refine_half_mm=0.8", "fusion.h2_mm=2.5"}));
   // D_2d (the detector) and D_3d (the controller) must be computed alike, or Eq. 3 compares
   // unlike things.
   for (const pipeline::DescriptorConfig* d : {&set.controller.descriptor, &set.controller.detection.descriptor}) {
@@ -745,11 +747,14 @@ TEST(TrialSpecFromScenario, DescriptorAndFusionKeysReachBothEndsOfTheMatch) {
     EXPECT_DOUBLE_EQ(d->search_half_across_mm, 5.0);
     EXPECT_DOUBLE_EQ(d->search_half_along_mm, 5.0);
     EXPECT_DOUBLE_EQ(d->flaw_mask_half_width_mm, 3.0);
+    EXPECT_EQ(d->refine_grid, 5);
+    EXPECT_DOUBLE_EQ(d->refine_half_mm, 0.8);
   }
   EXPECT_DOUBLE_EQ(set.controller.fusion.h2_m, 0.0025);
   EXPECT_EQ(set.controller.validate(), "");
 
-  for (const std::string bad : {"descriptor.h1=0", "descriptor.grid=0", "descriptor.cell_mm=0.5", "fusion.h2_mm=0"}) {
+  for (const std::string bad : {"descriptor.h1=0", "descriptor.grid=0", "descriptor.cell_mm=0.5",
+                                "descriptor.refine_grid=-1", "descriptor.refine_half_mm=-1", "fusion.h2_mm=0"}) {
     try {
       scenarios::loadScenario(nominal, {bad});
       ADD_FAILURE() << bad << " was accepted";

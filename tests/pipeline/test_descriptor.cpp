@@ -232,6 +232,80 @@ TEST(Descriptor, AnUnrelatedSurfaceDoesNotMatch) {
   EXPECT_NE(loc.message.find("h1"), std::string::npos);
 }
 
+// Eq. 3 decides the match on the coarse D (4 x 4 cells of 3 mm); the fine D (8 x 8 over the
+// same patch) then places it. Over textures and sub-sample phases of the search, the fine
+// placement is closer to the true start, and the decision (matched, distance) is the coarse
+// one's, unchanged.
+TEST(Descriptor, TheFineDescriptorPlacesTheMatchTheCoarseOneDecides) {
+  DescriptorConfig fine_cfg;
+  ASSERT_EQ(fine_cfg.refine_grid, 8);
+  DescriptorConfig coarse_cfg = fine_cfg;
+  coarse_cfg.refine_grid = 0;
+  const Descriptor d_fine = uvDescriptor(fine_cfg);
+  const Descriptor d_coarse = uvDescriptor(coarse_cfg);
+  EXPECT_EQ(d_fine.fine_grid, 8);
+  EXPECT_EQ(d_fine.fine.size(), 128u);
+  EXPECT_TRUE(d_coarse.fine.empty());
+  EXPECT_EQ(d_fine.values, d_coarse.values);  // the coarse D is the same either way
+
+  double err_fine = 0, err_coarse = 0;
+  int n = 0, closer = 0;
+  for (int seed = 31; seed < 37; ++seed) {
+    for (double phase : {0.0, 0.1, 0.2, 0.3}) {  // mm, against the 0.4 mm sampling
+      ObliqueViewConfig oc;
+      oc.seed = static_cast<std::uint64_t>(seed);
+      oc.noise = 4.0;
+      const auto v = bm::testing::renderObliqueView(kStartAcross, kStartAlong, oc, kTexture);
+      FacePlaneView view = searchView(v);
+      view.origin += 1e-3 * phase * (v.axis_across + v.axis_along);
+      const PointCloud cloud = planeCloud(v, oc);
+      const auto f = bm::pipeline::locateByDescriptor(d_fine, view, v.intensity, cloud, fine_cfg);
+      const auto c = bm::pipeline::locateByDescriptor(d_coarse, view, v.intensity, cloud, coarse_cfg);
+      EXPECT_EQ(f.ok, c.ok) << "seed " << seed << " phase " << phase;
+      EXPECT_DOUBLE_EQ(f.match.distance, c.match.distance);
+      EXPECT_DOUBLE_EQ(f.match.coarse_across_mm, c.match.across_mm);
+      EXPECT_DOUBLE_EQ(f.match.coarse_along_mm, c.match.along_mm);
+      EXPECT_FALSE(c.match.refined);
+      if (!f.ok || !c.ok) continue;
+      EXPECT_TRUE(f.match.refined);
+      // Within the refinement's window of the coarse match.
+      EXPECT_LE(std::abs(f.match.across_mm - f.match.coarse_across_mm), fine_cfg.refine_half_mm + 0.2);
+      EXPECT_LE(std::abs(f.match.along_mm - f.match.coarse_along_mm), fine_cfg.refine_half_mm + 0.2);
+      const double ef = 1e3 * (f.point_cam_m - v.start_cam_m).norm();
+      const double ec = 1e3 * (c.point_cam_m - v.start_cam_m).norm();
+      err_fine += ef;
+      err_coarse += ec;
+      closer += ef < ec;
+      ++n;
+    }
+  }
+  ASSERT_GE(n, 18) << "too few matches to compare";
+  err_fine /= n;
+  err_coarse /= n;
+  std::printf("P_sif error over %d matches: coarse %.3f mm, refined %.3f mm (closer in %d)\n", n, err_coarse,
+              err_fine, closer);
+  EXPECT_LT(err_fine, 0.75 * err_coarse);
+}
+
+TEST(Descriptor, ARefinementFinerThanTwoSamplesACellIsRefused) {
+  DescriptorConfig cfg;
+  cfg.refine_grid = 17;  // 32 samples a side: fewer than 2 a cell
+  EXPECT_NE(cfg.validate().find("descriptor.refine_grid"), std::string::npos) << cfg.validate();
+  cfg.refine_grid = 16;
+  EXPECT_EQ(cfg.validate(), "");
+  cfg.refine_half_mm = std::nan("");
+  EXPECT_NE(cfg.validate().find("descriptor.refine_half_mm"), std::string::npos);
+  // A D_2d without the fine D (made with the refinement off) is matched unrefined.
+  DescriptorConfig off;
+  off.refine_grid = 0;
+  const Descriptor d = uvDescriptor(off);
+  const auto v = bm::testing::renderObliqueView(kStartAcross, kStartAlong, ObliqueViewConfig{}, kTexture);
+  const auto loc = bm::pipeline::locateByDescriptor(d, searchView(v), v.intensity, planeCloud(v, {}),
+                                                    DescriptorConfig{});
+  ASSERT_TRUE(loc.ok) << loc.message;
+  EXPECT_FALSE(loc.match.refined);
+}
+
 // The curve the README quotes: P_sif error and the OpenCV SIFT baseline against rotation.
 TEST(DescriptorAccuracy, ErrorVersusRotationCurve) {
   std::printf("| rotation (deg) | SIFT-like matched | its P_sif error (mm) | best-position error (mm) | "
