@@ -113,6 +113,18 @@ void BM_DescriptorMatchInWindow(benchmark::State& state) {
   }
 }
 
+// The same match with the refinement by the fine D off (descriptor.refine_grid = 0): the
+// baseline of what the refinement costs.
+void BM_DescriptorMatchCoarseOnly(benchmark::State& state) {
+  const DescriptorCase& c = descriptorCase();
+  pipeline::DescriptorConfig coarse = c.cfg;
+  coarse.refine_grid = 0;
+  for (auto _ : state) {
+    const auto loc = pipeline::locateByDescriptor(c.d2d, c.search, c.view.intensity, c.cloud, coarse);
+    benchmark::DoNotOptimize(loc.point_cam_m);
+  }
+}
+
 void BM_OpenCvSiftMatchInWindow(benchmark::State& state) {
   const DescriptorCase& c = descriptorCase();
   const pipeline::PinholeIntrinsics k{c.view.fx_px, c.view.fy_px, c.view.cx_px, c.view.cy_px};
@@ -128,6 +140,7 @@ void BM_OpenCvSiftMatchInWindow(benchmark::State& state) {
 BENCHMARK(BM_FrameOnePassRead)->Unit(benchmark::kMillisecond)->Repetitions(15)->ReportAggregatesOnly(true);
 BENCHMARK(BM_DetectFrame)->Unit(benchmark::kMillisecond)->Repetitions(15)->ReportAggregatesOnly(true);
 BENCHMARK(BM_DescriptorMatchInWindow)->Unit(benchmark::kMillisecond)->Repetitions(15)->ReportAggregatesOnly(true);
+BENCHMARK(BM_DescriptorMatchCoarseOnly)->Unit(benchmark::kMillisecond)->Repetitions(15)->ReportAggregatesOnly(true);
 BENCHMARK(BM_OpenCvSiftMatchInWindow)->Unit(benchmark::kMillisecond)->Repetitions(15)->ReportAggregatesOnly(true);
 
 }  // namespace
@@ -149,6 +162,9 @@ int main(int argc, char** argv) {
               m["BM_OpenCvSiftMatchInWindow"]);
   if (m["BM_FrameOnePassRead"] > 0)
     std::printf("ratio detect/one_pass_read=%.2f\n", m["BM_DetectFrame"] / m["BM_FrameOnePassRead"]);
+  if (m["BM_DescriptorMatchCoarseOnly"] > 0)
+    std::printf("ratio sift_like/sift_like_coarse_only=%.3f (coarse only: %.3f ms)\n",
+                m["BM_DescriptorMatchInWindow"] / m["BM_DescriptorMatchCoarseOnly"], m["BM_DescriptorMatchCoarseOnly"]);
   if (m["BM_DescriptorMatchInWindow"] > 0)
     std::printf("ratio opencv_sift/sift_like=%.2f\n",
                 m["BM_OpenCvSiftMatchInWindow"] / m["BM_DescriptorMatchInWindow"]);

@@ -7,5 +7,5 @@ sensors:
 expect:
   p95_dev_mm_max: 1.2
   # The 3D camera's light at half its gain and the MT cameras' at +4 dB: the descriptor matched
-  # 1 of the 4 starts on this build.
+  # 2 of the 4 starts on this build (36 of 64 with 16 flaws a billet and 4 trials).
   descriptor_matched_min: 0.25
