@@ -279,7 +279,8 @@ std::string ControllerConfig::validate() const {
   if (!f.empty()) s << f << "; ";
   if (!p.empty()) s << p << "; ";
   const std::string ds = descriptor.validate(), fu = fusion.validate();
-  if (!ds.empty()) s << ds << "; ";
+  // D_2d's and D_3d's configurations are one in a scenario: say a fault in both once.
+  if (!ds.empty() && d.find(ds) == std::string::npos) s << ds << "; ";
   if (!fu.empty()) s << fu << "; ";
   if (!(chalk_offset_m > 0.0)) s << "controller.chalk_offset_m must be > 0; ";
   if (!static_calibrated && mode == RelocMode::kNone)

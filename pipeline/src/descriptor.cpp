@@ -239,17 +239,20 @@ double l2(const float* a, const float* b, size_t n) {
   return std::sqrt(s);
 }
 
+/// Index of the smallest finite value (the first of equals), -1 when there is none.
+int argminFinite(const std::vector<double>& v) {
+  int best = -1;
+  for (int i = 0; i < static_cast<int>(v.size()); ++i) {
+    if (std::isfinite(v[static_cast<size_t>(i)]) && (best < 0 || v[static_cast<size_t>(i)] < v[static_cast<size_t>(best)])) best = i;
+  }
+  return best;
+}
+
 /// Nearest position on a distance surface, refined by parabolas through the neighbours.
 DescriptorMatch pickBest(const std::vector<double>& dist, int wa, int wl, double pitch, double h1) {
   DescriptorMatch m;
   const int na = 2 * wa + 1, nl = 2 * wl + 1;
-  int best = -1;
-  for (int i = 0; i < na * nl; ++i) {
-    if (std::isfinite(dist[static_cast<size_t>(i)]) &&
-        (best < 0 || dist[static_cast<size_t>(i)] < dist[static_cast<size_t>(best)])) {
-      best = i;
-    }
-  }
+  const int best = argminFinite(dist);
   m.candidates = 0;
   for (double d : dist) m.candidates += std::isfinite(d) ? 1 : 0;
   if (best < 0) {
@@ -331,7 +334,9 @@ std::string DescriptorConfig::validate() const {
       grid * cellSamples(*this) < 2 * refine_grid) {
     s << "descriptor.refine_grid must leave its cells 2 samples at least (grid x cell_mm / sample_mm / 2 at most); ";
   }
-  if (!(refine_half_mm >= 0.0) || !std::isfinite(refine_half_mm)) s << "descriptor.refine_half_mm must be >= 0; ";
+  if (!(refine_half_mm >= 0.0 && refine_half_mm <= patchMm())) {
+    s << "descriptor.refine_half_mm must be in [0, the patch's side (grid x cell_mm)]; ";
+  }
   if (depth_radius_px < 0) s << "descriptor.depth_radius_px must be >= 0; ";
   if (min_depth_samples < 1) s << "descriptor.min_depth_samples must be >= 1; ";
   std::string out = s.str();
@@ -560,21 +565,33 @@ DescriptorMatch matchDescriptor(const Descriptor& reference, const FaceGrid& reg
     return m;
   }
   // The fine D over the same patch, at the samples within refine_half_mm of the coarse match's
-  // nearest sample; its own nearest, refined by the same parabolas, is the position.
-  const FineLayout fl = fineLayout(cfg);
-  const int bi = static_cast<int>(std::lround(m.across_mm / region.pitch_mm));
-  const int bj = static_cast<int>(std::lround(m.along_mm / region.pitch_mm));
+  // nearest sample; its own nearest, refined by the same parabolas, is the position. A window of
+  // no sample either side (refine_half_mm 0) is no refinement; a nearest on the window's edge
+  // may have its true minimum beyond it and keeps the coarse position.
   const int wr = windowSamples(cfg.refine_half_mm, cfg.sample_mm);
-  std::vector<double> fine(static_cast<size_t>((2 * wr + 1) * (2 * wr + 1)), std::numeric_limits<double>::infinity());
+  if (wr < 1) return m;
+  const FineLayout fl = fineLayout(cfg);
+  const int pf = fl.cfg.grid * cellSamples(fl.cfg);
+  const int na = 2 * wa + 1;
+  const int best = argminFinite(dist);
+  const int bi = best % na - wa, bj = best / na - wl;
+  const int nf = 2 * wr + 1;
+  std::vector<double> fine(static_cast<size_t>(nf * nf), std::numeric_limits<double>::infinity());
   for (int j = -wr; j <= wr; ++j) {
     for (int i = -wr; i <= wr; ++i) {
-      if (descriptorAt(ch, c_mid + bi + i + fl.offset, r_mid + bj + j + fl.offset, fl.cfg, d, nullptr)) {
-        fine[static_cast<size_t>((j + wr) * (2 * wr + 1) + (i + wr))] = l2(d.data(), reference.fine.data(), d.size());
+      const int c0 = c_mid + bi + i + fl.offset, r0 = r_mid + bj + j + fl.offset;
+      // Only where every sample of the patch has its gradient (the grid's outer ring has none).
+      if (c0 < 1 || r0 < 1 || c0 + pf > region.cols - 1 || r0 + pf > region.rows - 1) continue;
+      if (descriptorAt(ch, c0, r0, fl.cfg, d, nullptr)) {
+        fine[static_cast<size_t>((j + wr) * nf + (i + wr))] = l2(d.data(), reference.fine.data(), d.size());
       }
     }
   }
+  const int fbest = argminFinite(fine);
+  if (fbest < 0) return m;
+  const int fi = fbest % nf - wr, fj = fbest / nf - wr;
+  if (std::abs(fi) == wr || std::abs(fj) == wr) return m;
   const DescriptorMatch f = pickBest(fine, wr, wr, region.pitch_mm, std::numeric_limits<double>::infinity());
-  if (f.candidates == 0) return m;
   m.across_mm = bi * region.pitch_mm + f.across_mm;
   m.along_mm = bj * region.pitch_mm + f.along_mm;
   m.refined = true;

@@ -238,13 +238,14 @@ TEST(Descriptor, AnUnrelatedSurfaceDoesNotMatch) {
 // one's, unchanged.
 TEST(Descriptor, TheFineDescriptorPlacesTheMatchTheCoarseOneDecides) {
   DescriptorConfig fine_cfg;
-  ASSERT_EQ(fine_cfg.refine_grid, 8);
+  const int refine = fine_cfg.refine_grid;
+  ASSERT_EQ(refine, 8);
   DescriptorConfig coarse_cfg = fine_cfg;
   coarse_cfg.refine_grid = 0;
   const Descriptor d_fine = uvDescriptor(fine_cfg);
   const Descriptor d_coarse = uvDescriptor(coarse_cfg);
-  EXPECT_EQ(d_fine.fine_grid, 8);
-  EXPECT_EQ(d_fine.fine.size(), 128u);
+  EXPECT_EQ(d_fine.fine_grid, refine);
+  EXPECT_EQ(d_fine.fine.size(), static_cast<size_t>(2 * refine * refine));
   EXPECT_TRUE(d_coarse.fine.empty());
   EXPECT_EQ(d_fine.values, d_coarse.values);  // the coarse D is the same either way
 
@@ -287,6 +288,48 @@ TEST(Descriptor, TheFineDescriptorPlacesTheMatchTheCoarseOneDecides) {
   EXPECT_LT(err_fine, 0.75 * err_coarse);
 }
 
+// The start's patch searched for in the image it was cut from, shifted by whole samples: the
+// fine D must place it exactly there. Fine cells that do not fill the patch (7 x 4 of its 32
+// samples, 8 x 3 of 28) start inside it, and the fine D_2d and the search's fine D must start
+// at the same offset, or the fine nearest moves by it.
+struct FineLayoutCase {
+  int refine_grid;
+  double cell_mm;
+};
+class FineDescriptorLayout : public ::testing::TestWithParam<FineLayoutCase> {};
+INSTANTIATE_TEST_SUITE_P(Descriptor, FineDescriptorLayout,
+                         ::testing::Values(FineLayoutCase{8, 3.0}, FineLayoutCase{7, 3.0}, FineLayoutCase{8, 2.8}),
+                         [](const auto& info) {
+                           return "RefineGrid" + std::to_string(info.param.refine_grid) + "Cell" +
+                                  std::to_string(static_cast<int>(std::lround(info.param.cell_mm * 10)));
+                         });
+
+TEST_P(FineDescriptorLayout, FindsThePatchInItsOwnImageWhereItIs) {
+  DescriptorConfig cfg;
+  cfg.refine_grid = GetParam().refine_grid;
+  cfg.cell_mm = GetParam().cell_mm;
+  ASSERT_EQ(cfg.validate(), "");
+  const UvViewConfig uv;
+  const Descriptor d2d = uvDescriptor(cfg, uv);
+  ASSERT_EQ(d2d.fine_grid, cfg.refine_grid);
+  const int na = bm::pipeline::searchSamplesAcross(cfg), nl = bm::pipeline::searchSamplesAlong(cfg);
+  const int px = static_cast<int>(std::ceil(std::max(na, nl) * cfg.sample_mm / uv.mm_per_px)) + 40;
+  const cv::Mat img = bm::testing::renderUvView(kStartAcross, kStartAlong, px, px, uv, kTexture);
+  for (const auto& [da, dl] : {std::pair{1.2, -0.8}, std::pair{-2.0, 2.4}, std::pair{0.4, 0.0}}) {
+    // The region centred da, dl mm from the start: the start lies at -da, -dl in it.
+    FaceToImage map;
+    map.col0 = 0.5 * (px - 1) + da / uv.mm_per_px;
+    map.row0 = 0.5 * (px - 1) + dl / uv.mm_per_px;
+    map.dcol_dacross = map.drow_dalong = 1.0 / uv.mm_per_px;
+    const FaceGrid region = bm::pipeline::sampleImage(img, map, na, nl, cfg.sample_mm);
+    const auto m = bm::pipeline::matchDescriptor(d2d, region, cfg);
+    ASSERT_TRUE(m.matched) << m.message;
+    EXPECT_TRUE(m.refined);
+    EXPECT_NEAR(m.across_mm, -da, 0.05) << "shift " << da << ", " << dl;
+    EXPECT_NEAR(m.along_mm, -dl, 0.05) << "shift " << da << ", " << dl;
+  }
+}
+
 TEST(Descriptor, ARefinementFinerThanTwoSamplesACellIsRefused) {
   DescriptorConfig cfg;
   cfg.refine_grid = 17;  // 32 samples a side: fewer than 2 a cell
@@ -295,15 +338,25 @@ TEST(Descriptor, ARefinementFinerThanTwoSamplesACellIsRefused) {
   EXPECT_EQ(cfg.validate(), "");
   cfg.refine_half_mm = std::nan("");
   EXPECT_NE(cfg.validate().find("descriptor.refine_half_mm"), std::string::npos);
-  // A D_2d without the fine D (made with the refinement off) is matched unrefined.
+  cfg.refine_half_mm = 13.0;  // beyond the patch's side, grid x cell_mm = 12 mm
+  EXPECT_NE(cfg.validate().find("descriptor.refine_half_mm"), std::string::npos);
+  // A D_2d without the fine D (made with the refinement off) is matched unrefined, as is any
+  // with a search of no sample either side.
   DescriptorConfig off;
   off.refine_grid = 0;
-  const Descriptor d = uvDescriptor(off);
   const auto v = bm::testing::renderObliqueView(kStartAcross, kStartAlong, ObliqueViewConfig{}, kTexture);
-  const auto loc = bm::pipeline::locateByDescriptor(d, searchView(v), v.intensity, planeCloud(v, {}),
-                                                    DescriptorConfig{});
+  const auto loc = bm::pipeline::locateByDescriptor(uvDescriptor(off), searchView(v), v.intensity,
+                                                    planeCloud(v, {}), DescriptorConfig{});
   ASSERT_TRUE(loc.ok) << loc.message;
   EXPECT_FALSE(loc.match.refined);
+  DescriptorConfig none;
+  none.refine_half_mm = 0.0;
+  const auto loc0 = bm::pipeline::locateByDescriptor(uvDescriptor(none), searchView(v), v.intensity,
+                                                     planeCloud(v, {}), none);
+  ASSERT_TRUE(loc0.ok) << loc0.message;
+  EXPECT_FALSE(loc0.match.refined);
+  EXPECT_DOUBLE_EQ(loc0.match.across_mm, loc.match.across_mm);
+  EXPECT_DOUBLE_EQ(loc0.match.along_mm, loc.match.along_mm);
 }
 
 // The curve the README quotes: P_sif error and the OpenCV SIFT baseline against rotation.

@@ -50,7 +50,8 @@ struct DescriptorConfig {
   double h1 = 0.5;                   ///< Eq. 3 threshold on the distance of unit descriptors
   /// The matched position is then refined by a finer descriptor of the same patch:
   /// refine_grid x refine_grid subdivisions (0 = off), searched within refine_half_mm of the
-  /// match. Eq. 3 and h1 decide the match on the coarse D, which is the more robust to lighting
+  /// match (0: off; a finer nearest on the search's edge keeps the coarse
+  /// position). Eq. 3 and h1 decide the match on the coarse D, which is the more robust to lighting
   /// and view; its 3 mm cells change little for a shift of a sample, so its minimum is flat and
   /// its position noisy (0.2-0.27 mm sd across on the twin). The fine cells' minimum is sharp.
   int refine_grid = 8;
