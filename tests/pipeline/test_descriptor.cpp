@@ -269,9 +269,11 @@ TEST(Descriptor, TheFineDescriptorPlacesTheMatchTheCoarseOneDecides) {
       EXPECT_FALSE(c.match.refined);
       if (!f.ok || !c.ok) continue;
       EXPECT_TRUE(f.match.refined);
-      // Within the refinement's window of the coarse match.
-      EXPECT_LE(std::abs(f.match.across_mm - f.match.coarse_across_mm), fine_cfg.refine_half_mm + 0.2);
-      EXPECT_LE(std::abs(f.match.along_mm - f.match.coarse_along_mm), fine_cfg.refine_half_mm + 0.2);
+      // Within refine_half_mm of the coarse match: a fine nearest on its window's edge (which
+      // with the parabola and the coarse match's own sub-sample part could lie up to 0.4 mm
+      // beyond) keeps the coarse position.
+      EXPECT_LE(std::abs(f.match.across_mm - f.match.coarse_across_mm), fine_cfg.refine_half_mm + 1e-9);
+      EXPECT_LE(std::abs(f.match.along_mm - f.match.coarse_along_mm), fine_cfg.refine_half_mm + 1e-9);
       const double ef = 1e3 * (f.point_cam_m - v.start_cam_m).norm();
       const double ec = 1e3 * (c.point_cam_m - v.start_cam_m).norm();
       err_fine += ef;
@@ -328,6 +330,46 @@ TEST_P(FineDescriptorLayout, FindsThePatchInItsOwnImageWhereItIs) {
     EXPECT_NEAR(m.across_mm, -da, 0.05) << "shift " << da << ", " << dl;
     EXPECT_NEAR(m.along_mm, -dl, 0.05) << "shift " << da << ", " << dl;
   }
+}
+
+// A fine D_2d whose best place lies 2 mm from the coarse one's, beyond the refinement's 1.2 mm:
+// its nearest in the window is on the window's edge, and the coarse position is kept. With a
+// window that reaches it, the fine D places the match there.
+TEST(Descriptor, AFineNearestOnTheWindowsEdgeKeepsTheCoarsePosition) {
+  DescriptorConfig cfg;
+  const UvViewConfig uv;
+  const int n = bm::pipeline::patchSamples(cfg);
+  const int na = bm::pipeline::searchSamplesAcross(cfg), nl = bm::pipeline::searchSamplesAlong(cfg);
+  const int px = static_cast<int>(std::ceil(std::max(na, nl) * cfg.sample_mm / uv.mm_per_px)) + 40;
+  const cv::Mat img = bm::testing::renderUvView(kStartAcross, kStartAlong, px, px, uv, kTexture);
+  auto grid = [&](double across_mm, int cols, int rows) {
+    FaceToImage map;
+    map.col0 = 0.5 * (px - 1) + across_mm / uv.mm_per_px;
+    map.row0 = 0.5 * (px - 1);
+    map.dcol_dacross = map.drow_dalong = 1.0 / uv.mm_per_px;
+    return bm::pipeline::sampleImage(img, map, cols, rows, cfg.sample_mm);
+  };
+  const auto at_start = bm::pipeline::computeDescriptor(grid(0.0, n, n), cfg);
+  const auto beside = bm::pipeline::computeDescriptor(grid(2.0, n, n), cfg);
+  ASSERT_TRUE(at_start && beside);
+  Descriptor mixed = *at_start;
+  mixed.fine = beside->fine;
+  const FaceGrid region = grid(0.0, na, nl);
+
+  const auto kept = bm::pipeline::matchDescriptor(mixed, region, cfg);
+  ASSERT_TRUE(kept.matched) << kept.message;
+  EXPECT_NEAR(kept.coarse_across_mm, 0.0, 0.05);
+  EXPECT_FALSE(kept.refined);
+  EXPECT_DOUBLE_EQ(kept.across_mm, kept.coarse_across_mm);
+  EXPECT_DOUBLE_EQ(kept.along_mm, kept.coarse_along_mm);
+
+  DescriptorConfig wide = cfg;
+  wide.refine_half_mm = 3.2;
+  const auto moved = bm::pipeline::matchDescriptor(mixed, region, wide);
+  ASSERT_TRUE(moved.matched);
+  EXPECT_TRUE(moved.refined);
+  EXPECT_NEAR(moved.across_mm, 2.0, 0.05);
+  EXPECT_NEAR(moved.along_mm, 0.0, 0.05);
 }
 
 TEST(Descriptor, ARefinementFinerThanTwoSamplesACellIsRefused) {
