@@ -1012,6 +1012,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.stroke_gap_m = s.stroke_gap_mm * 1e-3;
   t.controller.preposition = s.preposition;
   t.controller.acquisition_timeout_s = s.acquisition_timeout_ms * 1e-3;
+  t.controller.latch_retry_s = s.latch_retry_s;
   t.controller.line_samples = s.line_frames;
   pipeline::parseProjectionScale(s.projection_scale, t.controller.projection.scale);
   {

@@ -29,6 +29,7 @@ echo "== sanitizer build (address, undefined) and tests"
 cmake --preset debug >/dev/null
 cmake --build --preset debug -j "$jobs"
 seed_costs debug
-# The accuracy sweeps and the scenario suite (whole trials of the twin) are the release run's
-# job: under the sanitizers they take many minutes and add no checks.
-ctest --preset debug -j "$jobs" -E 'Accuracy|AgreesWithPaper|^scenario_'
+# The debug test preset leaves out the scenario suite and the accuracy, determinism and audit
+# cases (whole trials of the twin, the release run's job: under the sanitizers they take many
+# minutes and run no code the other cases do not), and runs each test executable in one process.
+ctest --preset debug -j "$jobs"

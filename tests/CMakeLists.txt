@@ -1,11 +1,40 @@
 include(GoogleTest)
 
+# One ctest per GoogleTest case by default, so that ctest reports and reruns each case. Under the
+# sanitizers every process pays for loading the instrumented libraries and for the leak check at
+# exit, more than most cases take: there one ctest runs a whole executable (its cases in one
+# process; GTEST_FILTER in the environment selects among them), listed by
+# BILLETMARK_TEST_SHARDS in as many processes as it names.
+option(BILLETMARK_TEST_PER_EXECUTABLE "One ctest per test executable instead of per case" OFF)
+# name=N pairs: executables split over N ctest processes (gtest's own sharding).
+set(BILLETMARK_TEST_SHARDS "test_trial=2;test_session=2" CACHE STRING
+    "Test executables split over several processes when BILLETMARK_TEST_PER_EXECUTABLE is on")
+
 function(billetmark_test name)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE GTest::gtest_main GTest::gmock)
   target_compile_definitions(${name} PRIVATE
     BILLETMARK_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  if(NOT BILLETMARK_TEST_PER_EXECUTABLE)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+    return()
+  endif()
+  set(shards 1)
+  foreach(entry IN LISTS BILLETMARK_TEST_SHARDS)
+    if(entry MATCHES "^${name}=([0-9]+)$")
+      set(shards ${CMAKE_MATCH_1})
+    endif()
+  endforeach()
+  if(shards EQUAL 1)
+    add_test(NAME ${name} COMMAND ${name})
+    return()
+  endif()
+  math(EXPR last "${shards} - 1")
+  foreach(i RANGE ${last})
+    add_test(NAME ${name}_shard${i} COMMAND ${name})
+    set_tests_properties(${name}_shard${i} PROPERTIES
+      ENVIRONMENT "GTEST_TOTAL_SHARDS=${shards};GTEST_SHARD_INDEX=${i}")
+  endforeach()
 endfunction()
 
 billetmark_test(test_detection pipeline/test_detection.cpp)

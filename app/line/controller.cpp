@@ -286,6 +286,7 @@ std::string ControllerConfig::validate() const {
   if (!static_calibrated && mode == RelocMode::kNone)
     s << "mode none needs the static 2D camera calibration, and there is none (calibrate --mt-pairs); ";
   if (!(acquisition_timeout_s > 0.0)) s << "controller.acquisition_timeout_s must be > 0; ";
+  if (!(latch_retry_s >= 0.0 && latch_retry_s <= 3600.0)) s << "controller.latch_retry_s must be in [0, 3600]; ";
   if (!(tail_frames_grace_s >= 0.0 && tail_frames_grace_s <= 10.0))
     s << "controller.tail_frames_grace_s must be in [0, 10]; ";
   if (!(coverage_tolerance_mm >= 0.0)) s << "controller.coverage_tolerance_mm must be >= 0; ";
@@ -346,9 +347,6 @@ struct LineController::Impl {
     std::string said;            ///< the reason said last (each new one is said once)
     double retry_s = -std::numeric_limits<double>::infinity();  ///< not read before (it failed)
   } latch_e1, latch_e2;
-  /// A latch that did not answer is not read again for this long: each read that times out
-  /// would hold the controller's tick.
-  static constexpr double kLatchRetryS = 30.0;
   /// Line speeds no billet line reaches: a latched count further behind the count read than
   /// this speed carries a billet since the eye's last reading is not the edge just seen.
   static constexpr double kLatchMaxSpeedMps = 5.0;
@@ -451,10 +449,10 @@ struct LineController::Impl {
   }
 
   /// An edge seen while its encoder does not answer: the count it would read now, from the last
-  /// it read and the travel since at `speed_m_s` (nullopt: it has read none).
-  std::optional<std::int64_t> countByTravel(const ReadWatch& w, double cpm, double speed_m_s) const {
+  /// it read and the travel since at `travel_speed_m_s` (nullopt: it has read none).
+  std::optional<std::int64_t> countByTravel(const ReadWatch& w, double cpm, double travel_speed_m_s) const {
     if (!w.last_count) return std::nullopt;
-    return *w.last_count + static_cast<std::int64_t>(std::llround(std::max(0.0, speed_m_s) *
+    return *w.last_count + static_cast<std::int64_t>(std::llround(std::max(0.0, travel_speed_m_s) *
                                                                   std::max(0.0, tick_now_s - w.last_count_s) * cpm));
   }
 
@@ -487,9 +485,9 @@ struct LineController::Impl {
         kind = std::string("read ") + hal::toString(l.status);
         std::ostringstream m;
         m << "its latch could not be read: " << hal::toString(l.status) << (l.message.empty() ? "" : ": " + l.message)
-          << "; it is not read again for " << kLatchRetryS << " s";
+          << "; it is not read again for " << cfg.latch_retry_s << " s";
         why = m.str();
-        w.retry_s = tick_now_s + kLatchRetryS;
+        w.retry_s = tick_now_s + cfg.latch_retry_s;
       }
     } else {
       const hal::EncoderLatch& v = *l.value;

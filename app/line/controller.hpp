@@ -91,6 +91,9 @@ struct ControllerConfig {
   /// billet before the eye, s.
   double e1_standstill_s = 0.05;
   double acquisition_timeout_s = 3.0;  ///< a 3D acquisition that takes longer is a failure
+  /// An encoder's latch (Encoder::latch) that did not answer is not read again for this long,
+  /// s: each read that times out holds the controller's tick.
+  double latch_retry_s = 30.0;
   double overdraw_m = 0.005;       ///< the chalk starts this early and ends this late, m
   double pen_lead_s = 0.13;   ///< pen down is commanded this long before the chalk is to touch (the start less
                               ///< the overdraw reaching the chalk), s: the pen's time from hover to the surface

@@ -259,6 +259,7 @@ const std::map<std::string, Field>& schema() {
       {"marking.stroke_gap_mm", number(&Scenario::stroke_gap_mm, 0, 100000)},
       {"marking.preposition", boolean(&Scenario::preposition)},
       {"sensors.acquisition_timeout_ms", number(&Scenario::acquisition_timeout_ms, 1, 60000)},
+      {"sensors.latch_retry_s", number(&Scenario::latch_retry_s, 0, 3600)},
       {"relocalization.line_frames", integer(&Scenario::line_frames, 2, 50)},
       {"relocalization.projection_scale", choice(&Scenario::projection_scale, {"nominal", "measured"})},
       {"refresh.lead_s", number(&Scenario::refresh_lead_s, 0.1, 60)},

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <iomanip>
+#include <iterator>
 #include <limits>
 #include <sstream>
 #include <thread>
@@ -677,11 +678,12 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_TRUE(defaults.line.trigger_from_head);
   EXPECT_TRUE(defaults.line.e1_at_detection_eye);
   EXPECT_TRUE(defaults.line.latch_eyes);
+  EXPECT_DOUBLE_EQ(defaults.controller.latch_retry_s, base.latch_retry_s);
 
   const app::TrialSpec set = app::scenarioTrialSpec(scenarios::loadScenario(
       nominal, {"marking.overdraw_mm=8", "marking.pen_lead_ms=220", "marking.lift_lead_ms=35", "marking.move_speed_m_s=0.6",
                 "marking.press_depth_mm=3", "marking.chalk_contact_min_mm=1.5", "marking.chalk_min_contact_fraction=0.6",
-                "marking.max_late_start_mm=20", "sensors.acquisition_timeout_ms=1500", "relocalization.line_frames=5",
+                "marking.max_late_start_mm=20", "sensors.acquisition_timeout_ms=1500", "sensors.latch_retry_s=7", "relocalization.line_frames=5",
                 "refresh.lead_s=3", "refresh.min_s=1.5", "refresh.guard_s=0.5", "refresh.max_shift_mm=6",
                 "refresh.crop_half_mm=200", "refresh.pixel_step=3", "refresh.quantum_ms=50", "detection.edge_search_mm=30", "detection.edge_pair_tolerance_mm=2",
                 "detection.tail_frames_grace_ms=400", "detection.coverage_tolerance_mm=5", "detection.e1_standstill_ms=20",
@@ -696,6 +698,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(set.controller.chalk_min_contact_fraction, 0.6);
   EXPECT_DOUBLE_EQ(set.controller.max_late_start_m, 0.02);
   EXPECT_DOUBLE_EQ(set.controller.acquisition_timeout_s, 1.5);
+  EXPECT_DOUBLE_EQ(set.controller.latch_retry_s, 7.0);
   EXPECT_EQ(set.controller.line_samples, 5);
   EXPECT_DOUBLE_EQ(set.controller.refresh_lead_s, 3.0);
   EXPECT_DOUBLE_EQ(set.controller.refresh_min_s, 1.5);
@@ -1262,6 +1265,51 @@ TEST(TrialFlaws, MoreRandomFlawsThanFitAreSaidNotCrowdedOn) {
   for (size_t b = 0; b < same.size(); ++b) {
     ASSERT_EQ(same[b].size(), flaws[b].size());
     for (size_t i = 0; i < same[b].size(); ++i) EXPECT_EQ(same[b][i].start_m, flaws[b][i].start_m) << "the same seed";
+  }
+}
+
+// The flaws the nominal scenario draws for its first trial (seed 1000), to 4 ULPs: every
+// report of every seed rests on these draws (std::mt19937_64 through libstdc++'s
+// uniform_real_distribution), so a change in their order or number must show here, not be found
+// later in reports that no longer match.
+TEST(TrialFlaws, TheNominalScenariosFirstTrialDrawsTheseFlaws) {
+  const app::TrialSpec spec =
+      app::scenarioTrialSpec(scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml"));
+  std::vector<std::string> alarms;
+  const auto flaws = app::trialFlaws(spec, 1000, alarms);
+  EXPECT_TRUE(alarms.empty());
+  struct Want {
+    sim::BilletFace face;
+    double start_m, length_m, across_m, width_m, contrast;
+  };
+  const Want want[] = {
+      {sim::BilletFace::kB, 4.5648399300975031, 0.064461279297353527, 0.022648500315307143, 0.0019792778430493966,
+       0.59419364579468215},
+      {sim::BilletFace::kB, 6.6879878361903025, 0.14862119185214248, 0.11357566232985795, 0.0014580641388381996,
+       0.45127158318546678},
+      {sim::BilletFace::kA, 9.3085981111432563, 0.32011059663409974, 0.015565216861695286, 0.0019460411682110357,
+       0.55144899404140724},
+      {sim::BilletFace::kA, 1.6711454027125572, 0.1844008909683596, 0.1036772586340915, 0.0019561254723603465,
+       0.72130873670262474},
+  };
+  ASSERT_EQ(flaws.size(), 1u);
+  std::ostringstream drawn;  // what was drawn, in full, in the form of want[]
+  drawn << std::setprecision(17) << "drawn:\n";
+  for (const sim::FlawLine& f : flaws[0])
+    drawn << "{sim::BilletFace::" << (f.face == sim::BilletFace::kA ? "kA" : "kB") << ", " << f.start_m << ", "
+          << f.length_m << ", " << f.across_m << ", " << f.width_m << ", " << f.contrast << "},\n";
+  SCOPED_TRACE(drawn.str());
+  ASSERT_EQ(flaws[0].size(), std::size(want));
+  for (size_t i = 0; i < std::size(want); ++i) {
+    const sim::FlawLine& f = flaws[0][i];
+    SCOPED_TRACE(i);
+    EXPECT_EQ(f.id, static_cast<int>(i) + 1);
+    EXPECT_EQ(f.face, want[i].face);
+    EXPECT_DOUBLE_EQ(f.start_m, want[i].start_m);
+    EXPECT_DOUBLE_EQ(f.length_m, want[i].length_m);
+    EXPECT_DOUBLE_EQ(f.across_m, want[i].across_m);
+    EXPECT_DOUBLE_EQ(f.width_m, want[i].width_m);
+    EXPECT_DOUBLE_EQ(f.contrast, want[i].contrast);
   }
 }
 

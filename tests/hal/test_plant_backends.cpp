@@ -17,6 +17,7 @@
 #include <cerrno>
 #include <mutex>
 #include <optional>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <tuple>
@@ -849,9 +850,10 @@ TEST_F(PlantBackends, TheLineControllerSaysWhichPlantDeviceDidNotStart) {
 namespace {
 /// The line controller of the nominal scenario (calibrated for the 3D camera only) on the twin's
 /// devices, with `e1` and `e2` in place of its encoders.
-std::unique_ptr<line::LineController> controllerOnTwin(hal::SimLine& twin, hal::Encoder* e1, hal::Encoder* e2) {
+std::unique_ptr<line::LineController> controllerOnTwin(hal::SimLine& twin, hal::Encoder* e1, hal::Encoder* e2,
+                                                       const std::vector<std::string>& set = {}) {
   const app::TrialSpec spec = app::scenarioTrialSpec(
-      scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {}));
+      scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", set));
   app::CalibrationOutcome cal;
   cal.static_calibrated = false;
   return std::make_unique<line::LineController>(
@@ -928,6 +930,33 @@ TEST_F(PlantBackends, TheControllerSaysWhyAnEncodersLatchCannotBeUsed) {
       EXPECT_NE(a.find(k.said), std::string::npos) << a;
     }
     EXPECT_EQ(said, 1);
+  }
+}
+
+// A latch that timed out is not read again for sensors.latch_retry_s (30 s by default): a 2 m
+// billet's tail edge, 10 s after its head's, is placed at the count read without asking the
+// latch; with a 5 s retry the latch is asked again there.
+TEST_F(PlantBackends, ALatchThatTimedOutIsAskedAgainAfterItsRetryInterval) {
+  for (const double retry_s : {30.0, 5.0}) {
+    SCOPED_TRACE(retry_s);
+    hal::SimLine twin{hal::SimLineConfig{}, 7};
+    sim::BilletGeometry g;
+    g.length_m = 2.0;
+    twin.twin().addBillet(g, {}, -0.05);
+    TwinEncoder e1(twin.e1(), twin.clock());
+    e1.latch_answer = hal::Result<hal::EncoderLatch>::failure(Status::kTimeout, "no answer");
+    std::ostringstream key;
+    key << "sensors.latch_retry_s=" << retry_s;
+    const auto ctl = controllerOnTwin(twin, &e1, &twin.e2(), {key.str()});
+    ASSERT_EQ(ctl->run(12.0), "");
+    EXPECT_EQ(e1.latch_reads, retry_s < 10.0 ? 2 : 1) << "asked at the head's edge, and at the tail's only after the retry";
+    std::vector<std::string> said;
+    for (const auto& a : ctl->alarms())
+      if (a.find("its latch could not be read") != std::string::npos) said.push_back(a);
+    ASSERT_EQ(said.size(), 1u) << "the same failure is said once";
+    std::ostringstream retry;
+    retry << "it is not read again for " << retry_s << " s";
+    EXPECT_NE(said[0].find(retry.str()), std::string::npos) << said[0];
   }
 }
 

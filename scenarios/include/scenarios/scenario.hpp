@@ -126,6 +126,7 @@ struct Scenario {
   bool preposition = true;            ///< hover over the next flaw's static target while it is relocalized
   double stroke_gap_mm = 50.0;        ///< strokes closer than this along share the chalk (the later is unmarked)
   double acquisition_timeout_ms = 3000.0;  ///< a 3D acquisition that takes longer is a failure
+  double latch_retry_s = 30.0;  ///< an encoder's latch that did not answer is not read again for this long
   int line_frames = 3;                ///< mode line: 3D frames along the flaw
   /// How x_2d is scaled onto the 3D face: nominal (from the ridge at the face width) or
   /// measured (the paper's Eq. 4 between the edges the 3D camera found); pipeline/projection.hpp.
