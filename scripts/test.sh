@@ -29,7 +29,8 @@ echo "== sanitizer build (address, undefined) and tests"
 cmake --preset debug >/dev/null
 cmake --build --preset debug -j "$jobs"
 seed_costs debug
-# The debug test preset leaves out the scenario suite and the accuracy, determinism and audit
-# cases (whole trials of the twin, the release run's job: under the sanitizers they take many
-# minutes and run no code the other cases do not), and runs each test executable in one process.
+# The debug test preset leaves out the scenario suite, the accuracy cases and two cases that
+# repeat whole trials (determinism, the deviation audit): the release run's job, under the
+# sanitizers they take minutes and run no code the other cases do not. It runs each test
+# executable in one process (the longest in two shards).
 ctest --preset debug -j "$jobs"

@@ -25,15 +25,22 @@ function(billetmark_test name)
       set(shards ${CMAKE_MATCH_1})
     endif()
   endforeach()
+  if(shards LESS 1)
+    message(FATAL_ERROR "BILLETMARK_TEST_SHARDS: ${name} needs at least 1 shard")
+  endif()
+  # A process that runs no case (a filter or a shard that selects none) fails: nothing passes
+  # unseen.
   if(shards EQUAL 1)
     add_test(NAME ${name} COMMAND ${name})
+    set_tests_properties(${name} PROPERTIES FAIL_REGULAR_EXPRESSION "Running 0 tests")
     return()
   endif()
   math(EXPR last "${shards} - 1")
   foreach(i RANGE ${last})
     add_test(NAME ${name}_shard${i} COMMAND ${name})
     set_tests_properties(${name}_shard${i} PROPERTIES
-      ENVIRONMENT "GTEST_TOTAL_SHARDS=${shards};GTEST_SHARD_INDEX=${i}")
+      ENVIRONMENT "GTEST_TOTAL_SHARDS=${shards};GTEST_SHARD_INDEX=${i}"
+      FAIL_REGULAR_EXPRESSION "Running 0 tests")
   endforeach()
 endfunction()
 

@@ -982,6 +982,83 @@ TEST_F(PlantBackends, AnEncoderThatStopsAnsweringIsSaidOnceAndAgainWhenItAnswers
       << said[1];
 }
 
+// E1 does not answer when the detection eye sees a billet's tail: the tail is placed by the
+// speed E1 measured over the billet, from E1's last count, 0.75 s (150 mm) of travel before the
+// tail. Placed further on (at three times the speed: 394 mm past the frames) the billet's last
+// stretch would be said to be in no frame. (Placed short, at E1's last count, nothing here would
+// show it: the flaw near the tail is complete before the eye sees the tail, and keeps its length.)
+TEST_F(PlantBackends, ATailSeenWhileE1DoesNotAnswerIsPlacedByTheSpeedE1Measured) {
+  hal::SimLine twin{hal::SimLineConfig{}, 7};
+  sim::BilletGeometry g;
+  g.length_m = 6.0;
+  sim::FlawLine f;
+  f.id = 1;
+  f.face = sim::BilletFace::kA;
+  f.across_m = 0.07;
+  f.start_m = 5.6;
+  f.length_m = 0.35;
+  f.width_m = 0.0015;
+  twin.twin().addBillet(g, {f}, -0.05);  // its tail at the eye about 30.25 s in
+  TwinEncoder e1(twin.e1(), twin.clock());
+  e1.fail_from_s = 29.5;
+  e1.fail_to_s = 31.5;
+  const auto ctl = controllerOnTwin(twin, &e1, &twin.e2());
+  ASSERT_EQ(ctl->run(33.0), "");
+  ASSERT_GT(e1.failed, 0) << "E1 was read while failing";
+  const auto& al = ctl->alarms();
+  auto has = [&](const std::string& t) {
+    return std::any_of(al.begin(), al.end(), [&](const std::string& a) { return a.find(t) != std::string::npos; });
+  };
+  EXPECT_TRUE(has("the detection eye saw billet 0's tail while encoder " + e1.name() +
+                  " did not answer: its tail is placed by its speed from E1's last count"));
+  // With no billet at the eye E1 is not read again: the run's end says it had not answered.
+  EXPECT_TRUE(has("encoder " + e1.name() + " had not answered again by the end of the run, after "));
+  for (const std::string& p : ctl->frameProblems())
+    EXPECT_EQ(p.find("were in no frame"), std::string::npos) << "the tail placed where the frames reached: " << p;
+  ASSERT_EQ(ctl->flaws().size(), 1u);
+  const line::FlawRecord& r = ctl->flaws().front();
+  EXPECT_NEAR(r.detection.start_mm, f.start_m * 1e3, 3.0);
+  EXPECT_NEAR(r.detection.length_mm, f.length_m * 1e3, 6.0);
+}
+
+// E2 does not answer when the 3D camera's eye sees a 12 m billet's head: none of its flaws can be
+// placed under the 3D camera or the chalk. The flaw detected before (1 m behind the head) is left
+// unmarked then, the one detected after (10.8 m behind it) when it is detected; each with the
+// reason, neither lost.
+TEST_F(PlantBackends, AHeadAtThe3DCameraWhileE2DoesNotAnswerLeavesItsFlawsUnmarkedWithTheReason) {
+  hal::SimLine twin{hal::SimLineConfig{}, 7};
+  sim::BilletGeometry g;
+  g.length_m = 12.0;
+  sim::FlawLine before, after;
+  before.id = 1;
+  before.face = sim::BilletFace::kA;
+  before.start_m = 1.0;
+  before.width_m = 0.0015;
+  after = before;
+  after.id = 2;
+  after.face = sim::BilletFace::kB;
+  after.start_m = 10.8;
+  twin.twin().addBillet(g, {before, after}, -0.05);  // its head at the 3D camera's eye about 50 s in
+  TwinEncoder e2(twin.e2(), twin.clock());
+  e2.fail_from_s = 49.0;
+  e2.fail_to_s = 52.0;
+  const auto ctl = controllerOnTwin(twin, &twin.e1(), &e2);
+  ASSERT_EQ(ctl->run(63.0), "");
+  ASSERT_GT(e2.failed, 0) << "E2 was read while failing";
+  const std::string why = "its billet's head reached the 3D camera while encoder " + e2.name() + " did not answer";
+  ASSERT_EQ(ctl->flaws().size(), 2u);
+  for (const line::FlawRecord& r : ctl->flaws()) {
+    SCOPED_TRACE(r.detection.start_mm);
+    EXPECT_EQ(r.outcome, line::Outcome::kUnmarked);
+    EXPECT_EQ(r.reason.rfind(why, 0), 0u) << r.reason;
+  }
+  EXPECT_LT(ctl->flaws()[0].t_detected_s, 50.0);
+  EXPECT_GT(ctl->flaws()[1].t_detected_s, 50.5);
+  int said = 0;
+  for (const auto& a : ctl->alarms()) said += a.find(why) != std::string::npos;
+  EXPECT_EQ(said, 2) << "once for each flaw";
+}
+
 // E1 does not answer when the detection eye sees the second billet's head: the billet is placed
 // at E1's last count (E1 stands still between billets), so it keeps its place in the line's
 // order, and the operator is told; E1 answering again, and the reads lost, are said too.
