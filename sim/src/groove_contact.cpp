@@ -71,16 +71,29 @@ void GrooveContactAlgorithm::writeContacts(double dt) {
 
   const double h = 0.5 * g.width_m;
   const double r = g.corner_radius_m;
-  const btVector3 apex_w = T_W_G.getOrigin();
   const btVector3 travel_w = T_W_G.getBasis().getColumn(1);
-  const Eigen::Vector3d apex_b = toEigen(T_B_W * apex_w);
+  btVector3 apex_w = T_W_G.getOrigin();
+  Eigen::Vector3d apex_b = toEigen(T_B_W * apex_w);
 
   // The contact line runs across the groove at the roller's Y: one section of the billet
   // serves both walls.
-  const double along = -apex_b.y();
-  if (along < 0.0 || along > g.length_m) {  // this roller is off the billet's ends
-    manifold_->clearManifold();
-    return;
+  double along = -apex_b.y();
+  // A roller whose contact line lies just beyond an end touches that end's section where its
+  // surface has fallen away from the top: the apex moved back onto the end section and down by
+  // lead^2 / (2 R) (at the contact radius; the walls' larger radii fall a little less).
+  const double lead = along < 0.0 ? -along : along > g.length_m ? along - g.length_m : 0.0;
+  if (lead > 0.0) {
+    const double reach = p.leadInReach();
+    const double travel_along_b_y = (T_B_W.getBasis() * travel_w).y();
+    if (!(lead < reach) || travel_along_b_y < 0.5) {  // out of reach (or the billet turned across the line)
+      manifold_->clearManifold();
+      return;
+    }
+    const double end_along = along < 0.0 ? 0.0 : g.length_m;
+    apex_w += travel_w * ((-end_along - apex_b.y()) / travel_along_b_y) -
+              T_W_G.getBasis().getColumn(2) * (lead * lead / (2.0 * p.roller_radius_m));
+    apex_b = toEigen(T_B_W * apex_w);
+    along = end_along;
   }
   const bool straight = g.bow_m == 0.0 && g.twist_rad_per_m == 0.0;
   const SectionMap map = straight ? SectionMap{} : sectionMap(g, along);
@@ -115,7 +128,8 @@ void GrooveContactAlgorithm::writeContacts(double dt) {
     const btVector3 t2 = normal_on_roller.cross(t1).normalized();
     for (int end = 0; end < 2; ++end) {
       const double s = end == 0 ? s_lo : s_hi;
-      const double end_along = -(apex_b.y() + s * up_b.y());
+      double end_along = -(apex_b.y() + s * up_b.y());
+      if (lead > 0.0) end_along = std::clamp(end_along, 0.0, g.length_m);  // on the end section
       if (end_along < 0.0 || end_along > g.length_m) continue;
       double distance = d0 + s * d1;
       if (p.end_ramp_length_m > 0.0) {  // the rounded cut edge of the head and the tail
@@ -218,8 +232,9 @@ void GrooveContactAlgorithm::writeContacts(double dt) {
 GrooveShape::GrooveShape(const GrooveContactParams& params) : threshold_(params.threshold_m) {
   m_shapeType = CUSTOM_CONCAVE_SHAPE_TYPE;
   const double half_width = params.wall_to_m / kSqrt2 + 0.01;
-  local_min_ = btVector3(-half_width, -0.05, -0.02);
-  local_max_ = btVector3(half_width, 0.05, params.wall_to_m / kSqrt2 + 0.01);
+  const double half_length = std::max(0.05, params.leadInReach() + 0.01);
+  local_min_ = btVector3(-half_width, -half_length, -0.02);
+  local_max_ = btVector3(half_width, half_length, params.wall_to_m / kSqrt2 + 0.01);
 }
 
 void GrooveShape::getAabb(const btTransform& t, btVector3& aabb_min, btVector3& aabb_max) const {
