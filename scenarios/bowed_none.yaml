@@ -4,7 +4,7 @@ base: bowed.yaml
 name: bowed_none
 mode: none
 # expect: the paper's contrast, most flaws not fully covered. This file's 4 flaws gave none
-# covered, mean 4.64 mm and p95 6.46 mm; 48 flaws on 3 billets, 14 covered, 4.37 / 7.06 mm.
+# covered, mean 4.67 mm and p95 6.46 mm; 48 flaws on 3 billets, 13 covered, 4.40 / 7.08 mm.
 expect:
   mean_dev_mm_max: 6.0
   p95_dev_mm_max: 9.0

@@ -415,8 +415,8 @@ struct FlawDetector::Impl {
     double centre = edges_valid ? 0.5 * (edge_col_min + edge_col_max) : nominal_centre;
     const bool pair_found = ba >= 0 && distinct(ba) && distinct(bb) &&
                             std::abs(bb - ba) > 0.5 * (cam.face_max_x2d_mm - cam.face_min_x2d_mm) / cam.mm_per_px;
-    // One edge in view: a step that carried the other edge past the image border (a bowed
-    // billet's head kicked across the camera's view). A distinct peak whose partner, one tracked
+    // One edge in view: a step that carried the other edge past the image border (a billet
+    // thrown across the camera's view between two frames). A distinct peak whose partner, one tracked
     // face width away, lies beyond the border stands for the pair, at the tracked width.
     // Such an edge has the face on its inner side and the background, darker, on the other
     // (a bright line on the face has face on both): the mean level 2-5 mm either side of it
@@ -483,7 +483,7 @@ struct FlawDetector::Impl {
       const bool same_width = pair_found && edges_valid && std::abs((b - a) - (edge_col_max - edge_col_min)) <=
                                                  cfg.edge_step_tolerance_mm / cam.mm_per_px;
       const bool seen_before = std::isfinite(last_found_centre) && std::abs(own - last_found_centre) <= tol;
-      // A step that also turns the billet (its head kicked across by a groove) changes the face's
+      // A step that also turns the billet (thrown across between two frames) changes the face's
       // width as seen, but moves both edges the same way by more than the tolerance; a misread
       // pair (a bright line taken for one edge) leaves one of them where it was.
       // (With one edge in view its partner moves with it: a step when it moved that far.)

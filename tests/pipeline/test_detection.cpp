@@ -512,7 +512,8 @@ TEST(Detection, ALineStaysOneWhenTheBilletIsPushedAcrossBetweenFrames) {
   }
 }
 
-// A bowed billet's head kicked across by the next groove moves the face 8 mm in one frame and
+// A billet thrown across between two frames (as a bowed billet's head was by the twin's grooves
+// before their lead-in) moves the face 8 mm in one frame and
 // turns it, so that it looks 3 mm narrower: both edges move the same way, by more than the pair
 // tolerance, and the step is followed in that frame. Before, a pair of another width than the
 // tracked edges' was taken for a misread edge until the next frame found it too: the frame of
@@ -536,8 +537,8 @@ TEST(Detection, AStepThatAlsoTurnsTheFaceIsFollowedInItsFrame) {
   }
 }
 
-// A step that carries the face's far edge out of the image (a bowed billet's head kicked across
-// the camera's view by 18 mm, more than the edge search's reach around where the camera was
+// A step that carries the face's far edge out of the image (a billet thrown across the
+// camera's view by 18 mm, more than the edge search's reach around where the camera was
 // calibrated once the tracked edges had wandered): the edge still in view, with its partner one
 // tracked width beyond the border, is the pair. Before, the image border's column was taken for
 // the far edge's glow, or no pair was found at all and the old edges were kept: a line starting
