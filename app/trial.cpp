@@ -1052,6 +1052,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.detection.edge_search_mm = s.edge_search_mm;
   t.controller.detection.edge_pair_tolerance_mm = s.edge_pair_tolerance_mm;
   t.controller.detection.edge_step_tolerance_mm = s.edge_step_tolerance_mm;
+  t.controller.detection.edge_step_balance = s.edge_step_balance;
   t.controller.detection.edge_peak_ratio = s.edge_peak_ratio;
   t.controller.detection.edge_single_band_near_mm = s.edge_single_band_near_mm;
   t.controller.detection.edge_single_band_far_mm = s.edge_single_band_far_mm;

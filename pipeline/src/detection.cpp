@@ -273,6 +273,7 @@ std::string DetectionConfig::validate() const {
   if (!(edge_pair_tolerance_mm >= 0.0)) s << "detection.edge_pair_tolerance_mm must be >= 0; ";
   if (!(edge_glow_inset_mm >= 0.0)) s << "detection.edge_glow_inset_mm must be >= 0; ";
   if (!(edge_step_tolerance_mm >= 0.0)) s << "detection.edge_step_tolerance_mm must be >= 0; ";
+  if (!(edge_step_balance >= 0.0 && edge_step_balance <= 1.0)) s << "detection.edge_step_balance must be in [0, 1]; ";
   if (!(edge_peak_ratio >= 1.0)) s << "detection.edge_peak_ratio must be >= 1; ";
   if (!(edge_single_band_near_mm >= 0.0 && edge_single_band_far_mm > edge_single_band_near_mm)) {
     s << "detection.edge_single_band_near_mm must be >= 0 and below detection.edge_single_band_far_mm; ";
@@ -483,13 +484,17 @@ struct FlawDetector::Impl {
       const bool same_width = pair_found && edges_valid && std::abs((b - a) - (edge_col_max - edge_col_min)) <=
                                                  cfg.edge_step_tolerance_mm / cam.mm_per_px;
       const bool seen_before = std::isfinite(last_found_centre) && std::abs(own - last_found_centre) <= tol;
-      // A step that also turns the billet (thrown across between two frames) changes the face's
-      // width as seen, but moves both edges the same way by more than the tolerance; a misread
-      // pair (a bright line taken for one edge) leaves one of them where it was.
-      // (With one edge in view its partner moves with it: a step when it moved that far.)
+      // A step that also turns the billet (thrown across between two frames, or rolled in the
+      // groove) changes the face's width as seen, but moves both edges the same way and by
+      // about as much (the lesser move at least edge_step_balance of the greater); a misread
+      // pair (a bright line taken for one edge) leaves one of them where it was. Both moves
+      // beyond the tolerance is a step too. (With one edge in view its partner moves with it:
+      // a step when it moved that far.)
       const double move_lo = a - edge_col_min, move_hi = b - edge_col_max;
-      const bool both_moved = edges_valid && std::abs(move_lo) > tol && std::abs(move_hi) > tol &&
-                              (move_lo > 0.0) == (move_hi > 0.0);
+      const double lesser = std::min(std::abs(move_lo), std::abs(move_hi));
+      const double greater = std::max(std::abs(move_lo), std::abs(move_hi));
+      const bool both_moved = edges_valid && (move_lo > 0.0) == (move_hi > 0.0) && move_lo != 0.0 &&
+                              move_hi != 0.0 && (lesser > tol || lesser >= cfg.edge_step_balance * greater);
       const bool step = !near_medians && !near_last_own && (same_width || seen_before || both_moved);
       last_found_centre = own;
       if (step) {

@@ -229,6 +229,7 @@ const std::map<std::string, Field>& schema() {
       {"detection.edge_search_mm", number(&Scenario::edge_search_mm, 1, 100)},
       {"detection.edge_pair_tolerance_mm", number(&Scenario::edge_pair_tolerance_mm, 0, 20)},
       {"detection.edge_step_tolerance_mm", number(&Scenario::edge_step_tolerance_mm, 0, 20)},
+      {"detection.edge_step_balance", number(&Scenario::edge_step_balance, 0, 1)},
       {"detection.edge_peak_ratio", number(&Scenario::edge_peak_ratio, 1, 5)},
       {"detection.edge_single_band_near_mm", number(&Scenario::edge_single_band_near_mm, 0, 20)},
       {"detection.edge_single_band_far_mm", number(&Scenario::edge_single_band_far_mm, 0.5, 50)},

@@ -666,6 +666,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_EQ(defaults.controller.line_samples, base.line_samples);
   EXPECT_DOUBLE_EQ(defaults.controller.detection.edge_search_mm, base.detection.edge_search_mm);
   EXPECT_DOUBLE_EQ(defaults.controller.detection.edge_pair_tolerance_mm, base.detection.edge_pair_tolerance_mm);
+  EXPECT_DOUBLE_EQ(defaults.controller.detection.edge_step_balance, base.detection.edge_step_balance);
   // The twin pen's time to the surface and back off it: 26 and 4 of its 30 mm at the 4 mm press.
   const sim::ManipulatorConfig& pen = defaults.line.twin.manipulator;
   EXPECT_NEAR(defaults.controller.pen_lead_s, pen.pen_time_s * (pen.pen_lift_m - 0.004) / pen.pen_lift_m, 1e-12);
@@ -686,6 +687,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
                 "marking.max_late_start_mm=20", "sensors.acquisition_timeout_ms=1500", "sensors.latch_retry_s=7", "relocalization.line_frames=5",
                 "refresh.lead_s=3", "refresh.min_s=1.5", "refresh.guard_s=0.5", "refresh.max_shift_mm=6",
                 "refresh.crop_half_mm=200", "refresh.pixel_step=3", "refresh.quantum_ms=50", "detection.edge_search_mm=30", "detection.edge_pair_tolerance_mm=2",
+                "detection.edge_step_balance=0.7",
                 "detection.tail_frames_grace_ms=400", "detection.coverage_tolerance_mm=5", "detection.e1_standstill_ms=20",
                 "sensors.trigger_from_head=false", "sensors.e1_at_detection_eye=false",
                 "sensors.latch_eyes=false"}));
@@ -709,6 +711,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(set.controller.refresh_latency_quantum_s, 0.05);
   EXPECT_DOUBLE_EQ(set.controller.detection.edge_search_mm, 30.0);
   EXPECT_DOUBLE_EQ(set.controller.detection.edge_pair_tolerance_mm, 2.0);
+  EXPECT_DOUBLE_EQ(set.controller.detection.edge_step_balance, 0.7);
   EXPECT_DOUBLE_EQ(set.controller.tail_frames_grace_s, 0.4);
   EXPECT_DOUBLE_EQ(set.controller.coverage_tolerance_mm, 5.0);
   EXPECT_DOUBLE_EQ(set.controller.e1_standstill_s, 0.02);

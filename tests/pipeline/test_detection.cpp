@@ -537,6 +537,40 @@ TEST(Detection, AStepThatAlsoTurnsTheFaceIsFollowedInItsFrame) {
   }
 }
 
+// A billet rolled in its groove by a push (1.8 degrees in 0.5 s at three times the nominal
+// perturbations, `perturbations.scale=3`) moves its face some 3 mm across in one frame and shows
+// it narrower: here one edge moves 3.6 mm, the other 2.6 mm, less than the pair tolerance
+// (3 mm), the centre 3.1 mm, and the width changes by more than the step tolerance (0.5 mm).
+// Two moves of one sign, the lesser at least half the greater (`detection.edge_step_balance`),
+// are a step. Before, the pair was taken for a misread edge and the frame kept the old edges: a
+// line starting in that frame lost its piece there (here the first 30 mm; in the twin's trial
+// that piece, read 3.7 mm across from its place, was reported as the flaw and chalked there,
+// and the line's rest, in the next frames, as a false detection).
+TEST(Detection, ABilletRolledAcrossByLessThanThePairToleranceIsFollowedInItsFrame) {
+  for (const double shift : {3.6, -2.6}) {  // the lower edge moves by the shift, the upper 1 mm less
+    HandStream s;
+    s.glow = true;
+    s.line_x = 26.0;
+    s.line_start = 170.0;  // in frame 4 (160-200 mm), the step's
+    s.line_length = 100.0;
+    s.shift_from_frame = 4;
+    s.shift_mm = shift;
+    s.width_seen_after_mm = 59.0;
+    SCOPED_TRACE("step " + std::to_string(shift) + " mm");
+    expectOneFlawThroughTheStep(s, 30.0 - 4.0 * 59.0 / 60.0, 0.2, 5.0);
+    // Only equal moves a step (balance 1): the step's own frame keeps the old edges.
+    DetectionConfig strict;
+    strict.track_face_edges = true;
+    strict.edge_step_balance = 1.0;
+    FlawDetector d(Face::kA, s.camera(), strict);
+    const std::vector<DetectedFlaw> found = s.run(d);
+    ASSERT_FALSE(found.empty());
+    const bool one_in_place = found.size() == 1u && std::abs(found[0].x2d_mm - (30.0 - 4.0 * 59.0 / 60.0)) < 0.2 &&
+                              std::abs(found[0].start_mm - s.line_start) < 1.0;
+    EXPECT_FALSE(one_in_place) << "without the balanced moves the step's frame is read as before";
+  }
+}
+
 // A step that carries the face's far edge out of the image (a billet thrown across the
 // camera's view by 18 mm, more than the edge search's reach around where the camera was
 // calibrated once the tracked edges had wandered): the edge still in view, with its partner one

@@ -90,6 +90,7 @@ struct Scenario {
   bool track_face_edges = true;       ///< x_2d from the face's centre as seen (corner glow)
   double edge_search_mm = 25.0;       ///< the corners' glow looked for this far around where calibrated
   double edge_step_tolerance_mm = 0.5;  ///< a glow pair of the edges' width far from them is a step
+  double edge_step_balance = 0.5;     ///< ... as is one that moved both edges one way, by about as much
   double edge_pair_tolerance_mm = 3.0;  ///< the two corners' glow one face width apart within this
   double edge_peak_ratio = 1.3;       ///< a corner's glow this many times the level around it
   double edge_single_band_near_mm = 2.0;  ///< one edge in view: the face's side looked at from here ...
