@@ -486,15 +486,17 @@ struct FlawDetector::Impl {
       const bool seen_before = std::isfinite(last_found_centre) && std::abs(own - last_found_centre) <= tol;
       // A step that also turns the billet (thrown across between two frames, or rolled in the
       // groove) changes the face's width as seen, but moves both edges the same way and by
-      // about as much (the lesser move at least edge_step_balance of the greater); a misread
-      // pair (a bright line taken for one edge) leaves one of them where it was. Both moves
-      // beyond the tolerance is a step too. (With one edge in view its partner moves with it:
-      // a step when it moved that far.)
+      // about as much (the lesser move at least edge_step_balance of the greater, and beyond
+      // the step tolerance); a misread pair (a bright line taken for one edge) leaves one of
+      // them where it was, within a pixel or two. Both moves beyond the pair tolerance is a step
+      // too. (With one edge in view its partner moves with it: a step when it moved that far.)
       const double move_lo = a - edge_col_min, move_hi = b - edge_col_max;
       const double lesser = std::min(std::abs(move_lo), std::abs(move_hi));
       const double greater = std::max(std::abs(move_lo), std::abs(move_hi));
+      const double step_tol = cfg.edge_step_tolerance_mm / cam.mm_per_px;
       const bool both_moved = edges_valid && (move_lo > 0.0) == (move_hi > 0.0) && move_lo != 0.0 &&
-                              move_hi != 0.0 && (lesser > tol || lesser >= cfg.edge_step_balance * greater);
+                              move_hi != 0.0 &&
+                              (lesser > tol || (lesser > step_tol && lesser >= cfg.edge_step_balance * greater));
       const bool step = !near_medians && !near_last_own && (same_width || seen_before || both_moved);
       last_found_centre = own;
       if (step) {

@@ -80,7 +80,10 @@ void GrooveContactAlgorithm::writeContacts(double dt) {
   double along = -apex_b.y();
   // A roller whose contact line lies just beyond an end touches that end's section where its
   // surface has fallen away from the top: the apex moved back onto the end section and down by
-  // lead^2 / (2 R) (at the contact radius; the walls' larger radii fall a little less).
+  // lead^2 / (2 R), at the contact radius for the whole wall (up the wall the radius grows, to
+  // about 1.6 R at the upper contact point, and the surface falls less: contacts high on the
+  // wall come a little late). The normal stays the wall's: the roller lifts the end, it does not
+  // push it back along the travel.
   const double lead = along < 0.0 ? -along : along > g.length_m ? along - g.length_m : 0.0;
   if (lead > 0.0) {
     const double reach = p.leadInReach();

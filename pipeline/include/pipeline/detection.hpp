@@ -82,10 +82,11 @@ struct DetectionConfig {
                                        ///< the edges were is a step of the billet (taken at
                                        ///< once) when its width is theirs within this
   double edge_step_balance = 0.5;      ///< ... or when it moved both edges the same way, the
-                                       ///< lesser move at least this share of the greater (a
-                                       ///< billet rolled across moves both by about as much; a
-                                       ///< misread pair leaves one edge where it was); 1: only
-                                       ///< equal moves, 0: any two of one sign
+                                       ///< lesser move beyond edge_step_tolerance_mm and at
+                                       ///< least this share of the greater (a billet rolled
+                                       ///< across moves both by about as much; a misread pair
+                                       ///< leaves one edge where it was); 1: only equal moves,
+                                       ///< 0: any two of one sign beyond the step tolerance
   double edge_peak_ratio = 1.3;        ///< a corner's glow is a distinct peak: this many times the
                                        ///< mean level within half the search distance of it
   double edge_single_band_near_mm = 2.0;  ///< one edge in view (its partner past the border) must
