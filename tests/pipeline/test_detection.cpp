@@ -519,21 +519,30 @@ TEST(Detection, ALineStaysOneWhenTheBilletIsPushedAcrossBetweenFrames) {
 // tracked edges' was taken for a misread edge until the next frame found it too: the frame of
 // the step kept the old edges, a line starting in it was read 8 mm across from its place (or
 // split, its first piece too short), and the corners' glow was read as lines on the face.
+/// A line 4 mm below the face's centre starting in frame 4 (160-200 mm), the frame of a step of
+/// shift_mm after which the face looks width_seen_mm wide; and where x_2d reads it: from the
+/// face's centre as seen, at the calibrated scale.
+HandStream turnedStep(double shift_mm, double width_seen_mm) {
+  HandStream s;
+  s.glow = true;
+  s.line_x = 26.0;
+  s.line_start = 170.0;
+  s.line_length = 100.0;
+  s.shift_from_frame = 4;
+  s.shift_mm = shift_mm;
+  s.width_seen_after_mm = width_seen_mm;
+  return s;
+}
+double x2dSeen(const HandStream& s) { return 30.0 - 4.0 * s.width_seen_after_mm / 60.0; }
+
 TEST(Detection, AStepThatAlsoTurnsTheFaceIsFollowedInItsFrame) {
   for (const double shift : {8.0, -8.0}) {
-    HandStream s;
-    s.glow = true;
-    s.line_x = 26.0;
-    s.line_start = 170.0;  // in frame 4 (160-200 mm), the step's
-    s.line_length = 100.0;
-    s.shift_from_frame = 4;
-    s.shift_mm = shift;
-    s.width_seen_after_mm = 57.0;
+    const HandStream s = turnedStep(shift, 57.0);
     SCOPED_TRACE("step " + std::to_string(shift) + " mm");
     // x_2d from the face's centre as seen, at the calibrated scale: 30 - 4 * 57 / 60. The step's
     // own frame has the new edges (the glow's peak, blurred by the face's own edge, lies within
     // half a mm of its place).
-    expectOneFlawThroughTheStep(s, 30.0 - 4.0 * 57.0 / 60.0, 0.2, 5.0);
+    expectOneFlawThroughTheStep(s, x2dSeen(s), 0.2, 5.0);
   }
 }
 
@@ -541,23 +550,16 @@ TEST(Detection, AStepThatAlsoTurnsTheFaceIsFollowedInItsFrame) {
 // perturbations, `perturbations.scale=3`) moves its face some 3 mm across in one frame and shows
 // it narrower: here one edge moves 3.6 mm, the other 2.6 mm, less than the pair tolerance
 // (3 mm), the centre 3.1 mm, and the width changes by more than the step tolerance (0.5 mm).
-// Two moves of one sign, the lesser at least half the greater (`detection.edge_step_balance`),
-// are a step. Before, the pair was taken for a misread edge and the frame kept the old edges: a
+// Two moves of one sign, the lesser beyond the step tolerance and at least half the greater
+// (`detection.edge_step_balance`), are a step. Before, the pair was taken for a misread edge and the frame kept the old edges: a
 // line starting in that frame lost its piece there (here the first 30 mm; in the twin's trial
 // that piece, read 3.7 mm across from its place, was reported as the flaw and chalked there,
 // and the line's rest, in the next frames, as a false detection).
 TEST(Detection, ABilletRolledAcrossByLessThanThePairToleranceIsFollowedInItsFrame) {
   for (const double shift : {3.6, -2.6}) {  // the lower edge moves by the shift, the upper 1 mm less
-    HandStream s;
-    s.glow = true;
-    s.line_x = 26.0;
-    s.line_start = 170.0;  // in frame 4 (160-200 mm), the step's
-    s.line_length = 100.0;
-    s.shift_from_frame = 4;
-    s.shift_mm = shift;
-    s.width_seen_after_mm = 59.0;
+    const HandStream s = turnedStep(shift, 59.0);
     SCOPED_TRACE("step " + std::to_string(shift) + " mm");
-    expectOneFlawThroughTheStep(s, 30.0 - 4.0 * 59.0 / 60.0, 0.2, 5.0);
+    expectOneFlawThroughTheStep(s, x2dSeen(s), 0.2, 5.0);
     // Only equal moves a step (balance 1): the step's own frame keeps the old edges.
     DetectionConfig strict;
     strict.track_face_edges = true;
@@ -565,7 +567,7 @@ TEST(Detection, ABilletRolledAcrossByLessThanThePairToleranceIsFollowedInItsFram
     FlawDetector d(Face::kA, s.camera(), strict);
     const std::vector<DetectedFlaw> found = s.run(d);
     ASSERT_FALSE(found.empty());
-    const bool one_in_place = found.size() == 1u && std::abs(found[0].x2d_mm - (30.0 - 4.0 * 59.0 / 60.0)) < 0.2 &&
+    const bool one_in_place = found.size() == 1u && std::abs(found[0].x2d_mm - x2dSeen(s)) < 0.2 &&
                               std::abs(found[0].start_mm - s.line_start) < 1.0;
     EXPECT_FALSE(one_in_place) << "without the balanced moves the step's frame is read as before";
   }
