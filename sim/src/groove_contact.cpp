@@ -86,7 +86,7 @@ void GrooveContactAlgorithm::writeContacts(double dt) {
   // push it back along the travel.
   const double lead = along < 0.0 ? -along : along > g.length_m ? along - g.length_m : 0.0;
   if (lead > 0.0) {
-    const double reach = p.leadInReach();
+    const double reach = p.roller_radius_m > 0.0 ? p.lead_in_reach_m : 0.0;
     const double travel_along_b_y = (T_B_W.getBasis() * travel_w).y();
     if (!(lead < reach) || travel_along_b_y < 0.5) {  // out of reach (or the billet turned across the line)
       manifold_->clearManifold();
@@ -235,7 +235,7 @@ void GrooveContactAlgorithm::writeContacts(double dt) {
 GrooveShape::GrooveShape(const GrooveContactParams& params) : threshold_(params.threshold_m) {
   m_shapeType = CUSTOM_CONCAVE_SHAPE_TYPE;
   const double half_width = params.wall_to_m / kSqrt2 + 0.01;
-  const double half_length = std::max(0.05, params.leadInReach() + 0.01);
+  const double half_length = std::max(0.05, params.lead_in_reach_m + 0.01);
   local_min_ = btVector3(-half_width, -half_length, -0.02);
   local_max_ = btVector3(half_width, half_length, params.wall_to_m / kSqrt2 + 0.01);
 }

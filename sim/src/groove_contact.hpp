@@ -40,14 +40,14 @@ struct GrooveContactParams {
   double creep_coefficient_n = 0.0;  ///< 0: Coulomb stick
   double end_ramp_length_m = 0.0;  ///< contact surface recedes near the billet's ends ...
   double end_ramp_depth_m = 0.0;   ///< ... to this depth at the end face
-  /// The roller's radius at its contact line, m. A billet end within leadInReach() of a roller's
-  /// contact line, off the billet, meets the roller's surface there, which falls away from the
-  /// top by lead^2 / (2 radius): the end rides up onto the roller instead of arriving on the
-  /// contact line already pressed into a wall. 0: contacts on the contact line only.
+  /// The roller's radius at its contact line, m: a billet end within lead_in_reach_m of a
+  /// roller's contact line, off the billet, meets the roller's surface there, which falls away
+  /// from the top by lead^2 / (2 radius): the end rides up onto the roller instead of arriving
+  /// on the contact line already pressed into a wall.
   double roller_radius_m = 0.0;
-  /// How far beyond a billet end a roller's contact line still touches it, m: half the radius,
-  /// where the surface has fallen by an eighth of it.
-  double leadInReach() const { return 0.5 * roller_radius_m; }
+  /// How far beyond a billet end a roller's contact line still touches it, m (0: contacts on
+  /// the contact line only; used only with roller_radius_m > 0).
+  double lead_in_reach_m = 0.0;
 };
 
 /// The groove's bounding volume for the broadphase; the geometry lives in GrooveContactAlgorithm.

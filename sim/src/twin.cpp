@@ -260,6 +260,7 @@ Twin::Impl::Impl(const TwinConfig& c, std::uint64_t s) : config(c), seed(s) {
   groove_params.end_ramp_length_m = phys.end_ramp_length_m;
   groove_params.end_ramp_depth_m = phys.end_ramp_depth_m;
   groove_params.roller_radius_m = line.roller_contact_radius_m;
+  groove_params.lead_in_reach_m = phys.roller_lead_in_m;
   groove_func = std::make_unique<detail::GrooveContactCreateFunc>(&groove_params);
   detail::GrooveContactCreateFunc::registerOn(*dispatcher, *groove_func);
   groove_shape = std::make_unique<detail::GrooveShape>(groove_params);

@@ -137,6 +137,7 @@ std::string PhysicsConfig::validate() const {
     p.add("contact_threshold_m", "must be <= 0.02 m, got " + num(contact_threshold_m));
   nonNegative(p, "end_ramp_length_m", end_ramp_length_m, "m");
   nonNegative(p, "end_ramp_depth_m", end_ramp_depth_m, "m");
+  nonNegative(p, "roller_lead_in_m", roller_lead_in_m, "m");
   nonNegative(p, "initial_clearance_m", initial_clearance_m, "m");
   if (finite(initial_clearance_m) && initial_clearance_m > 0.01)
     p.add("initial_clearance_m", "must be <= 0.01 m (a drop, not a fall), got " +
@@ -260,6 +261,11 @@ std::string TwinConfig::validate() const {
   for (std::size_t k = 0; k < encoders.size(); ++k)
     p.merge("encoders[" + std::to_string(k) + "].", encoders[k].validate());
   p.merge("manipulator.", manipulator.validate());
+  if (finite(physics.roller_lead_in_m) && line.roller_contact_radius_m > 0.0 &&
+      physics.roller_lead_in_m > line.roller_contact_radius_m)
+    p.add("physics.roller_lead_in_m", "must be <= line.roller_contact_radius_m (" +
+                                          num(line.roller_contact_radius_m) + " m), got " +
+                                          num(physics.roller_lead_in_m));
   nonNegative(p, "travel_m", travel_m, "m");
   positive(p, "max_run_time_s", max_run_time_s, "s");
   if (travel_m > 0.0 && line.roller_surface_speed_m_s == 0.0)

@@ -61,6 +61,8 @@ TEST(TwinConfig, ValidateNamesTheBadField) {
       {"physics.restitution", [](TwinConfig& c) { c.physics.restitution = 1.5; }},
       {"physics.contact_stiffness_n_m", [](TwinConfig& c) { c.physics.contact_stiffness_n_m = std::nan(""); }},
       {"physics.contact_threshold_m", [](TwinConfig& c) { c.physics.contact_threshold_m = 0.0; }},
+      {"physics.roller_lead_in_m", [](TwinConfig& c) { c.physics.roller_lead_in_m = -0.01; }},
+      {"physics.roller_lead_in_m", [](TwinConfig& c) { c.physics.roller_lead_in_m = 0.2; }},
       {"perturbations.roller_height_sigma_m", [](TwinConfig& c) { c.perturbations.roller_height_sigma_m = -1e-3; }},
       {"perturbations.roller_lateral_sigma_m", [](TwinConfig& c) { c.perturbations.roller_lateral_sigma_m = 0.1; }},
       {"perturbations.roller_eccentricity_sigma_m",

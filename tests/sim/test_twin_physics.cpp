@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <string>
 #include <vector>
 
 #include "sim/billet_surface.hpp"
@@ -246,13 +247,17 @@ TEST(TwinPhysics, ABilletBowedWithinMillTolerancesSettlesIntoTheGrooves) {
   EXPECT_NEAR(T.translation().z(), nominalRidgeZ(twin.config(), g), 0.01);
 }
 
-TEST(TwinPhysics, ABowedBilletsHeadRidesUpOntoTheRollersItMeetsOffCentre) {
-  // A 20 mm bow leaves the head well off the grooves' centre line, so it meets each roller
-  // pressed into one wall. It must ride up that wall over the roller's lead-in. Met on the
-  // contact line alone, the head arrived there already millimetres into the wall, and the
-  // contact's spring threw the billet up (in the nominal scenario's first trial at this bow,
-  // 110 mm up and across, which the 2D cameras saw as false flaws).
-  Twin twin(TwinConfig{}, 1);
+/// How a 20 mm bowed billet's head comes over the roller at 7 m: its fastest rise and its
+/// highest lift above its seat.
+struct HeadOverRoller {
+  std::string fault;
+  int rollers_met = 0;
+  double peak_up_m_s = 0.0, peak_rise_m = 0.0;
+};
+HeadOverRoller bowedHeadOverARoller(double lead_in_m) {
+  TwinConfig c;
+  c.physics.roller_lead_in_m = lead_in_m;
+  Twin twin(c, 1);
   BilletGeometry g = billetOfLength(14.0);
   g.bow_m = 0.02;
   const int id = twin.addBillet(g, {}, 6.3);  // the head 0.7 m short of the roller at 7
@@ -261,24 +266,38 @@ TEST(TwinPhysics, ABowedBilletsHeadRidesUpOntoTheRollersItMeetsOffCentre) {
   const double seat_z = nominalRidgeZ(twin.config(), g);
   const double head0 = twin.billetPose(id).translation().y();
   double z_last = twin.billetPose(id).translation().z();
-  double peak_up_m_s = 0.0, peak_rise_m = 0.0;
+  HeadOverRoller out;
   const int steps = static_cast<int>(std::lround(10.0 / dt));  // 2 m: over the roller at 7
   for (int i = 0; i < steps && twin.physicsFault().empty(); ++i) {
     twin.step();
     const double z = twin.billetPose(id).translation().z();
-    peak_up_m_s = std::max(peak_up_m_s, (z - z_last) / dt);
-    peak_rise_m = std::max(peak_rise_m, z - seat_z);
+    out.peak_up_m_s = std::max(out.peak_up_m_s, (z - z_last) / dt);
+    out.peak_rise_m = std::max(out.peak_rise_m, z - seat_z);
     z_last = z;
   }
   const double head1 = twin.billetPose(id).translation().y();
-  int rollers_met = 0;
-  for (const RollerTruth& r : twin.rollers()) rollers_met += r.y_m > head0 && r.y_m <= head1;
-  EXPECT_EQ(twin.physicsFault(), "");
-  EXPECT_EQ(rollers_met, 1);
-  // Riding up over the lead-in: some 9 mm in a quarter of a second (33 mm/s at the most). On
-  // the contact line alone: 1.26 m/s, and 66 mm above the seat.
-  EXPECT_LT(peak_up_m_s, 0.1);
-  EXPECT_LT(peak_rise_m, 0.02);
+  for (const RollerTruth& r : twin.rollers()) out.rollers_met += r.y_m > head0 && r.y_m <= head1;
+  out.fault = twin.physicsFault();
+  return out;
+}
+
+TEST(TwinPhysics, ABowedBilletsHeadRidesUpOntoTheRollersItMeetsOffCentre) {
+  // A 20 mm bow leaves the head well off the grooves' centre line, so it meets each roller
+  // pressed into one wall. It must ride up that wall over the roller's lead-in. Met on the
+  // contact line alone (lead-in 0), the head arrives there already millimetres into the wall,
+  // and the contact's spring throws the billet up (in the nominal scenario's first trial at this
+  // bow, 110 mm up and across, which the 2D cameras saw as false flaws).
+  const HeadOverRoller with = bowedHeadOverARoller(TwinConfig{}.physics.roller_lead_in_m);
+  EXPECT_EQ(with.fault, "");
+  EXPECT_EQ(with.rollers_met, 1);
+  // Riding up over the lead-in: some 9 mm in a quarter of a second (33 mm/s at the most).
+  EXPECT_LT(with.peak_up_m_s, 0.1);
+  EXPECT_LT(with.peak_rise_m, 0.02);
+  // On the contact line alone: thrown (1.26 m/s, and 66 mm above the seat).
+  const HeadOverRoller without = bowedHeadOverARoller(0.0);
+  EXPECT_EQ(without.rollers_met, 1);
+  EXPECT_GT(without.peak_up_m_s, 0.5);
+  EXPECT_GT(without.peak_rise_m, 0.04);
 }
 
 TEST(TwinPhysics, ABilletThrownOffTheTableIsAPhysicsFault) {
