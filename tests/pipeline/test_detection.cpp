@@ -388,6 +388,8 @@ struct HandStream {
   double shift_mm = 0.0;
   double width_seen_after_mm = 60.0;  ///< and its face looks this wide (turned: foreshortened)
   bool flipped = false;  ///< the camera mounted the other way round: x_2d grows toward column 0
+  int misread_frame = -1;     ///< in this frame the far edge's glow lies misread_mm inside the face
+  double misread_mm = 0.0;    ///< (a bright line beside the edge, the edge's own glow gone)
   double frames_to_mm = 300.0;     ///< frames pushed while their row 0 lies before this
   int tail_told_after_frame = -1;  ///< >= 0: the billet's length is not in the camera config but
   double tail_mm = 300.0;          ///< told (setBilletLength) after pushing this frame
@@ -426,7 +428,8 @@ struct HandStream {
           const double x = ((c - kOriginPx) * kMmPerPx - shift) * scale;  // on the face (unflipped)
           const double u = x - line_x;
           double v = (x >= 0.0 && x <= 60.0 ? 30.0 : 10.0) + rng.gaussian(2.0);
-          if (glow) v += 60.0 * (std::exp(-0.5 * std::pow(x / 1.2, 2)) + std::exp(-0.5 * std::pow((x - 60.0) / 1.2, 2)));
+          const double far_glow = k == misread_frame ? 60.0 - misread_mm : 60.0;
+          if (glow) v += 60.0 * (std::exp(-0.5 * std::pow(x / 1.2, 2)) + std::exp(-0.5 * std::pow((x - far_glow) / 1.2, 2)));
           if (on) {
             const double a = 0.548 * 1.6, q = (u / a) * (u / a);
             v += 90.0 * std::exp(-q * q) + 12.0 * std::exp(-0.5 * std::pow(u / 2.72, 2));
@@ -556,9 +559,11 @@ TEST(Detection, AStepThatAlsoTurnsTheFaceIsFollowedInItsFrame) {
 // that piece, read 3.7 mm across from its place, was reported as the flaw and chalked there,
 // and the line's rest, in the next frames, as a false detection).
 TEST(Detection, ABilletRolledAcrossByLessThanThePairToleranceIsFollowedInItsFrame) {
+  for (const bool flipped : {false, true})
   for (const double shift : {3.6, -2.6}) {  // the lower edge moves by the shift, the upper 1 mm less
-    const HandStream s = turnedStep(shift, 59.0);
-    SCOPED_TRACE("step " + std::to_string(shift) + " mm");
+    HandStream s = turnedStep(shift, 59.0);
+    s.flipped = flipped;
+    SCOPED_TRACE("step " + std::to_string(shift) + " mm" + (flipped ? ", camera flipped" : ""));
     expectOneFlawThroughTheStep(s, x2dSeen(s), 0.2, 5.0);
     // Only equal moves a step (balance 1): the step's own frame keeps the old edges.
     DetectionConfig strict;
@@ -570,6 +575,71 @@ TEST(Detection, ABilletRolledAcrossByLessThanThePairToleranceIsFollowedInItsFram
     const bool one_in_place = found.size() == 1u && std::abs(found[0].x2d_mm - x2dSeen(s)) < 0.2 &&
                               std::abs(found[0].start_mm - s.line_start) < 1.0;
     EXPECT_FALSE(one_in_place) << "without the balanced moves the step's frame is read as before";
+  }
+}
+
+// The other side of the balance. Two edge moves of one sign, the lesser less than half the
+// greater (here 2 and 5 mm: the centre 3.5 mm across, beyond the pair tolerance, and the face
+// seen 3 mm wider, a width still within the pair tolerance of the calibrated one) are a misread
+// pair: the frame keeps the tracked edges (its report has none of its own), and the next frame,
+// finding the same pair, takes it as the step. With a balance below their ratio (0.4) the same
+// moves are a step in their own frame. (The face is widened here: a pair's width is held within
+// the pair tolerance of the calibrated width, and this face is seen a little narrower than that
+// already, so narrowed moves whose centre lies beyond the tolerance come out nearly equal.)
+TEST(Detection, AnUnbalancedPairIsAMisreadEdgeUntilTheNextFrameFindsItToo) {
+  for (const bool flipped : {false, true})
+  for (const double shift : {2.0, -5.0}) {  // the lower edge moves by the shift, the upper by 3 mm more
+    HandStream s = turnedStep(shift, 63.0);
+    s.flipped = flipped;
+    s.line_start = 240.0;  // in frame 6, after the step has been taken either way
+    s.line_length = 40.0;
+    SCOPED_TRACE("step " + std::to_string(shift) + " mm" + (flipped ? ", camera flipped" : ""));
+    // The x_2d = 0 edge is the low column, or the high one when flipped.
+    const auto origin_edge = [&s](const bm::pipeline::FrameReport& f) { return s.flipped ? -f.edge_hi_px : f.edge_lo_px; };
+    for (const double balance : {DetectionConfig{}.edge_step_balance, 0.3}) {
+      SCOPED_TRACE("balance " + std::to_string(balance));
+      DetectionConfig cfg;
+      cfg.track_face_edges = true;
+      cfg.edge_step_balance = balance;
+      FlawDetector d(Face::kA, s.camera(), cfg);
+      const std::vector<DetectedFlaw> found = s.run(d);
+      ASSERT_EQ(found.size(), 1u);
+      EXPECT_NEAR(found[0].x2d_mm, x2dSeen(s), 0.2);
+      const auto& frames = d.frames();
+      ASSERT_GT(frames.size(), 5u);
+      const double moved5 = origin_edge(frames[5]) - origin_edge(frames[3]);
+      EXPECT_NEAR(moved5, shift / HandStream::kMmPerPx, 5.0);
+      const bool step_in_its_frame = std::isfinite(frames[4].edge_lo_px) && std::isfinite(frames[4].edge_hi_px);
+      EXPECT_EQ(step_in_its_frame, balance < 0.4) << "frame 4: " << frames[4].edge_lo_px << ", " << frames[4].edge_hi_px;
+    }
+  }
+}
+
+// A bright line 7 mm inside the face, the far edge's own glow gone in one frame: no pair of the
+// tracked width is found there (a pair must lie within the pair tolerance of it), and the frame
+// keeps the tracked edges; a line starting in that frame is read in place.
+TEST(Detection, AFarEdgeMisreadBeyondThePairToleranceLeavesTheTrackedEdges) {
+  for (const bool flipped : {false, true}) {
+    HandStream s = turnedStep(0.0, 60.0);
+    s.shift_from_frame = -1;  // no step
+    s.flipped = flipped;
+    s.misread_frame = 4;
+    s.misread_mm = 7.0;
+    SCOPED_TRACE(flipped ? "camera flipped" : "camera as mounted");
+    DetectionConfig cfg;
+    cfg.track_face_edges = true;
+    FlawDetector d(Face::kA, s.camera(), cfg);
+    const std::vector<DetectedFlaw> found = s.run(d);
+    ASSERT_EQ(found.size(), 1u);
+    EXPECT_NEAR(found[0].x2d_mm, s.line_x, 0.2);
+    EXPECT_NEAR(found[0].start_mm, s.line_start, 1.0);
+    EXPECT_NEAR(found[0].length_mm, s.line_length, 2.0);
+    const auto& frames = d.frames();
+    ASSERT_GT(frames.size(), 5u);
+    EXPECT_TRUE(std::isnan(frames[4].edge_lo_px) && std::isnan(frames[4].edge_hi_px))
+        << "taken: " << frames[4].edge_lo_px << ", " << frames[4].edge_hi_px;
+    EXPECT_NEAR(frames[5].edge_lo_px, frames[3].edge_lo_px, 2.0);
+    EXPECT_NEAR(frames[5].edge_hi_px, frames[3].edge_hi_px, 2.0);
   }
 }
 
