@@ -45,8 +45,9 @@ struct GrooveContactParams {
   /// from the top by lead^2 / (2 radius): the end rides up onto the roller instead of arriving
   /// on the contact line already pressed into a wall.
   double roller_radius_m = 0.0;
-  /// How far beyond a billet end a roller's contact line still touches it, m (0: contacts on
-  /// the contact line only; used only with roller_radius_m > 0).
+  /// How far beyond a billet end a roller's contact line still touches it, m (0, or a
+  /// roller_radius_m of 0: contacts on the contact line only). GrooveShape's box reaches this
+  /// far along the travel either way.
   double lead_in_reach_m = 0.0;
 };
 

@@ -138,6 +138,10 @@ std::string PhysicsConfig::validate() const {
   nonNegative(p, "end_ramp_length_m", end_ramp_length_m, "m");
   nonNegative(p, "end_ramp_depth_m", end_ramp_depth_m, "m");
   nonNegative(p, "roller_lead_in_m", roller_lead_in_m, "m");
+  // A roller within the lead-in of a billet end must be one the twin keeps moving.
+  if (finite(roller_lead_in_m) && finite(roller_wake_margin_m) && roller_lead_in_m > roller_wake_margin_m)
+    p.add("roller_lead_in_m", "must be <= roller_wake_margin_m (" + num(roller_wake_margin_m) + " m), got " +
+                                  num(roller_lead_in_m));
   nonNegative(p, "initial_clearance_m", initial_clearance_m, "m");
   if (finite(initial_clearance_m) && initial_clearance_m > 0.01)
     p.add("initial_clearance_m", "must be <= 0.01 m (a drop, not a fall), got " +
@@ -261,10 +265,11 @@ std::string TwinConfig::validate() const {
   for (std::size_t k = 0; k < encoders.size(); ++k)
     p.merge("encoders[" + std::to_string(k) + "].", encoders[k].validate());
   p.merge("manipulator.", manipulator.validate());
+  // The fall lead^2 / (2 R) is the circle's to 7% at half the radius, and beyond it falls short.
   if (finite(physics.roller_lead_in_m) && line.roller_contact_radius_m > 0.0 &&
-      physics.roller_lead_in_m > line.roller_contact_radius_m)
-    p.add("physics.roller_lead_in_m", "must be <= line.roller_contact_radius_m (" +
-                                          num(line.roller_contact_radius_m) + " m), got " +
+      physics.roller_lead_in_m > 0.5 * line.roller_contact_radius_m)
+    p.add("physics.roller_lead_in_m", "must be <= half line.roller_contact_radius_m (" +
+                                          num(0.5 * line.roller_contact_radius_m) + " m), got " +
                                           num(physics.roller_lead_in_m));
   nonNegative(p, "travel_m", travel_m, "m");
   positive(p, "max_run_time_s", max_run_time_s, "s");

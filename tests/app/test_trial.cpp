@@ -188,6 +188,32 @@ TEST(TrialAccuracy, FlawsAtAHeadAndATailAreSeenWholeOnEveryBilletOfATrain) {
   EXPECT_EQ(stood, 2) << "once per billet";
 }
 
+// A creeping line: at 0.03 m/s, with an E1 of 318 counts a metre (200 pulses a revolution, no
+// quadrature), E1's count changes every 0.1 s, less often than `e1_standstill_s` (50 ms). When
+// the detection eye sees the tail, E1 has stood still for up to 0.1 s with the wheel still on
+// the billet; the billet moved on by a count at most meanwhile. That is not a wheel that left
+// the billet first (which moves it on by more than two counts): no alarm. Without that guard
+// the controller said the wheel had left the billet, and added the travel to its length.
+TEST(TrialAccuracy, ACreepingLinesStillCountIsNotAWheelThatLeftTheBillet) {
+  app::TrialSpec spec = shortLine("fused", {"line.speed_m_s=0.03"});
+  sim::EncoderConfig& e1 = spec.line.twin.encoders.at(0);
+  ASSERT_EQ(e1.name, "E1");
+  e1.pulses_per_revolution = 200;
+  e1.counts_per_pulse = 1;
+  const double counts_per_m = e1.countsPerMetre();
+  ASSERT_LT(spec.line.twin.line.roller_surface_speed_m_s * counts_per_m * spec.controller.e1_standstill_s, 1.0)
+      << "E1 must count less often than the standstill time";
+  const app::TrialResult r = calibrateAndRun(spec);
+  ASSERT_EQ(r.error, "");
+  for (const std::string& a : r.alarms) EXPECT_EQ(a.find("its wheel left the billet first"), std::string::npos) << a;
+  ASSERT_EQ(r.flaws.size(), 1u);
+  const app::FlawResult& f = r.flaws[0];
+  ASSERT_TRUE(f.record.has_value()) << f.reason;
+  // Within two of E1's counts (6.3 mm): the count's own quantization at the head and the tail.
+  EXPECT_NEAR(f.record->detection.start_mm, f.truth.start_m * 1e3, 2e3 / counts_per_m + 3.0);
+  EXPECT_NEAR(f.record->detection.length_mm, f.truth.length_m * 1e3, 2e3 / counts_per_m + 6.0);
+}
+
 // 2D frames triggered further apart than they reach along the billet (about 100 mm each): the
 // stretches between them are in no frame, and the run says so, once per camera and billet.
 // Before, nothing did: on the nominal billet, every 150 mm, 1 of 4 flaws was missed, none fully

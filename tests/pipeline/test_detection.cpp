@@ -579,17 +579,17 @@ TEST(Detection, ABilletRolledAcrossByLessThanThePairToleranceIsFollowedInItsFram
 }
 
 // The other side of the balance. Two edge moves of one sign, the lesser less than half the
-// greater (here 2 and 5 mm: the centre 3.5 mm across, beyond the pair tolerance, and the face
-// seen 3 mm wider, a width still within the pair tolerance of the calibrated one) are a misread
+// greater (drawn 2 and 4.6 mm, found 2.0 and 4.5 mm: the centre 3.3 mm across, beyond the pair
+// tolerance, and the face seen 2.5 mm wider, within it of the calibrated width) are a misread
 // pair: the frame keeps the tracked edges (its report has none of its own), and the next frame,
-// finding the same pair, takes it as the step. With a balance below their ratio (0.4) the same
+// finding the same pair, takes it as the step. With a balance below their ratio (0.44) the same
 // moves are a step in their own frame. (The face is widened here: a pair's width is held within
 // the pair tolerance of the calibrated width, and this face is seen a little narrower than that
 // already, so narrowed moves whose centre lies beyond the tolerance come out nearly equal.)
 TEST(Detection, AnUnbalancedPairIsAMisreadEdgeUntilTheNextFrameFindsItToo) {
   for (const bool flipped : {false, true})
-  for (const double shift : {2.0, -5.0}) {  // the lower edge moves by the shift, the upper by 3 mm more
-    HandStream s = turnedStep(shift, 63.0);
+  for (const double shift : {2.0, -4.6}) {  // the lower edge moves by the shift, the upper by 2.6 mm more
+    HandStream s = turnedStep(shift, 62.6);
     s.flipped = flipped;
     s.line_start = 240.0;  // in frame 6, after the step has been taken either way
     s.line_length = 40.0;
@@ -610,14 +610,15 @@ TEST(Detection, AnUnbalancedPairIsAMisreadEdgeUntilTheNextFrameFindsItToo) {
       const double moved5 = origin_edge(frames[5]) - origin_edge(frames[3]);
       EXPECT_NEAR(moved5, shift / HandStream::kMmPerPx, 5.0);
       const bool step_in_its_frame = std::isfinite(frames[4].edge_lo_px) && std::isfinite(frames[4].edge_hi_px);
-      EXPECT_EQ(step_in_its_frame, balance < 0.4) << "frame 4: " << frames[4].edge_lo_px << ", " << frames[4].edge_hi_px;
+      EXPECT_EQ(step_in_its_frame, balance < 0.44) << "frame 4: " << frames[4].edge_lo_px << ", " << frames[4].edge_hi_px;
     }
   }
 }
 
-// A bright line 7 mm inside the face, the far edge's own glow gone in one frame: no pair of the
-// tracked width is found there (a pair must lie within the pair tolerance of it), and the frame
-// keeps the tracked edges; a line starting in that frame is read in place.
+// A bright line 7 mm inside the face, the far edge's own glow gone in one frame: no pair is
+// found there (a pair's width must lie within the pair tolerance of the calibrated width), and
+// the frame keeps the tracked edges; a line starting in that frame is read in place. (This is
+// the pair's width window, not the step rule's balance: the frame has no pair to weigh.)
 TEST(Detection, AFarEdgeMisreadBeyondThePairToleranceLeavesTheTrackedEdges) {
   for (const bool flipped : {false, true}) {
     HandStream s = turnedStep(0.0, 60.0);

@@ -95,7 +95,9 @@ TEST(GrooveContact, ASeatedBilletTouchesBothWallsAtBothEndsOfTheContactLine) {
     EXPECT_NEAR(seated[static_cast<std::size_t>(i)].distance, 0.0, 1e-9);
   }
   // Lowered 1 mm into the groove: 1 mm / sqrt 2 into each wall.
-  for (const ContactPoint& c : contacts(p, 6.0, 3.0, 0.001)) EXPECT_NEAR(c.distance, -0.001 / kSqrt2, 1e-9);
+  const std::vector<ContactPoint> lowered = contacts(p, 6.0, 3.0, 0.001);
+  ASSERT_EQ(lowered.size(), 4U);
+  for (const ContactPoint& c : lowered) EXPECT_NEAR(c.distance, -0.001 / kSqrt2, 1e-9);
 }
 
 TEST(GrooveContact, AHeadJustShortOfTheContactLineMeetsTheRollersFallenSurface) {
@@ -153,7 +155,28 @@ TEST(GrooveContact, WithoutTheLeadInOnlyTheContactLineTouches) {
   // The same with no roller radius to fall away over.
   p = defaultRoller();
   p.roller_radius_m = 0.0;
+  EXPECT_EQ(contacts(p, 6.0, 0.001, 0.02).size(), 4U);
   EXPECT_TRUE(contacts(p, 6.0, -0.001, 0.02).empty());
+}
+
+TEST(GrooveContact, TheGroovesBoxReachesOverTheLeadIn) {
+  // The broadphase pairs a roller with a billet only where their boxes meet: the groove's must
+  // reach along the travel beyond the lead-in on both sides, or the lead-in's contacts never come.
+  for (const double reach : {0.0, 0.075, 0.12}) {
+    GrooveContactParams p = defaultRoller();
+    p.lead_in_reach_m = reach;
+    const GrooveShape shape(p);
+    btVector3 lo, hi;
+    shape.getAabb(btTransform::getIdentity(), lo, hi);
+    SCOPED_TRACE(reach);
+    EXPECT_GE(hi.y(), reach);
+    EXPECT_LE(lo.y(), -reach);
+    EXPECT_GE(hi.y(), 0.05);  // the contact line's own neighbourhood, with the lead-in off
+    // Across and up, the walls from the apex to the flange.
+    EXPECT_GE(hi.x(), p.wall_to_m / kSqrt2);
+    EXPECT_LE(lo.x(), -p.wall_to_m / kSqrt2);
+    EXPECT_GE(hi.z(), p.wall_to_m / kSqrt2);
+  }
 }
 
 }  // namespace

@@ -62,7 +62,12 @@ TEST(TwinConfig, ValidateNamesTheBadField) {
       {"physics.contact_stiffness_n_m", [](TwinConfig& c) { c.physics.contact_stiffness_n_m = std::nan(""); }},
       {"physics.contact_threshold_m", [](TwinConfig& c) { c.physics.contact_threshold_m = 0.0; }},
       {"physics.roller_lead_in_m", [](TwinConfig& c) { c.physics.roller_lead_in_m = -0.01; }},
-      {"physics.roller_lead_in_m", [](TwinConfig& c) { c.physics.roller_lead_in_m = 0.2; }},
+      {"physics.roller_lead_in_m", [](TwinConfig& c) { c.physics.roller_lead_in_m = 0.08; }},  // > R / 2
+      {"physics.roller_lead_in_m",
+       [](TwinConfig& c) {
+         c.physics.roller_wake_margin_m = 0.05;
+         c.physics.roller_lead_in_m = 0.06;
+       }},
       {"perturbations.roller_height_sigma_m", [](TwinConfig& c) { c.perturbations.roller_height_sigma_m = -1e-3; }},
       {"perturbations.roller_lateral_sigma_m", [](TwinConfig& c) { c.perturbations.roller_lateral_sigma_m = 0.1; }},
       {"perturbations.roller_eccentricity_sigma_m",

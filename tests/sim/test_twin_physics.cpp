@@ -295,6 +295,7 @@ TEST(TwinPhysics, ABowedBilletsHeadRidesUpOntoTheRollersItMeetsOffCentre) {
   EXPECT_LT(with.peak_rise_m, 0.02);
   // On the contact line alone: thrown (1.26 m/s, and 66 mm above the seat).
   const HeadOverRoller without = bowedHeadOverARoller(0.0);
+  EXPECT_EQ(without.fault, "");  // thrown, but back in its grooves
   EXPECT_EQ(without.rollers_met, 1);
   EXPECT_GT(without.peak_up_m_s, 0.5);
   EXPECT_GT(without.peak_rise_m, 0.04);

@@ -73,8 +73,9 @@ struct PhysicsConfig {
   double roller_lead_in_m = 0.075;  ///< a roller whose contact line lies within this beyond a
                                     ///< billet end touches that end's section, where the roller's
                                     ///< surface has fallen away by lead^2 / (2 contact radius): the
-                                    ///< end rides up onto the roller, m (at most the contact
-                                    ///< radius; 0: contacts on the contact line only)
+                                    ///< end rides up onto the roller, m (at most half the
+                                    ///< contact radius and the roller wake margin; 0: contacts on
+                                    ///< the contact line only)
   double initial_clearance_m = 0.0002;  ///< addBillet places the billet this far above its seat, m
   bool billet_starts_at_line_speed = true;  ///< addBillet gives it the roller surface speed;
                                             ///< false: at rest, friction accelerates it
