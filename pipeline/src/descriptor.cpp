@@ -248,11 +248,11 @@ int argminFinite(const std::vector<double>& v) {
   return best;
 }
 
-/// Nearest position on a distance surface, refined by parabolas through the neighbours.
-DescriptorMatch pickBest(const std::vector<double>& dist, int wa, int wl, double pitch, double h1) {
+/// Nearest position on a distance surface (its index `best`, argminFinite's), refined by
+/// parabolas through the neighbours.
+DescriptorMatch pickBest(const std::vector<double>& dist, int best, int wa, int wl, double pitch, double h1) {
   DescriptorMatch m;
   const int na = 2 * wa + 1, nl = 2 * wl + 1;
-  const int best = argminFinite(dist);
   m.candidates = 0;
   for (double d : dist) m.candidates += std::isfinite(d) ? 1 : 0;
   if (best < 0) {
@@ -557,7 +557,8 @@ DescriptorMatch matchDescriptor(const Descriptor& reference, const FaceGrid& reg
       }
     }
   }
-  m = pickBest(dist, wa, wl, region.pitch_mm, cfg.h1);
+  const int best = argminFinite(dist);
+  m = pickBest(dist, best, wa, wl, region.pitch_mm, cfg.h1);
   m.coarse_across_mm = m.across_mm;
   m.coarse_along_mm = m.along_mm;
   if (!m.matched || cfg.refine_grid <= 0 || reference.fine_grid != cfg.refine_grid ||
@@ -573,7 +574,6 @@ DescriptorMatch matchDescriptor(const Descriptor& reference, const FaceGrid& reg
   const FineLayout fl = fineLayout(cfg);
   const int pf = fl.cfg.grid * cellSamples(fl.cfg);
   const int na = 2 * wa + 1;
-  const int best = argminFinite(dist);
   const int bi = best % na - wa, bj = best / na - wl;
   const int nf = 2 * wr + 1;
   std::vector<double> fine(static_cast<size_t>(nf * nf), std::numeric_limits<double>::infinity());
@@ -591,7 +591,7 @@ DescriptorMatch matchDescriptor(const Descriptor& reference, const FaceGrid& reg
   if (fbest < 0) return m;
   const int fi = fbest % nf - wr, fj = fbest / nf - wr;
   if (std::abs(fi) == wr || std::abs(fj) == wr) return m;
-  const DescriptorMatch f = pickBest(fine, wr, wr, region.pitch_mm, std::numeric_limits<double>::infinity());
+  const DescriptorMatch f = pickBest(fine, fbest, wr, wr, region.pitch_mm, std::numeric_limits<double>::infinity());
   m.across_mm = bi * region.pitch_mm + f.across_mm;
   m.along_mm = bj * region.pitch_mm + f.along_mm;
   m.refined = true;
@@ -642,7 +642,7 @@ DescriptorMatch matchSiftBaseline(const FaceGrid& patch, const FaceGrid& region,
     cv::normalize(desc.row(k), dn);
     dist[static_cast<size_t>(kps[static_cast<size_t>(k)].class_id)] = cv::norm(dn, ref_n);
   }
-  return pickBest(dist, wa, wl, region.pitch_mm, h1_sift);
+  return pickBest(dist, argminFinite(dist), wa, wl, region.pitch_mm, h1_sift);
 }
 
 DescriptorLocation locateByDescriptor(const Descriptor& d2d, const FacePlaneView& view,

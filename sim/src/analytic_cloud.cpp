@@ -10,6 +10,8 @@
 #include <sstream>
 #include <utility>
 
+#include "twin_random.hpp"
+
 namespace billetmark::sim {
 namespace {
 
@@ -38,36 +40,6 @@ inline std::pair<double, double> uniform01Pair(std::mt19937_64& rng) {
   return {static_cast<double>(x >> 32) * 0x1.0p-32,
           static_cast<double>(x & 0xFFFFFFFFull) * 0x1.0p-32};
 }
-
-/// Standard normals by Marsaglia's polar form of Box-Muller (no sin/cos): pairs, the second
-/// value cached.
-class GaussianStream {
- public:
-  explicit GaussianStream(std::uint64_t seed) : rng_(seed) {}
-  double next() {
-    if (has_spare_) {
-      has_spare_ = false;
-      return spare_;
-    }
-    double x = 0.0;
-    double y = 0.0;
-    double s = 0.0;
-    do {
-      x = 2.0 * uniform01(rng_) - 1.0;
-      y = 2.0 * uniform01(rng_) - 1.0;
-      s = x * x + y * y;
-    } while (s >= 1.0 || s == 0.0);
-    const double f = std::sqrt(-2.0 * std::log(s) / s);
-    spare_ = y * f;
-    has_spare_ = true;
-    return x * f;
-  }
-
- private:
-  std::mt19937_64 rng_;
-  double spare_ = 0.0;
-  bool has_spare_ = false;
-};
 
 // ---- geometry --------------------------------------------------------------------------------
 
@@ -463,7 +435,7 @@ void renderAnalyticCloud(const AnalyticSceneConfig& config, const BilletPoseOffs
   // the realisation of another.
   std::uint64_t seed_state = seed;
   std::mt19937_64 rng_flying(splitMix64(seed_state));
-  GaussianStream gauss(splitMix64(seed_state));
+  detail::RandomStream gauss(splitMix64(seed_state));  // standard normals, as the twin draws them
   std::mt19937_64 rng_select(splitMix64(seed_state));
   const bool flying = config.flying_pixels_enabled;
   const bool noise = config.noise_enabled;
@@ -484,7 +456,7 @@ void renderAnalyticCloud(const AnalyticSceneConfig& config, const BilletPoseOffs
   for (int v = 0; v < height; ++v) {
     for (int u = 0; u < width; ++u) {
       const std::size_t i = static_cast<std::size_t>(v) * width + u;
-      const double g = noise ? gauss.next() : 0.0;
+      const double g = noise ? gauss.gaussian() : 0.0;
       const auto [u_select, u_depth] =
           select ? uniform01Pair(rng_select) : std::pair<double, double>(0.5, 0.0);
       double z = ideal[i];
