@@ -29,11 +29,6 @@ std::uint64_t splitMix64(std::uint64_t& state) {
   return z ^ (z >> 31);
 }
 
-/// Uniform on [0, 1) with 53 random bits.
-inline double uniform01(std::mt19937_64& rng) {
-  return static_cast<double>(rng() >> 11) * 0x1.0p-53;
-}
-
 /// Two uniforms on [0, 1) with 32 random bits each, from one draw (half the generator cost).
 inline std::pair<double, double> uniform01Pair(std::mt19937_64& rng) {
   const std::uint64_t x = rng();

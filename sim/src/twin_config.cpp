@@ -139,7 +139,8 @@ std::string PhysicsConfig::validate() const {
   nonNegative(p, "end_ramp_depth_m", end_ramp_depth_m, "m");
   nonNegative(p, "roller_lead_in_m", roller_lead_in_m, "m");
   // A roller within the lead-in of a billet end must be one the twin keeps moving.
-  if (finite(roller_lead_in_m) && finite(roller_wake_margin_m) && roller_lead_in_m > roller_wake_margin_m)
+  if (finite(roller_lead_in_m) && finite(roller_wake_margin_m) && roller_wake_margin_m >= 0.0 &&
+      roller_lead_in_m > roller_wake_margin_m)
     p.add("roller_lead_in_m", "must be <= roller_wake_margin_m (" + num(roller_wake_margin_m) + " m), got " +
                                   num(roller_lead_in_m));
   nonNegative(p, "initial_clearance_m", initial_clearance_m, "m");

@@ -193,7 +193,8 @@ TEST(TrialAccuracy, FlawsAtAHeadAndATailAreSeenWholeOnEveryBilletOfATrain) {
 // the detection eye sees the tail, E1 has stood still for up to 0.1 s with the wheel still on
 // the billet; the billet moved on by a count at most meanwhile. That is not a wheel that left
 // the billet first (which moves it on by more than two counts): no alarm. Without that guard
-// the controller said the wheel had left the billet, and added the travel to its length.
+// the controller says so on this seed ("encoder e1 stood still for 0.09 s ... its wheel left the
+// billet first"), and adds the travel to the billet's length.
 TEST(TrialAccuracy, ACreepingLinesStillCountIsNotAWheelThatLeftTheBillet) {
   app::TrialSpec spec = shortLine("fused", {"line.speed_m_s=0.03"});
   sim::EncoderConfig& e1 = spec.line.twin.encoders.at(0);
@@ -209,7 +210,8 @@ TEST(TrialAccuracy, ACreepingLinesStillCountIsNotAWheelThatLeftTheBillet) {
   ASSERT_EQ(r.flaws.size(), 1u);
   const app::FlawResult& f = r.flaws[0];
   ASSERT_TRUE(f.record.has_value()) << f.reason;
-  // Within two of E1's counts (6.3 mm): the count's own quantization at the head and the tail.
+  // The quiet line's tolerances (3 mm on the start, 6 mm on the length) and two of E1's counts
+  // (6.3 mm), its quantization at the head and the tail.
   EXPECT_NEAR(f.record->detection.start_mm, f.truth.start_m * 1e3, 2e3 / counts_per_m + 3.0);
   EXPECT_NEAR(f.record->detection.length_mm, f.truth.length_m * 1e3, 2e3 / counts_per_m + 6.0);
 }
