@@ -23,8 +23,9 @@
 //   the rollers are computed on its exact surface (the section at the contact's distance behind
 //   the head, with bow and twist; the ends' rounded edges ride on over end_ramp_length_m). An
 //   end within PhysicsConfig::roller_lead_in_m (half the contact radius) beyond a roller's
-//   contact line touches the roller's surface there, fallen away from the top by lead^2 / (2 radius): an end that comes
-//   off-centre (a bowed billet's head) rides up the wall instead of arriving inside it.
+//   contact line touches the roller's surface there, fallen away from the top by
+//   lead^2 / (2 radius): an end that comes off-centre (a bowed billet's head) rides up the wall
+//   instead of arriving inside it.
 //   End-to-end contact between billets uses its sharp straight box (Bullet's box-box).
 // - Pushes: see PerturbationConfig. Encoders: a wheel rolling on the billet at the station.
 // - Manipulator: straight-line trapezoidal moves of the chalk tip in M, a pen axis, and a
