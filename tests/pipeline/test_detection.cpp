@@ -471,6 +471,12 @@ TEST(Detection, AMaximumOnTheHalosFlankIsNotAPeakBesideTheLine) {
   }
 }
 
+/// The column of the x_2d = 0 edge in a frame of `s`, signed so that it grows with x_2d: the low
+/// column, or the high one negated when the camera is flipped (x_2d grows toward column 0).
+double originEdge(const HandStream& s, const bm::pipeline::FrameReport& f) {
+  return s.flipped ? -f.edge_hi_px : f.edge_lo_px;
+}
+
 /// Runs `s` with the face's edges tracked: one flaw, at x2d within x_tol, starting and as long as
 /// drawn, and the step's own frame has the edges moved by the step (within edge_tol_px).
 void expectOneFlawThroughTheStep(const HandStream& s, double x2d, double x_tol, double edge_tol_px) {
@@ -485,9 +491,7 @@ void expectOneFlawThroughTheStep(const HandStream& s, double x2d, double x_tol, 
   const auto& frames = d.frames();
   const int k = s.shift_from_frame;
   ASSERT_GT(static_cast<int>(frames.size()), k);
-  // The x_2d = 0 edge is the low column, or the high one when flipped (x_2d grows toward column 0).
-  const auto origin_edge = [&s](const bm::pipeline::FrameReport& f) { return s.flipped ? -f.edge_hi_px : f.edge_lo_px; };
-  EXPECT_NEAR(origin_edge(frames[static_cast<size_t>(k)]) - origin_edge(frames[static_cast<size_t>(k - 1)]),
+  EXPECT_NEAR(originEdge(s, frames[static_cast<size_t>(k)]) - originEdge(s, frames[static_cast<size_t>(k - 1)]),
               s.shift_mm / HandStream::kMmPerPx, edge_tol_px);
 }
 
@@ -594,8 +598,6 @@ TEST(Detection, AnUnbalancedPairIsAMisreadEdgeUntilTheNextFrameFindsItToo) {
     s.line_start = 240.0;  // in frame 6, after the step has been taken either way
     s.line_length = 40.0;
     SCOPED_TRACE("step " + std::to_string(shift) + " mm" + (flipped ? ", camera flipped" : ""));
-    // The x_2d = 0 edge is the low column, or the high one when flipped.
-    const auto origin_edge = [&s](const bm::pipeline::FrameReport& f) { return s.flipped ? -f.edge_hi_px : f.edge_lo_px; };
     for (const double balance : {DetectionConfig{}.edge_step_balance, 0.3}) {
       SCOPED_TRACE("balance " + std::to_string(balance));
       DetectionConfig cfg;
@@ -607,7 +609,7 @@ TEST(Detection, AnUnbalancedPairIsAMisreadEdgeUntilTheNextFrameFindsItToo) {
       EXPECT_NEAR(found[0].x2d_mm, x2dSeen(s), 0.2);
       const auto& frames = d.frames();
       ASSERT_GT(frames.size(), 5u);
-      const double moved5 = origin_edge(frames[5]) - origin_edge(frames[3]);
+      const double moved5 = originEdge(s, frames[5]) - originEdge(s, frames[3]);
       EXPECT_NEAR(moved5, shift / HandStream::kMmPerPx, 5.0);
       const bool step_in_its_frame = std::isfinite(frames[4].edge_lo_px) && std::isfinite(frames[4].edge_hi_px);
       EXPECT_EQ(step_in_its_frame, balance < 0.44) << "frame 4: " << frames[4].edge_lo_px << ", " << frames[4].edge_hi_px;
