@@ -28,7 +28,10 @@ constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 /// camera.
 constexpr double kRetirePastChalkM = hal::SimLine::kAuditMarginM + 2.0;
 /// A reported flaw, or a rejected candidate, is the true flaw's when on its billet and face,
-/// within this across the face and, along it, of its start (a candidate: of its extent), mm.
+/// within this across the face, and its extent along meets the true one's widened by
+/// kMatchAlongMm, mm. Of several reported flaws, the one whose start is nearest is the match (the
+/// others are false detections): along the travel the report may be off by what the encoders
+/// slipped, and the audit shows that as the chalk's start and end offsets, not as a flaw missed.
 constexpr double kMatchAcrossMm = 5.0;
 constexpr double kMatchAlongMm = 30.0;
 /// Random flaws on one billet lie at least this far apart along it, m.
@@ -708,15 +711,21 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
       FlawResult fr;
       fr.billet = b;
       fr.truth = t;
-      // The controller's flaw for this one: same billet and face, x and start close.
+      // The controller's flaw for this one: same billet and face, x close, extents meeting.
+      std::optional<size_t> match;
+      const double t_start = t.start_m * 1e3, t_end = (t.start_m + t.length_m) * 1e3;
       for (size_t i = 0; i < ctl.flaws().size(); ++i) {
         const line::FlawRecord& r = ctl.flaws()[i];
         if (used[i] || r.billet != b || static_cast<int>(r.detection.face) != static_cast<int>(t.face)) continue;
         if (std::abs(r.detection.x2d_mm - t.across_m * 1e3) > kMatchAcrossMm) continue;
-        if (std::abs(r.detection.start_mm - t.start_m * 1e3) > kMatchAlongMm) continue;
-        fr.record = r;
-        used[i] = 1;
-        break;
+        const double r_start = r.detection.start_mm, r_end = r_start + r.detection.length_mm;
+        if (r_start > t_end + kMatchAlongMm || r_end < t_start - kMatchAlongMm) continue;
+        if (!match || std::abs(r_start - t_start) < std::abs(ctl.flaws()[*match].detection.start_mm - t_start))
+          match = i;
+      }
+      if (match) {
+        fr.record = ctl.flaws()[*match];
+        used[*match] = 1;
       }
       std::vector<line::ChalkSample> chalk;
       if (fr.record && fr.record->t_press_s > 0) {
@@ -958,6 +967,12 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.line.chalk_sensor_fail_probability = s.chalk_sensor_fail_probability;
   t.line.camera2d_drop_probability = s.camera2d_drop_probability;
   t.line.camera3d.noise_sigma_m = s.depth_noise_mm * 1e-3;
+  for (std::size_t n = 0; n < t.line.twin.encoders.size() && n < 2; ++n) {  // E1, E2
+    sim::EncoderConfig& e = t.line.twin.encoders[n];
+    e.slip_fraction = n == 0 ? s.e1_slip_fraction : s.e2_slip_fraction;
+    e.slip_sigma = n == 0 ? s.e1_slip_sigma : s.e2_slip_sigma;
+    e.slip_correlation_length_m = s.encoder_slip_correlation_m;
+  }
   t.line.camera3d.intensity_gain = s.intensity_gain;
   t.line.camera_a.gain_db = t.line.camera_b.gain_db = s.mt_gain_db;
   t.billet.length_m = s.billet_length_m;

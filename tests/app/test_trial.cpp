@@ -216,6 +216,32 @@ TEST(TrialAccuracy, ACreepingLinesStillCountIsNotAWheelThatLeftTheBillet) {
   EXPECT_NEAR(f.record->detection.length_mm, f.truth.length_m * 1e3, 2e3 / counts_per_m + 6.0);
 }
 
+// E1's wheel slips 1.2% of the travel (a wet wheel) and E2's does not: the flaw 3.5 m behind
+// the head is reported 42 mm short of where it starts, and tracked to the chalk by E2 from there,
+// so the chalk starts and ends that much early. The audit matches the reported flaw to the true
+// one by their extents and shows the slip as the chalk's start and end offsets. Before, it
+// matched by the start within 30 mm: the flaw was "not detected" and its report a false
+// detection, though the chalk lay on it.
+TEST(TrialAccuracy, AnEncoderThatSlipsShowsAsTheChalksOffsetsNotAsAFlawMissed) {
+  app::TrialSpec spec = shortLine("fused", {"sensors.e1_slip_fraction=0.012"});
+  spec.flaws[0].start_m = 3.5;
+  const app::TrialResult r = calibrateAndRun(spec);
+  ASSERT_EQ(r.error, "");
+  ASSERT_EQ(r.flaws.size(), 1u);
+  const app::FlawResult& f = r.flaws[0];
+  ASSERT_TRUE(f.record.has_value()) << f.reason;
+  EXPECT_TRUE(r.false_detections.empty());
+  const double short_by_mm = f.truth.start_m * 1e3 - f.record->detection.start_mm;
+  EXPECT_NEAR(short_by_mm, 0.012 * f.truth.start_m * 1e3, 5.0);
+  EXPECT_GT(short_by_mm, 30.0) << "beyond the audit's old gate on the start";
+  EXPECT_EQ(f.outcome, "marked") << f.reason;
+  // The chalk starts the overdraw before the reported start, and ends it past the reported end.
+  EXPECT_NEAR(f.deviation.start_offset_m, -short_by_mm * 1e-3 - spec.controller.overdraw_m, 0.006);
+  EXPECT_LT(f.deviation.end_offset_m, 0.0) << "the chalk ends short of the true end";
+  EXPECT_FALSE(f.deviation.fully_covered) << f.deviation.covered_fraction;
+  EXPECT_LT(f.deviation.mean_abs_dev_m, 0.001) << "across the face the chalk is on the flaw";
+}
+
 // 2D frames triggered further apart than they reach along the billet (about 100 mm each): the
 // stretches between them are in no frame, and the run says so, once per camera and billet.
 // Before, nothing did: on the nominal billet, every 150 mm, 1 of 4 flaws was missed, none fully
@@ -795,6 +821,31 @@ TEST(TrialSpecFromScenario, DescriptorAndFusionKeysReachBothEndsOfTheMatch) {
     } catch (const scenarios::ConfigError& e) {
       EXPECT_NE(std::string(e.what()).find(bad.substr(0, bad.find('='))), std::string::npos) << e.what();
     }
+  }
+}
+
+TEST(TrialSpecFromScenario, TheWheelsSlipReachesEachEncoder) {
+  const app::TrialSpec spec = app::scenarioTrialSpec(scenarios::loadScenario(
+      std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml",
+      {"sensors.e1_slip_fraction=0.002", "sensors.e1_slip_sigma=0.001", "sensors.e2_slip_fraction=0.003",
+       "sensors.e2_slip_sigma=0.0005", "sensors.encoder_slip_correlation_m=2"}));
+  ASSERT_EQ(spec.line.twin.encoders.size(), 2u);
+  const sim::EncoderConfig& e1 = spec.line.twin.encoders[0];
+  const sim::EncoderConfig& e2 = spec.line.twin.encoders[1];
+  EXPECT_EQ(e1.name, "E1");
+  EXPECT_EQ(e2.name, "E2");
+  EXPECT_DOUBLE_EQ(e1.slip_fraction, 0.002);
+  EXPECT_DOUBLE_EQ(e1.slip_sigma, 0.001);
+  EXPECT_DOUBLE_EQ(e2.slip_fraction, 0.003);
+  EXPECT_DOUBLE_EQ(e2.slip_sigma, 0.0005);
+  EXPECT_DOUBLE_EQ(e1.slip_correlation_length_m, 2.0);
+  EXPECT_DOUBLE_EQ(e2.slip_correlation_length_m, 2.0);
+  // By default neither wheel slips.
+  const app::TrialSpec nominal =
+      app::scenarioTrialSpec(scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml"));
+  for (const sim::EncoderConfig& e : nominal.line.twin.encoders) {
+    EXPECT_EQ(e.slip_fraction, 0.0) << e.name;
+    EXPECT_EQ(e.slip_sigma, 0.0) << e.name;
   }
 }
 

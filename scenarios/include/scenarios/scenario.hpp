@@ -84,6 +84,12 @@ struct Scenario {
   bool chalk_sensor = true;           ///< the chalk holder's travel sensor is fitted
   double chalk_sensor_fail_probability = 0.0;  ///< share of its readings that time out
   double depth_noise_mm = 0.1;
+  /// The measuring wheels of E1 and E2 (the twin's sim::EncoderConfig): the mean share of the
+  /// billet's travel each does not roll (a wet or worn wheel; its counts per mm stay the calibrated
+  /// ones), the slip's standard deviation about it, and how far along the travel it stays alike.
+  double e1_slip_fraction = 0.0, e1_slip_sigma = 0.0;
+  double e2_slip_fraction = 0.0, e2_slip_sigma = 0.0;
+  double encoder_slip_correlation_m = 0.5;
   double intensity_gain = 1.6;        ///< the 3D camera's own light (lighting change)
   double mt_gain_db = 0.0;            ///< the 2D cameras' gain
   double detection_max_width_mm = 6.0;  ///< 2D indications wider than this are not flaws
