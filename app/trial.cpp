@@ -1000,6 +1000,9 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.fixed_latency_s = s.fixed_latency_ms * 1e-3;
   t.controller.latency_quantum_s = s.latency_quantum_ms * 1e-3;
   t.controller.pose_refresh = s.pose_refresh;
+  t.controller.e1_scale_from_e2 = s.e1_scale_from_e2;
+  t.controller.e1_scale_min_travel_m = s.e1_scale_min_travel_m;
+  t.controller.e1_scale_max_deviation = s.e1_scale_max_deviation;
   t.controller.chalk_offset_m = s.chalk_offset_m;
   t.line.twin.line.chalk_y_m = t.line.camera3d.T_world_camera.translation().y() + s.chalk_offset_m;
   // The manipulator stands at the chalk station: it moves with line.chalk_offset_m, or every

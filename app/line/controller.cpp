@@ -186,6 +186,12 @@ struct BilletTrack {
   /// Its head reached the 3D camera's eye while E2 did not answer: it cannot be placed there,
   /// and the next head seen there is the next billet's.
   bool e2_head_lost = false;
+  /// controller.e1_scale_from_e2: E1's travel per metre of E2's over the stretch both wheels
+  /// rolled on this billet (1 until measured), both counts where that stretch began, and whether
+  /// a scale beyond the limit was said.
+  double e1_per_e2 = 1.0;
+  std::optional<std::int64_t> common_e1_0, common_e2_0;
+  bool e1_scale_said = false;
   std::unique_ptr<pipeline::FlawDetector> det_a, det_b;
   bool detection_finished = false;
 };
@@ -291,6 +297,9 @@ std::string ControllerConfig::validate() const {
     s << "controller.tail_frames_grace_s must be in [0, 10]; ";
   if (!(coverage_tolerance_mm >= 0.0)) s << "controller.coverage_tolerance_mm must be >= 0; ";
   if (!(e1_standstill_s > 0.0)) s << "controller.e1_standstill_s must be > 0; ";
+  if (!(e1_scale_min_travel_m > 0.0)) s << "controller.e1_scale_min_travel_m must be > 0; ";
+  if (!(e1_scale_max_deviation > 0.0 && e1_scale_max_deviation < 0.5))
+    s << "controller.e1_scale_max_deviation must be in (0, 0.5); ";
   if (!(overdraw_m >= 0.0)) s << "controller.overdraw_m must be >= 0; ";
   if (!(pen_lead_s >= 0.0)) s << "controller.pen_lead_s must be >= 0; ";
   if (!(lift_lead_s >= 0.0)) s << "controller.lift_lead_s must be >= 0; ";
@@ -352,6 +361,7 @@ struct LineController::Impl {
   static constexpr double kLatchMaxSpeedMps = 5.0;
   std::int64_t e1_seen = 0;  ///< E1's count when it last moved while the detection eye saw a billet
   double e1_seen_s = 0.0;    ///< ... and when
+  std::optional<std::int64_t> e1_tick;  ///< E1 read this tick while the detection eye saw a billet
   bool a_tail_left_e2 = false;  ///< some billet's tail has left E2 (BilletTrack::e2_tail)
   int next_billet = 0, next_flaw = 1;
   bool camera3d_busy = false;
@@ -522,15 +532,59 @@ struct LineController::Impl {
     return read_now;
   }
 
-  /// Head of billet b past the 3D camera's plane y_3d = 0, m (nullopt before it got there).
+  /// Head of billet b past the 3D camera's plane y_3d = 0, m (nullopt before it got there), in
+  /// E1's units (the flaws' positions on the billet are E1's): E2's travel times b.e1_per_e2.
   std::optional<double> pastCamera3d(const BilletTrack& b, std::int64_t e2) const {
     if (!b.e2_head) return std::nullopt;
-    if (b.e2_tail) return pastCamera3dAtTail(b) + b.e2_tail_speed_m_s * std::max(0.0, dev.clock->nowS() - b.e2_tail_s);
-    return static_cast<double>(e2 - *b.e2_head) / cpmE2() - cfg.camera3d_offset_m;
+    if (b.e2_tail) {
+      return pastCamera3dAtTail(b) +
+             b.e1_per_e2 * b.e2_tail_speed_m_s * std::max(0.0, dev.clock->nowS() - b.e2_tail_s);
+    }
+    return b.e1_per_e2 * (static_cast<double>(e2 - *b.e2_head) / cpmE2() - cfg.camera3d_offset_m);
   }
-  /// Head of billet b past the 3D camera's plane when its tail left E2 (b.e2_head and e2_tail set).
+  /// Head of billet b past the 3D camera's plane when its tail left E2 (b.e2_head and e2_tail
+  /// set), in E1's units.
   double pastCamera3dAtTail(const BilletTrack& b) const {
-    return static_cast<double>(*b.e2_tail - *b.e2_head) / cpmE2() - cfg.camera3d_offset_m;
+    return b.e1_per_e2 * (static_cast<double>(*b.e2_tail - *b.e2_head) / cpmE2() - cfg.camera3d_offset_m);
+  }
+  /// The chalk's distance past the 3D camera in E1's units on billet b (pastCamera3d's).
+  double chalkOffset(const BilletTrack& b) const { return b.e1_per_e2 * cfg.chalk_offset_m; }
+  double chalkOffset(const FlawRecord& r) const {
+    for (const auto& b : billets)
+      if (b.index == r.billet) return chalkOffset(b);
+    return cfg.chalk_offset_m;
+  }
+
+  /// controller.e1_scale_from_e2: the last billet the detection eye sees, while E2 rolls on it
+  /// too, gets E1's travel per metre of E2's over the stretch since both first rolled on it.
+  /// e1: E1's count read this tick while the eye saw a billet (nullopt: not read).
+  void measureE1Scale(std::optional<std::int64_t> e1, std::int64_t e2) {
+    if (!cfg.e1_scale_from_e2 || !e1 || !eye_detection || billets.empty()) return;
+    BilletTrack& b = billets.back();
+    if (b.e1_tail || !b.e2_head || b.e2_tail) return;  // not under both wheels
+    if (!b.common_e1_0) {
+      b.common_e1_0 = *e1;
+      b.common_e2_0 = e2;
+      return;
+    }
+    const double d1 = static_cast<double>(*e1 - *b.common_e1_0) / cpmE1();
+    const double d2 = static_cast<double>(e2 - *b.common_e2_0) / cpmE2();
+    if (d2 < cfg.e1_scale_min_travel_m) return;
+    const double scale = d1 / d2;
+    if (std::abs(scale - 1.0) <= cfg.e1_scale_max_deviation) {
+      b.e1_per_e2 = scale;
+      return;
+    }
+    b.e1_per_e2 = 1.0;
+    if (!b.e1_scale_said) {
+      std::ostringstream m;
+      m << std::fixed << std::setprecision(2) << "encoders " << dev.e1->name() << " and " << dev.e2->name()
+        << " disagree on billet " << b.index << ": " << d1 << " m against " << d2
+        << " m of travel while both rolled on it, beyond the " << cfg.e1_scale_max_deviation * 100.0
+        << "% limit; a wheel slips or a counts-per-mm setting is wrong, and its flaws are tracked by E2 unscaled";
+      alarms.push_back(m.str());
+      b.e1_scale_said = true;
+    }
   }
 
   BilletTrack* billetByIndex(int index) {
@@ -795,8 +849,10 @@ struct LineController::Impl {
       if (!now) detection_clear_s = dev.clock->nowS();
     }
     // While the eye sees a billet, when E1 last moved (its wheel may leave the billet first).
+    e1_tick.reset();
     if (eye_detection) {
       const auto c = readCount(dev.e1);
+      e1_tick = c;
       if (c && *c != e1_seen) {
         e1_seen = *c;
         e1_seen_s = dev.clock->nowS();
@@ -931,7 +987,7 @@ struct LineController::Impl {
   /// Travel past the 3D camera at which the pen must touch for flaw `r` (its start at the chalk,
   /// less the overdraw).
   double pressAt(const FlawRecord& r) const {
-    return r.detection.start_mm * 1e-3 + cfg.chalk_offset_m - cfg.overdraw_m;
+    return r.detection.start_mm * 1e-3 + chalkOffset(r) - cfg.overdraw_m;
   }
   /// Targets in M moved into the surface along the tool by the press depth (the compliant
   /// holder takes it up).
@@ -991,7 +1047,7 @@ struct LineController::Impl {
       // A result must come while it can still move the chalk: before the press, or (tracking)
       // before the lift.
       const double end = (r.detection.start_mm + r.detection.length_mm) * 1e-3;
-      const double to_lift_s = (end + cfg.chalk_offset_m + cfg.overdraw_m - cfg.lift_lead_s * v - *past) / v;
+      const double to_lift_s = (end + chalkOffset(*b) + cfg.overdraw_m - cfg.lift_lead_s * v - *past) / v;
       const double left_s = tracking ? to_lift_s : to_press_s;
       if (b->e1_tail && *past > static_cast<double>(*b->e1_tail - b->e1_head) / cpmE1() - 0.1) {
         if (r.refreshes == 0) r.refresh_note = "no refresh: the section under the 3D camera is off the billet";
@@ -1123,7 +1179,7 @@ struct LineController::Impl {
       rate /= static_cast<double>(rates.size());
       const double start = r.detection.start_mm * 1e-3;
       const double passed =
-          w.stage == Stage::kPressing ? std::clamp(past_now - (start + cfg.chalk_offset_m), 0.0, r.detection.length_mm * 1e-3) : 0.0;
+          w.stage == Stage::kPressing ? std::clamp(past_now - (start + chalkOffset(r)), 0.0, r.detection.length_mm * 1e-3) : 0.0;
       const double behind_m = pr.past_m - w.frame0_past_m - passed;
       const Eigen::Matrix3d turn = Eigen::AngleAxisd(rate * behind_m, F1.R.col(1)).toRotationMatrix();
       F1.origin = F1.axis_point + turn * (F1.origin - F1.axis_point);
@@ -1420,7 +1476,7 @@ struct LineController::Impl {
         if (const double due_s = (press_at - lead_m - *past) / std::max(1e-3, lineSpeed()); due_s > kPenSlackS) {
           wakeForPen(now, due_s);
         } else {
-          if (*past > end + cfg.chalk_offset_m) {
+          if (*past > end + chalkOffset(*b)) {
             manipulator_owner = -1;
             unmark(w, "the flaw passed the chalk before the manipulator was ready");
             continue;
@@ -1432,7 +1488,7 @@ struct LineController::Impl {
             continue;
           }
           // Where the chalk would touch down: the billet moves on while the pen goes down.
-          if (const double late_m = *past + lead_m - (start + cfg.chalk_offset_m); late_m > cfg.max_late_start_m) {
+          if (const double late_m = *past + lead_m - (start + chalkOffset(*b)); late_m > cfg.max_late_start_m) {
             // A chalk begun in mid-flaw would hide where the flaw starts (and a line detected
             // along the whole billet would hold the chalk from every flaw behind it).
             manipulator_owner = -1;
@@ -1445,7 +1501,7 @@ struct LineController::Impl {
           if (r.t_result_s > 0 && r.t_result_s > now) r.late = true;
           dev.manipulator->penDown();
           // The chalk's holder is read from where the chalk lands (a late start lands in the flaw).
-          w.chalk_from_m = std::max(start, *past + lead_m - cfg.chalk_offset_m);
+          w.chalk_from_m = std::max(start, *past + lead_m - chalkOffset(*b));
           w.pen_down = true;
           r.t_press_s = now;
           w.stage = Stage::kPressing;
@@ -1454,7 +1510,7 @@ struct LineController::Impl {
       if (w.stage == Stage::kPressing && past) {
         if (r.targets_m.size() > 1 && w.points_along_m.size() == r.targets_m.size()) {
           // Mode line: follow the measured line between the relocalized points.
-          const double along = *past - cfg.chalk_offset_m;
+          const double along = *past - chalkOffset(*b);
           size_t i = 0;
           while (i + 2 < w.points_along_m.size() && along > w.points_along_m[i + 1]) ++i;
           const double a0 = w.points_along_m[i], a1 = w.points_along_m[i + 1];
@@ -1465,7 +1521,7 @@ struct LineController::Impl {
             moveArm(target);
           }
         }
-        if (const double along = *past - cfg.chalk_offset_m; along >= w.chalk_from_m && along <= end) {
+        if (const double along = *past - chalkOffset(*b); along >= w.chalk_from_m && along <= end) {
           if (const double c = readChalk(r); c > 0.0) w.chalk_compression_last_m = c;
         }
         // The chalk leaves the surface once the retracting tip has taken up the holder's
@@ -1475,12 +1531,13 @@ struct LineController::Impl {
         double lift_lead_s = 0.0;
         if (w.chalk_compression_last_m > 0.0 && cfg.press_depth_m > 0.0)
           lift_lead_s = cfg.lift_lead_s * std::min(w.chalk_compression_last_m / cfg.press_depth_m, kMaxLiftLeadScale);
-        const double lift_at = end + cfg.chalk_offset_m + cfg.overdraw_m - lift_lead_s * lineSpeed();
+        const double lift_at = end + chalkOffset(*b) + cfg.overdraw_m - lift_lead_s * lineSpeed();
         if (const double due_s = (lift_at - *past) / std::max(1e-3, lineSpeed()); due_s > kPenSlackS) {
           wakeForPen(now, due_s);
         } else {
           dev.manipulator->penUp();
           r.t_lift_s = now;
+          r.e1_per_e2 = b->e1_per_e2;
           manipulator_owner = -1;
           if (const std::string miss = judgeStroke(r); !miss.empty()) {
             unmark(w, miss);
@@ -1674,6 +1731,7 @@ std::string LineController::run(double t_end_s, const std::function<bool()>& don
     const auto e2 = m.readCount(m.dev.e2);
     if (e2) {
       m.updateSpeed(now, *e2);
+      m.measureE1Scale(m.e1_tick, *e2);
       m.stepWork(now, *e2);
       m.stepRefresh(now, *e2);
       m.stepMarking(m.dev.clock->nowS(), *e2);

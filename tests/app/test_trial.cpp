@@ -242,6 +242,74 @@ TEST(TrialAccuracy, AnEncoderThatSlipsShowsAsTheChalksOffsetsNotAsAFlawMissed) {
   EXPECT_LT(f.deviation.mean_abs_dev_m, 0.001) << "across the face the chalk is on the flaw";
 }
 
+// The same slip of E1, 1%, on a 14 m billet, with line.e1_scale_from_e2: while both wheels roll
+// on the billet (its head past E2 at the 3D camera, its tail not yet past E1), E1's travel per
+// metre of E2's is measured, and the billet is tracked past the 3D camera in E1's units. A flaw
+// 9 m behind the head, reported 90 mm short of its start, is chalked from the overdraw before
+// it as on a line whose wheels do not slip; without the scale the chalk starts 90 mm early.
+TEST(TrialAccuracy, E1sScaleMeasuredAgainstE2TakesItsSlipOutOfTheTracking) {
+  const std::vector<std::string> slip = {"billet.length_m=14", "sensors.e1_slip_fraction=0.01",
+                                         "sensors.e2_slip_fraction=0.001"};
+  std::vector<std::string> scaled = slip;
+  scaled.push_back("line.e1_scale_from_e2=true");
+  for (const bool on : {false, true}) {
+    SCOPED_TRACE(on ? "scaled" : "unscaled");
+    app::TrialSpec spec = shortLine("fused", on ? scaled : slip);
+    spec.flaws[0].start_m = 9.0;
+    const app::TrialResult r = calibrateAndRun(spec);
+    ASSERT_EQ(r.error, "");
+    for (const std::string& a : r.alarms) ADD_FAILURE() << a;
+    ASSERT_EQ(r.flaws.size(), 1u);
+    const app::FlawResult& f = r.flaws[0];
+    ASSERT_TRUE(f.record.has_value()) << f.reason;
+    EXPECT_EQ(f.outcome, "marked") << f.reason;
+    EXPECT_NEAR(f.truth.start_m * 1e3 - f.record->detection.start_mm, 90.0, 5.0) << "E1 reports it short";
+    if (on) {
+      // (1 - 0.01) / (1 - 0.001), to E1's and E2's quantization over the metres they shared.
+      EXPECT_NEAR(f.record->e1_per_e2, 0.99 / 0.999, 2e-4);
+      // What is left: E2's slip over the chalk offset (1.8 mm), and the quiet line's millimetre.
+      EXPECT_NEAR(f.deviation.start_offset_m, -spec.controller.overdraw_m, 0.004);
+      EXPECT_NEAR(f.deviation.end_offset_m, spec.controller.overdraw_m, 0.004);
+      EXPECT_TRUE(f.deviation.fully_covered) << f.deviation.covered_fraction;
+    } else {
+      EXPECT_EQ(f.record->e1_per_e2, 1.0);
+      EXPECT_LT(f.deviation.start_offset_m, -0.080);
+      EXPECT_FALSE(f.deviation.fully_covered) << f.deviation.covered_fraction;
+    }
+  }
+}
+
+// A scale beyond line.e1_scale_max_deviation (E1 slips 2%, the limit set to 1%) is a fault of the
+// wheels, not a scale to track by: said once, and the billet tracked by E2 unscaled. A billet
+// shorter than the stations' distance has no stretch under both wheels and is not rescaled.
+TEST(TrialAccuracy, AnE1ScaleBeyondItsLimitIsSaidAndNotUsed) {
+  app::TrialSpec spec =
+      shortLine("fused", {"billet.length_m=14", "sensors.e1_slip_fraction=0.02", "line.e1_scale_from_e2=true",
+                          "line.e1_scale_max_deviation=0.01"});
+  spec.flaws[0].start_m = 6.0;
+  const app::TrialResult r = calibrateAndRun(spec);
+  ASSERT_EQ(r.error, "");
+  int said = 0;
+  for (const std::string& a : r.alarms) {
+    if (a.find("disagree on billet 0") == std::string::npos) continue;
+    ++said;
+    EXPECT_NE(a.find("beyond the 1.00% limit"), std::string::npos) << a;
+    EXPECT_NE(a.find("tracked by E2 unscaled"), std::string::npos) << a;
+  }
+  EXPECT_EQ(said, 1) << "once for the billet";
+  ASSERT_EQ(r.flaws.size(), 1u);
+  ASSERT_TRUE(r.flaws[0].record.has_value()) << r.flaws[0].reason;
+  EXPECT_EQ(r.flaws[0].record->e1_per_e2, 1.0);
+
+  app::TrialSpec short_billet = shortLine("fused", {"sensors.e1_slip_fraction=0.01", "line.e1_scale_from_e2=true"});
+  const app::TrialResult s = calibrateAndRun(short_billet);
+  ASSERT_EQ(s.error, "");
+  ASSERT_EQ(s.flaws.size(), 1u);
+  ASSERT_TRUE(s.flaws[0].record.has_value()) << s.flaws[0].reason;
+  EXPECT_EQ(s.flaws[0].record->e1_per_e2, 1.0);
+  EXPECT_EQ(s.flaws[0].outcome, "marked") << s.flaws[0].reason;
+}
+
 // 2D frames triggered further apart than they reach along the billet (about 100 mm each): the
 // stretches between them are in no frame, and the run says so, once per camera and billet.
 // Before, nothing did: on the nominal billet, every 150 mm, 1 of 4 flaws was missed, none fully
@@ -734,6 +802,9 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_TRUE(defaults.line.e1_at_detection_eye);
   EXPECT_TRUE(defaults.line.latch_eyes);
   EXPECT_DOUBLE_EQ(defaults.controller.latch_retry_s, base.latch_retry_s);
+  EXPECT_FALSE(defaults.controller.e1_scale_from_e2);
+  EXPECT_DOUBLE_EQ(defaults.controller.e1_scale_min_travel_m, base.e1_scale_min_travel_m);
+  EXPECT_DOUBLE_EQ(defaults.controller.e1_scale_max_deviation, base.e1_scale_max_deviation);
 
   const app::TrialSpec set = app::scenarioTrialSpec(scenarios::loadScenario(
       nominal, {"marking.overdraw_mm=8", "marking.pen_lead_ms=220", "marking.lift_lead_ms=35", "marking.move_speed_m_s=0.6",
@@ -744,7 +815,8 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
                 "detection.edge_step_balance=0.7",
                 "detection.tail_frames_grace_ms=400", "detection.coverage_tolerance_mm=5", "detection.e1_standstill_ms=20",
                 "sensors.trigger_from_head=false", "sensors.e1_at_detection_eye=false",
-                "sensors.latch_eyes=false"}));
+                "sensors.latch_eyes=false", "line.e1_scale_from_e2=true", "line.e1_scale_min_travel_m=1.5",
+                "line.e1_scale_max_deviation=0.02"}));
   EXPECT_DOUBLE_EQ(set.controller.overdraw_m, 0.008);
   EXPECT_DOUBLE_EQ(set.controller.pen_lead_s, 0.22);
   EXPECT_DOUBLE_EQ(set.controller.lift_lead_s, 0.035);
@@ -772,6 +844,9 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_FALSE(set.line.trigger_from_head);
   EXPECT_FALSE(set.line.e1_at_detection_eye);
   EXPECT_FALSE(set.line.latch_eyes);
+  EXPECT_TRUE(set.controller.e1_scale_from_e2);
+  EXPECT_DOUBLE_EQ(set.controller.e1_scale_min_travel_m, 1.5);
+  EXPECT_DOUBLE_EQ(set.controller.e1_scale_max_deviation, 0.02);
   EXPECT_EQ(set.controller.validate(), "");
 }
 

@@ -109,10 +109,14 @@ TEST(Controller, ConfigurationIsCheckedByName) {
   c.tail_frames_grace_s = -0.1;
   c.coverage_tolerance_mm = std::nan("");
   c.e1_standstill_s = 0;
+  c.e1_scale_min_travel_m = 0;
+  c.e1_scale_max_deviation = 0.5;
   const std::string e = c.validate();
   EXPECT_NE(e.find("controller.tail_frames_grace_s"), std::string::npos);
   EXPECT_NE(e.find("controller.coverage_tolerance_mm"), std::string::npos);
   EXPECT_NE(e.find("controller.e1_standstill_s"), std::string::npos);
+  EXPECT_NE(e.find("controller.e1_scale_min_travel_m"), std::string::npos);
+  EXPECT_NE(e.find("controller.e1_scale_max_deviation"), std::string::npos);
   EXPECT_NE(e.find("controller.chalk_offset_m"), std::string::npos);
   EXPECT_NE(e.find("controller.tick_s"), std::string::npos);
   EXPECT_NE(e.find("h2"), std::string::npos);

@@ -58,13 +58,21 @@ TEST(Scenario, ShippedFilesLoadAndInheritTheNominalLine) {
   const std::string dir = BILLETMARK_SCENARIO_DIR;
   for (const char* f : {"nominal", "nominal_none", "fig9", "vibration_low", "vibration_medium", "vibration_high",
                         "rotation", "lateral_drift", "lighting_change", "fast_line_1ms", "fast_line_2ms",
-                        "sensor_dropout", "back_to_back", "two_flaws", "billet_ends"}) {
+                        "sensor_dropout", "back_to_back", "two_flaws", "billet_ends", "wheel_slip",
+                        "wheel_slip_unscaled"}) {
     const auto s = loadScenario(dir + "/" + f + ".yaml");
     EXPECT_EQ(s.name, f);
     EXPECT_GT(s.roller_height_sigma_mm, 0.0) << f;  // every one builds on the nominal line
   }
   EXPECT_EQ(loadScenario(dir + "/nominal_none.yaml").mode, "none");
   EXPECT_DOUBLE_EQ(loadScenario(dir + "/fast_line_2ms.yaml").speed_m_s, 2.0);
+  const auto slip = loadScenario(dir + "/wheel_slip.yaml");
+  EXPECT_DOUBLE_EQ(slip.e1_slip_fraction, 0.003);
+  EXPECT_DOUBLE_EQ(slip.e2_slip_fraction, 0.0);
+  EXPECT_TRUE(slip.e1_scale_from_e2);
+  const auto unscaled = loadScenario(dir + "/wheel_slip_unscaled.yaml");
+  EXPECT_DOUBLE_EQ(unscaled.e1_slip_fraction, 0.003);
+  EXPECT_FALSE(unscaled.e1_scale_from_e2);
 }
 
 TEST(Scenario, FlawsAtTheEndsAndTheAlarmsBound) {
