@@ -78,7 +78,9 @@ Json flawJson(const FlawResult& f, int trial) {
     if (r.x2d_perspective_mm) j["x2d_perspective_mm"] = rounded(*r.x2d_perspective_mm, 1e-4);
     if (r.mt_section_roll_deg) j["mt_section_roll_deg"] = rounded(*r.mt_section_roll_deg, 1e-4);
     if (!r.x2d_note.empty()) j["x2d_note"] = r.x2d_note;
-    if (r.e1_per_e2 != 1.0) j["e1_per_e2"] = rounded(r.e1_per_e2, 1e-6);  // line.e1_scale_from_e2
+    if (!r.e1_scale_note.empty()) {  // line.e1_scale_from_e2
+      j["e1_scale"] = {{"e1_per_e2", rounded(r.e1_per_e2, 1e-6)}, {"note", r.e1_scale_note}};
+    }
     Json lat = Json::object();
     for (const auto& l : r.latencies) lat[l.step + "_ms"] = rounded(l.ms, 1e-3);
     j["latencies"] = lat;

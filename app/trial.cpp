@@ -29,11 +29,14 @@ constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 constexpr double kRetirePastChalkM = hal::SimLine::kAuditMarginM + 2.0;
 /// A reported flaw, or a rejected candidate, is the true flaw's when on its billet and face,
 /// within this across the face, and its extent along meets the true one's widened by
-/// kMatchAlongMm, mm. Of several reported flaws, the one whose start is nearest is the match (the
-/// others are false detections): along the travel the report may be off by what the encoders
-/// slipped, and the audit shows that as the chalk's start and end offsets, not as a flaw missed.
+/// kMatchAlongMm, mm; a reported flaw's start also lies within kMatchAlongMm plus
+/// kMatchAlongShare of the true start's distance from the head of it. Along the travel a report
+/// may be off by what E1's wheel slipped (up to that share), and the audit shows that as the
+/// chalk's start and end offsets, not as a flaw missed. Of several reported flaws, the one whose
+/// start is nearest is the match; the others are false detections.
 constexpr double kMatchAcrossMm = 5.0;
 constexpr double kMatchAlongMm = 30.0;
+constexpr double kMatchAlongShare = 0.02;
 /// Random flaws on one billet lie at least this far apart along it, m.
 constexpr double kFlawClearanceM = 0.35;
 
@@ -720,6 +723,7 @@ TrialResult runTrial(const TrialSpec& spec, const CalibrationOutcome& cal, std::
         if (std::abs(r.detection.x2d_mm - t.across_m * 1e3) > kMatchAcrossMm) continue;
         const double r_start = r.detection.start_mm, r_end = r_start + r.detection.length_mm;
         if (r_start > t_end + kMatchAlongMm || r_end < t_start - kMatchAlongMm) continue;
+        if (std::abs(r_start - t_start) > kMatchAlongMm + kMatchAlongShare * t_start) continue;
         if (!match || std::abs(r_start - t_start) < std::abs(ctl.flaws()[*match].detection.start_mm - t_start))
           match = i;
       }

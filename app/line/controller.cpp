@@ -191,7 +191,9 @@ struct BilletTrack {
   /// a scale beyond the limit was said.
   double e1_per_e2 = 1.0;
   std::optional<std::int64_t> common_e1_0, common_e2_0;
-  bool e1_scale_said = false;
+  std::int64_t common_e1_last = 0;  ///< E1's count at the scale's last update
+  double common_m = 0.0;            ///< E2's travel over the stretch the scale was measured on, m
+  bool e1_scale_refused = false;    ///< a scale beyond the limit came: 1 from then on, said once
   std::unique_ptr<pipeline::FlawDetector> det_a, det_b;
   bool detection_finished = false;
 };
@@ -362,6 +364,7 @@ struct LineController::Impl {
   std::int64_t e1_seen = 0;  ///< E1's count when it last moved while the detection eye saw a billet
   double e1_seen_s = 0.0;    ///< ... and when
   std::optional<std::int64_t> e1_tick;  ///< E1 read this tick while the detection eye saw a billet
+  std::optional<std::int64_t> scale_prev_e1, scale_prev_e2;  ///< measureE1Scale's counts of the tick before
   bool a_tail_left_e2 = false;  ///< some billet's tail has left E2 (BilletTrack::e2_tail)
   int next_billet = 0, next_flaw = 1;
   bool camera3d_busy = false;
@@ -557,34 +560,57 @@ struct LineController::Impl {
 
   /// controller.e1_scale_from_e2: the last billet the detection eye sees, while E2 rolls on it
   /// too, gets E1's travel per metre of E2's over the stretch since both first rolled on it.
-  /// e1: E1's count read this tick while the eye saw a billet (nullopt: not read).
+  /// e1: E1's count read this tick while the eye saw a billet (nullopt: not read). The stretch
+  /// begins at a tick where both wheels moved since the tick before (E2's wheel may meet the head
+  /// after its eye), and the scale is updated only at ticks where E1 moved since its last update:
+  /// a wheel that left the billet before the eye saw the tail (it stands upstream of the eye)
+  /// stands still while E2 goes on, and that stretch is not E1's travel.
   void measureE1Scale(std::optional<std::int64_t> e1, std::int64_t e2) {
+    const std::optional<std::int64_t> prev_e1 = scale_prev_e1, prev_e2 = scale_prev_e2;
+    scale_prev_e1 = e1;
+    scale_prev_e2 = e2;
     if (!cfg.e1_scale_from_e2 || !e1 || !eye_detection || billets.empty()) return;
     BilletTrack& b = billets.back();
-    if (b.e1_tail || !b.e2_head || b.e2_tail) return;  // not under both wheels
+    if (b.e1_tail || !b.e2_head || b.e2_tail || b.e1_scale_refused) return;  // not under both wheels
     if (!b.common_e1_0) {
-      b.common_e1_0 = *e1;
-      b.common_e2_0 = e2;
+      if (prev_e1 && prev_e2 && *e1 != *prev_e1 && e2 != *prev_e2) {
+        b.common_e1_0 = *e1;
+        b.common_e2_0 = e2;
+        b.common_e1_last = *e1;
+      }
       return;
     }
+    if (*e1 == b.common_e1_last) return;
     const double d1 = static_cast<double>(*e1 - *b.common_e1_0) / cpmE1();
     const double d2 = static_cast<double>(e2 - *b.common_e2_0) / cpmE2();
     if (d2 < cfg.e1_scale_min_travel_m) return;
+    b.common_e1_last = *e1;
     const double scale = d1 / d2;
     if (std::abs(scale - 1.0) <= cfg.e1_scale_max_deviation) {
       b.e1_per_e2 = scale;
+      b.common_m = d2;
       return;
     }
+    // Refused for the rest of the billet: a scale that came and went near the limit would move
+    // its flaws' tracking back and forth.
     b.e1_per_e2 = 1.0;
-    if (!b.e1_scale_said) {
-      std::ostringstream m;
-      m << std::fixed << std::setprecision(2) << "encoders " << dev.e1->name() << " and " << dev.e2->name()
-        << " disagree on billet " << b.index << ": " << d1 << " m against " << d2
-        << " m of travel while both rolled on it, beyond the " << cfg.e1_scale_max_deviation * 100.0
-        << "% limit; a wheel slips or a counts-per-mm setting is wrong, and its flaws are tracked by E2 unscaled";
-      alarms.push_back(m.str());
-      b.e1_scale_said = true;
-    }
+    b.e1_scale_refused = true;
+    std::ostringstream m;
+    m << std::fixed << std::setprecision(2) << "encoders " << dev.e1->name() << " and " << dev.e2->name()
+      << " disagree on billet " << b.index << ": " << dev.e1->name() << " read " << std::abs(scale - 1.0) * 100.0
+      << "% " << (scale < 1.0 ? "less" : "more") << " than " << dev.e2->name() << " over " << d2
+      << " m while both rolled on it, beyond the " << cfg.e1_scale_max_deviation * 100.0
+      << "% limit; a wheel slips or a counts-per-mm setting is wrong, and the billet's flaws are tracked by "
+      << dev.e2->name() << "'s count unscaled";
+    alarms.push_back(m.str());
+  }
+  /// What the scale of billet b is, for a flaw's report (controller.e1_scale_from_e2).
+  std::string e1ScaleNote(const BilletTrack& b) const {
+    if (b.e1_scale_refused) return "refused: beyond the limit (see the alarms)";
+    if (b.common_m <= 0.0) return "not measured: no stretch of the billet under both wheels before its flaw was marked";
+    std::ostringstream m;
+    m << std::fixed << std::setprecision(2) << "measured over " << b.common_m << " m under both wheels";
+    return m.str();
   }
 
   BilletTrack* billetByIndex(int index) {
@@ -1014,12 +1040,12 @@ struct LineController::Impl {
   /// the stroke ends.
   void stepRefresh(double now, std::int64_t e2) {
     if (!cfg.pose_refresh || cfg.mode == RelocMode::kNone) return;
-    const double v = std::max(1e-3, lineSpeed());
     for (size_t wi = 0; wi < work.size(); ++wi) {
       Work& w = work[wi];
       FlawRecord& r = records[w.record];
       BilletTrack* b = billetByIndex(r.billet);
       if (!b || w.fallback_none || !w.frame0 || w.points_cam.empty()) continue;
+      const double v = std::max(1e-3, lineSpeed(*b));
       const auto past = pastCamera3d(*b, e2);
       if (!past) continue;
       for (auto it = w.refresh_pending.begin(); it != w.refresh_pending.end();) {
@@ -1241,8 +1267,8 @@ struct LineController::Impl {
               w.frame0_past_m = *past;
               // Deadline: the pen must start down when the start is pen_lead_s from the chalk.
               const double press_at = pressAt(r);
-              r.t_deadline_s = now + (press_at - cfg.pen_lead_s * lineSpeed() - *past) /
-                                         std::max(1e-3, lineSpeed());
+              r.t_deadline_s = now + (press_at - cfg.pen_lead_s * lineSpeed(*b) - *past) /
+                                         std::max(1e-3, lineSpeed(*b));
             }
             w.stage = Stage::kCapturing;
           }
@@ -1334,7 +1360,7 @@ struct LineController::Impl {
       if (past && (w.stage == Stage::kWaitCapture || w.stage == Stage::kCapturing ||
                    w.stage == Stage::kRelocalizing)) {
         const double press_at = pressAt(r);
-        if (*past + cfg.pen_lead_s * lineSpeed() + 0.05 >= press_at) {
+        if (*past + cfg.pen_lead_s * lineSpeed(*b) + 0.05 >= press_at) {
           if (w.stage == Stage::kCapturing && camera3d_owner == wi) camera3d_busy = false;
           w.fallback_none = true;
           r.late = true;
@@ -1453,7 +1479,7 @@ struct LineController::Impl {
             // Still finishing the last move: try again next tick, while there is time.
             manipulator_owner = -1;
             const double press_at = pressAt(r);
-            if (past && *past + cfg.pen_lead_s * lineSpeed() >= press_at + cfg.overdraw_m) {
+            if (past && *past + cfg.pen_lead_s * lineSpeed(*b) >= press_at + cfg.overdraw_m) {
               unmark(w, "manipulator still busy with the previous move when the flaw reached the chalk");
             }
             continue;
@@ -1472,8 +1498,8 @@ struct LineController::Impl {
         }
         if (!past) continue;
         const double press_at = pressAt(r);
-        const double lead_m = cfg.pen_lead_s * lineSpeed();
-        if (const double due_s = (press_at - lead_m - *past) / std::max(1e-3, lineSpeed()); due_s > kPenSlackS) {
+        const double lead_m = cfg.pen_lead_s * lineSpeed(*b);
+        if (const double due_s = (press_at - lead_m - *past) / std::max(1e-3, lineSpeed(*b)); due_s > kPenSlackS) {
           wakeForPen(now, due_s);
         } else {
           if (*past > end + chalkOffset(*b)) {
@@ -1531,13 +1557,14 @@ struct LineController::Impl {
         double lift_lead_s = 0.0;
         if (w.chalk_compression_last_m > 0.0 && cfg.press_depth_m > 0.0)
           lift_lead_s = cfg.lift_lead_s * std::min(w.chalk_compression_last_m / cfg.press_depth_m, kMaxLiftLeadScale);
-        const double lift_at = end + chalkOffset(*b) + cfg.overdraw_m - lift_lead_s * lineSpeed();
-        if (const double due_s = (lift_at - *past) / std::max(1e-3, lineSpeed()); due_s > kPenSlackS) {
+        const double lift_at = end + chalkOffset(*b) + cfg.overdraw_m - lift_lead_s * lineSpeed(*b);
+        if (const double due_s = (lift_at - *past) / std::max(1e-3, lineSpeed(*b)); due_s > kPenSlackS) {
           wakeForPen(now, due_s);
         } else {
           dev.manipulator->penUp();
           r.t_lift_s = now;
           r.e1_per_e2 = b->e1_per_e2;
+          if (cfg.e1_scale_from_e2) r.e1_scale_note = e1ScaleNote(*b);
           manipulator_owner = -1;
           if (const std::string miss = judgeStroke(r); !miss.empty()) {
             unmark(w, miss);
@@ -1639,6 +1666,8 @@ struct LineController::Impl {
   std::int64_t last_e2 = 0;
   double speed_m_s = 0.2;
   double lineSpeed() const { return speed_m_s; }
+  /// The line speed in E1's units on billet b (pastCamera3d's), m/s.
+  double lineSpeed(const BilletTrack& b) const { return b.e1_per_e2 * speed_m_s; }
 
   void updateSpeed(double now, std::int64_t e2) {
     // No billet under E2 once a tail has left it (between billets, after the last): its count

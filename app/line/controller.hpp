@@ -98,9 +98,9 @@ struct ControllerConfig {
   /// E2, its tail not yet past E1), E1's travel per metre of E2's is measured over their common
   /// stretch, and the billet is tracked past the 3D camera and the chalk in E1's units by it:
   /// a wheel that slips (E1's, at the wet MT station, say) moves the flaws' positions on the
-  /// billet, reported by E1, by its slip times the flaw's distance from the head, and the
-  /// tracking then by the difference of the two wheels' slips alone, times the chalk offset.
-  /// Billets shorter than the stations' distance have no common stretch and are not rescaled.
+  /// billet, reported by E1, by its slip times the flaw's distance from the head; tracked so,
+  /// what is left is E2's own slip times the chalk's distance from E2's eye. A billet shorter
+  /// than the eyes' distance plus e1_scale_min_travel_m has no such stretch and is not rescaled.
   bool e1_scale_from_e2 = false;
   double e1_scale_min_travel_m = 0.5;    ///< the common stretch is used from this long on, m
   double e1_scale_max_deviation = 0.05;  ///< a scale further from 1 is a fault, said, and not used
@@ -223,8 +223,9 @@ struct FlawRecord {
   double descriptor_distance = 0.0;
   Outcome outcome = Outcome::kPending;
   /// E1's travel per metre of E2's on this flaw's billet when its pen went up (1: not measured or
-  /// not used; controller.e1_scale_from_e2).
+  /// not used; controller.e1_scale_from_e2), and with that setting on, how it was measured.
   double e1_per_e2 = 1.0;
+  std::string e1_scale_note;
   std::string reason;            ///< for fallbacks and unmarked flaws
   bool late = false;             ///< the result came after the deadline
   double t_detected_s = 0.0, t_capture_s = 0.0, t_result_s = 0.0, t_deadline_s = 0.0;

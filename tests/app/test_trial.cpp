@@ -293,21 +293,50 @@ TEST(TrialAccuracy, AnE1ScaleBeyondItsLimitIsSaidAndNotUsed) {
   for (const std::string& a : r.alarms) {
     if (a.find("disagree on billet 0") == std::string::npos) continue;
     ++said;
+    EXPECT_NE(a.find("e1 read 2.00% less than e2 over"), std::string::npos) << a;
     EXPECT_NE(a.find("beyond the 1.00% limit"), std::string::npos) << a;
-    EXPECT_NE(a.find("tracked by E2 unscaled"), std::string::npos) << a;
+    EXPECT_NE(a.find("tracked by e2's count unscaled"), std::string::npos) << a;
   }
   EXPECT_EQ(said, 1) << "once for the billet";
   ASSERT_EQ(r.flaws.size(), 1u);
-  ASSERT_TRUE(r.flaws[0].record.has_value()) << r.flaws[0].reason;
-  EXPECT_EQ(r.flaws[0].record->e1_per_e2, 1.0);
+  const app::FlawResult& f = r.flaws[0];
+  ASSERT_TRUE(f.record.has_value()) << f.reason;
+  EXPECT_EQ(f.outcome, "marked") << f.reason;
+  EXPECT_EQ(f.record->e1_per_e2, 1.0);
+  EXPECT_NE(f.record->e1_scale_note.find("refused"), std::string::npos) << f.record->e1_scale_note;
+  // Tracked unscaled: the chalk comes 2% of the 6 m early.
+  EXPECT_NEAR(f.deviation.start_offset_m, -0.02 * f.truth.start_m - spec.controller.overdraw_m, 0.006);
 
   app::TrialSpec short_billet = shortLine("fused", {"sensors.e1_slip_fraction=0.01", "line.e1_scale_from_e2=true"});
   const app::TrialResult s = calibrateAndRun(short_billet);
   ASSERT_EQ(s.error, "");
   ASSERT_EQ(s.flaws.size(), 1u);
-  ASSERT_TRUE(s.flaws[0].record.has_value()) << s.flaws[0].reason;
-  EXPECT_EQ(s.flaws[0].record->e1_per_e2, 1.0);
-  EXPECT_EQ(s.flaws[0].outcome, "marked") << s.flaws[0].reason;
+  const app::FlawResult& g = s.flaws[0];
+  ASSERT_TRUE(g.record.has_value()) << g.reason;
+  EXPECT_EQ(g.outcome, "marked") << g.reason;
+  EXPECT_EQ(g.record->e1_per_e2, 1.0);
+  EXPECT_NE(g.record->e1_scale_note.find("not measured"), std::string::npos) << g.record->e1_scale_note;
+  EXPECT_NEAR(g.deviation.start_offset_m, -0.01 * g.truth.start_m - short_billet.controller.overdraw_m, 0.005);
+}
+
+// E1's wheel 0.3 m upstream of the detection eye (not where it belongs): it leaves the billet
+// 0.3 m of travel before the eye sees the tail, and stands still while E2 goes on. That stretch
+// is not E1's travel: the scale is measured up to where E1 last moved, and is E1's slip's, not
+// 0.3 m in 4 m lower (which is also beyond the 5% limit, and would be refused).
+TEST(TrialAccuracy, AnE1ScaleIsNotTakenOverTheStretchItsWheelStoodStill) {
+  app::TrialSpec spec = shortLine("fused", {"billet.length_m=14", "sensors.e1_slip_fraction=0.01",
+                                            "sensors.e1_at_detection_eye=false", "line.e1_scale_from_e2=true"});
+  spec.line.twin.encoders.at(0).y_m = -0.3;
+  spec.flaws[0].start_m = 9.0;
+  const app::TrialResult r = calibrateAndRun(spec);
+  ASSERT_EQ(r.error, "");
+  for (const std::string& a : r.alarms) EXPECT_EQ(a.find("disagree"), std::string::npos) << a;
+  ASSERT_EQ(r.flaws.size(), 1u);
+  const app::FlawResult& f = r.flaws[0];
+  ASSERT_TRUE(f.record.has_value()) << f.reason;
+  EXPECT_EQ(f.outcome, "marked") << f.reason;
+  EXPECT_NEAR(f.record->e1_per_e2, 0.99, 2e-4) << f.record->e1_scale_note;
+  EXPECT_TRUE(f.deviation.fully_covered) << f.deviation.covered_fraction;
 }
 
 // 2D frames triggered further apart than they reach along the billet (about 100 mm each): the

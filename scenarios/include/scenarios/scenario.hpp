@@ -104,9 +104,9 @@ struct Scenario {
   double edge_single_face_ratio = 1.5;    ///< the face's side this many times brighter than the other
   bool x2d_perspective = true;        ///< x_2d through the section's pose from both faces' glow
   bool pose_refresh = false;          ///< a second 3D frame before the chalk (beyond the paper)
-  /// E1's positions tracked in E2's scale, measured while both wheels roll on a billet (beyond
-  /// the paper; line::ControllerConfig::e1_scale_from_e2), from this much common travel on, and
-  /// refused beyond this deviation from 1.
+  /// The billet tracked past the 3D camera in E1's units, by E1's travel per metre of E2's
+  /// measured while both wheels roll on it (beyond the paper; line::ControllerConfig::
+  /// e1_scale_from_e2), from this much common travel on, and refused beyond this deviation from 1.
   bool e1_scale_from_e2 = false;
   double e1_scale_min_travel_m = 0.5;
   double e1_scale_max_deviation = 0.05;
