@@ -10,6 +10,7 @@
 #include <iomanip>
 #include <limits>
 #include <sstream>
+#include <utility>
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
@@ -553,9 +554,8 @@ struct LineController::Impl {
   /// The chalk's distance past the 3D camera in E1's units on billet b (pastCamera3d's).
   double chalkOffset(const BilletTrack& b) const { return b.e1_per_e2 * cfg.chalk_offset_m; }
   double chalkOffset(const FlawRecord& r) const {
-    for (const auto& b : billets)
-      if (b.index == r.billet) return chalkOffset(b);
-    return cfg.chalk_offset_m;
+    const BilletTrack* b = billetByIndex(r.billet);
+    return b ? chalkOffset(*b) : cfg.chalk_offset_m;
   }
 
   /// controller.e1_scale_from_e2: the last billet the detection eye sees, while E2 rolls on it
@@ -613,10 +613,13 @@ struct LineController::Impl {
     return m.str();
   }
 
-  BilletTrack* billetByIndex(int index) {
-    for (auto& b : billets)
+  const BilletTrack* billetByIndex(int index) const {
+    for (const auto& b : billets)
       if (b.index == index) return &b;
     return nullptr;
+  }
+  BilletTrack* billetByIndex(int index) {
+    return const_cast<BilletTrack*>(std::as_const(*this).billetByIndex(index));
   }
 
   void unmark(Work& w, const std::string& why) {
@@ -1665,8 +1668,7 @@ struct LineController::Impl {
   double last_e2_t = 0.0;
   std::int64_t last_e2 = 0;
   double speed_m_s = 0.2;
-  double lineSpeed() const { return speed_m_s; }
-  /// The line speed in E1's units on billet b (pastCamera3d's), m/s.
+  /// The line speed (E2's, measured in updateSpeed) in E1's units on billet b (pastCamera3d's), m/s.
   double lineSpeed(const BilletTrack& b) const { return b.e1_per_e2 * speed_m_s; }
 
   void updateSpeed(double now, std::int64_t e2) {
