@@ -4,8 +4,8 @@
 // Why processes and not threads: llvmpipe (OSMesa's renderer) rasterizes every GL context of a
 // process through one queue on its screen, under one mutex. Trials on threads of one process
 // take turns at that queue; trials in processes each have their own. On 2 cores, 24 trials of
-// the nominal sweep took 100 s in 2 processes against 111 s on 3 threads (README, "The whole
-// line in the twin").
+// the nominal sweep took 100 s in 2 processes against 111 s on 3 threads (docs/figures.md,
+// "A default trial, the line speed and a 200-trial sweep").
 //
 // fork() copies only the calling thread, so the pool must start before this process has
 // started any thread or renderer; runInProcesses checks, and runs the units on threads of this

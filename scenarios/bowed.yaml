@@ -1,7 +1,7 @@
 # A bowed billet: 10 mm of sag at mid-length, across the groove (0.7 mm per metre, well inside
 # mill straightness tolerances). The head, moved across by each groove it rides up into, moves
 # the face across the 2D cameras and the flaws between the 3D camera and the chalk: the paper's
-# method covers most flaws but not to its nominal 1 mm (README, "Bowed billets").
+# method covers most flaws but not to its nominal 1 mm (docs/figures.md, "Bowed billets").
 base: nominal.yaml
 name: bowed
 billet:

@@ -1,5 +1,5 @@
 # The bowed billet of bowed.yaml marked by the paper's initial method (no 3D camera): as the
-# paper saw on its line, most flaws are not fully covered (README, "Bowed billets").
+# paper saw on its line, most flaws are not fully covered (docs/figures.md, "Bowed billets").
 base: bowed.yaml
 name: bowed_none
 mode: none

@@ -15,8 +15,9 @@ refresh:
   guard_s: 0.8
 # Measured on this build, 4 trials, 40 flaws: all 40 marked, 39 fully covered, mean 0.64 mm,
 # p95 2.08 mm; over 24 trials (240 flaws) p95 1.41 mm, 12 of 240 over 1.5 mm, and over 48
-# trials (480 flaws) 1.30 mm (README, "Where the deviation comes from"). The issue's target is
-# p95 <= 1.5 mm; four trials are too few to show it, and this file's bounds are what CI checks.
+# trials (480 flaws) 1.30 mm (docs/figures.md, "Where the deviation comes from"). The issue's
+# target is p95 <= 1.5 mm; four trials are too few to show it, and this file's bounds are what
+# CI checks.
 expect:
   mean_dev_mm_max: 1.0
   p95_dev_mm_max: 3.0

@@ -1,7 +1,7 @@
 # The nominal line with E1's measuring wheel slipping 0.3% of the billet's travel (a wet wheel at
 # the MT station; its counts per mm stay the calibrated ones), and the billet tracked in E1's
-# scale as measured against E2 while both wheels roll on it (beyond the paper, opt-in): README,
-# "A measuring wheel that slips".
+# scale as measured against E2 while both wheels roll on it (beyond the paper, opt-in):
+# docs/figures.md, "A measuring wheel that slips".
 base: nominal.yaml
 name: wheel_slip
 sensors:

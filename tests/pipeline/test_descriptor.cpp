@@ -401,7 +401,7 @@ TEST(Descriptor, ARefinementFinerThanTwoSamplesACellIsRefused) {
   EXPECT_DOUBLE_EQ(loc0.match.along_mm, loc.match.along_mm);
 }
 
-// The curve the README quotes: P_sif error and the OpenCV SIFT baseline against rotation.
+// The curve docs/figures.md quotes: P_sif error and the OpenCV SIFT baseline against rotation.
 TEST(DescriptorAccuracy, ErrorVersusRotationCurve) {
   std::printf("| rotation (deg) | SIFT-like matched | its P_sif error (mm) | best-position error (mm) | "
               "distance | OpenCV SIFT matched | its best-position error (mm) | distance |\n");

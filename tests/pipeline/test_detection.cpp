@@ -780,7 +780,7 @@ TEST(DetectionAccuracy, RecallPrecisionAndGeometryOverManyFlaws) {
   EXPECT_LE(x95, 0.3);
   // The bounds hold for the 95th percentile; the few flaws beyond them are those that clutter
   // touches at an end (a scratch running into the start, a clump on it) or whose last dash is
-  // too short to see. The README quotes both figures.
+  // too short to see. docs/figures.md quotes both figures.
   EXPECT_LE(s95, 1.0 + 1.0 / 2.0);  // 1 mm plus one encoder step (0.5 mm)
   EXPECT_LE(l95, 2.0);
   const auto within = [](const std::vector<double>& v, double b) {
