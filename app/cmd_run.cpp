@@ -56,6 +56,9 @@ Json flawJson(const FlawResult& f, int trial) {
     j["method"] = r.method;
     j["fusion_branch"] = r.fusion_branch;
     j["descriptor_distance"] = rounded(r.descriptor_distance, 1e-4);
+    // Where the descriptor found the start along the billet from where the encoders put it
+    // (+ toward the tail): the tracking's error at the 3D camera, when the match is right.
+    j["sif_along_mm"] = r.sif_along_m ? Json(rounded(*r.sif_along_m * 1e3, 1e-3)) : Json(nullptr);
     j["has_d2d"] = r.detection.descriptor.has_value();
     if (!r.detection.descriptor) j["d2d_note"] = r.detection.descriptor_note;  // why the 2D side has none
     j["late"] = r.late;
@@ -517,7 +520,7 @@ int fig9Command(const Fig9Options& o) {
   }
   {
     std::ofstream csv(dir / "fig9.csv");
-    csv << "trial,face,length_mm,with_reloc_mean_dev_mm,with_reloc_max_dev_mm,with_reloc_covered_fraction,"
+    csv << "trial,face,length_mm,width_mm,with_reloc_mean_dev_mm,with_reloc_max_dev_mm,with_reloc_covered_fraction,"
            "with_reloc_fully_covered,without_reloc_mean_dev_mm,without_reloc_max_dev_mm,"
            "without_reloc_covered_fraction,without_reloc_fully_covered,with_reloc_outcome,"
            "without_reloc_outcome,with_reloc_reason,without_reloc_reason\n";
@@ -529,14 +532,28 @@ int fig9Command(const Fig9Options& o) {
         const double v = max ? (f.deviation.samples_with_chalk ? f.deviation.max_abs_dev_m : NAN) : f.deviation.mean_abs_dev_m;
         return std::isfinite(v) ? v * 1e3 : NAN;
       };
-      csv << i + 1 << "," << sim::toString(fa.truth.face) << "," << fa.truth.length_m * 1e3 << "," << dev(fa, false) << ","
+      csv << i + 1 << "," << sim::toString(fa.truth.face) << "," << fa.truth.length_m * 1e3 << ","
+          << fa.truth.width_m * 1e3 << "," << dev(fa, false) << ","
           << dev(fa, true) << "," << fa.deviation.covered_fraction << "," << (fa.deviation.fully_covered ? 1 : 0) << ","
           << dev(fb, false) << "," << dev(fb, true) << "," << fb.deviation.covered_fraction << ","
           << (fb.deviation.fully_covered ? 1 : 0) << "," << fa.outcome << "," << fb.outcome << ",\""
           << csvText(fa.reason) << "\",\"" << csvText(fb.reason) << "\"\n";
     }
   }
-  const double chalk_half = base.line.twin.manipulator.chalk_width_m * 0.5e3;
+  // Each trial's flaw is fully covered where |d| + width / 2 <= chalk width / 2: the dash over
+  // its bar marks that bound for its own flaw's width. The axis reaches the largest |d|.
+  const double chalk_mm = base.line.twin.manipulator.chalk_width_m * 1e3;
+  double top_mm = chalk_mm * 0.5 + 1.0;
+  for (const auto* set : {&with, &without})
+    for (const TrialResult& r : *set) {
+      const FlawResult& f = r.flaws.at(0);
+      if (f.deviation.samples_with_chalk && std::isfinite(f.deviation.max_abs_dev_m))
+        top_mm = std::max(top_mm, std::ceil(f.deviation.max_abs_dev_m * 1e3 * 1.1 + 0.5));
+    }
+  std::ostringstream chalk_label;
+  chalk_label << std::defaultfloat << std::setprecision(3) << chalk_mm;
+  const std::string bound_title =
+      "fully covered below this (the trial's flaw width, " + chalk_label.str() + " mm chalk)";
   for (const char* term : {"png", "svg"}) {
     std::ofstream gp(dir / (std::string("fig9_") + term + ".gp"));
     if (std::string(term) == "png") {
@@ -544,25 +561,30 @@ int fig9Command(const Fig9Options& o) {
     } else {
       gp << "set terminal svg size 1400,600 font 'Sans,12'\n";
     }
+    // Columns: 1 trial, 4 width, 5-8 with (mean, max, covered fraction, fully), 9-12 without,
+    // 13-14 the outcomes.
+    const std::string csv_path = (dir / "fig9.csv").string();
+    auto panel = [&](const char* title, int mean_col, const char* dark, const char* light, int outcome_col) {
+      gp << "set title '" << title << "'\n"
+         << "plot '" << csv_path << "' every ::1 using 1:" << mean_col + 1 << " with points pt 2 ps 1.5 lc rgb '" << dark
+         << "' title 'max |d|', "
+         << "'' every ::1 using 1:" << mean_col << " with boxes lc rgb '" << light << "' title 'mean |d|', "
+         << "'' every ::1 using 1:(0.15):(label(stringcolumn(" << outcome_col << "), $" << mean_col + 3 << ", $"
+         << mean_col + 2 << ")) with labels rotate left font ',10' notitle, "
+         << "'' every ::1 using ($1 - 0.3):(" << chalk_mm * 0.5 << " - $4 / 2):(0.6):(0) with vectors nohead dt 2 lw 1.5 "
+         << "lc rgb 'black' title \"" << bound_title << "\"\n";
+    };
     gp << "set output '" << (dir / (std::string("fig9.") + term)).string() << "'\n"
        << "set datafile separator ','\nset key top right\nset grid ytics\n"
        << "set multiplot layout 1,2 title 'Centre-line deviation between flaw and chalk line, " << o.trials
        << " trials (faces alternating A, B), same seeds'\n"
        << "set xlabel 'trial'\nset ylabel 'deviation |d| (mm)'\nset xrange [0.3:" << o.trials + 0.7 << "]\nset xtics 1\n"
-       << "set yrange [0:*]\nset style fill solid 0.6\nset boxwidth 0.35\n"
-       << "set yrange [0:" << chalk_half + 1.0 << "]\n"
-       << "label(out, full, frac) = out eq 'unmarked' ? 'unmarked' : (full > 0 ? 'covered' : sprintf('%.0f%% covered', 100 * frac))\n"
-       << "set title '(a) without relocalization: static 2D-camera calibration + encoder'\n"
-       << "plot '" << (dir / "fig9.csv").string() << "' every ::1 using 1:9 with points pt 2 ps 1.5 lc rgb '#aa0000' title 'max |d|', "
-       << "'' every ::1 using 1:8 with boxes lc rgb '#dd6655' title 'mean |d|', "
-       << "'' every ::1 using 1:(0.15):(label(stringcolumn(13), $11, $10)) with labels rotate left font ',10' notitle, "
-       << chalk_half << " - 0.5 with lines dt 2 lc rgb 'black' title 'covered below this (1 mm flaw, 8 mm chalk)'\n"
-       << "set title '(b) with the 3D camera relocalization (Eq. 6)'\n"
-       << "plot '" << (dir / "fig9.csv").string() << "' every ::1 using 1:5 with points pt 2 ps 1.5 lc rgb '#003399' title 'max |d|', "
-       << "'' every ::1 using 1:4 with boxes lc rgb '#5588dd' title 'mean |d|', "
-       << "'' every ::1 using 1:(0.15):(label(stringcolumn(12), $7, $6)) with labels rotate left font ',10' notitle, "
-       << chalk_half << " - 0.5 with lines dt 2 lc rgb 'black' title 'covered below this (1 mm flaw, 8 mm chalk)'\n"
-       << "unset multiplot\n";
+       << "set style fill solid 0.6\nset boxwidth 0.35\n"
+       << "set yrange [0:" << top_mm << "]\n"
+       << "label(out, full, frac) = out eq 'unmarked' ? 'unmarked' : (full > 0 ? 'covered' : sprintf('%.0f%% covered', 100 * frac))\n";
+    panel("(a) without relocalization: static 2D-camera calibration + encoder", 9, "#aa0000", "#dd6655", 14);
+    panel("(b) with the 3D camera relocalization (Eq. 6)", 5, "#003399", "#5588dd", 13);
+    gp << "unset multiplot\n";
   }
   gnuplot((dir / "fig9_png.gp").string());
   gnuplot((dir / "fig9_svg.gp").string());
@@ -594,7 +616,7 @@ Command addRunCommand(CLI::App& app) {
   auto o = std::make_shared<RunOptions>();
   app.add_option("--scenario", o->scenario, "Scenario YAML file")->required()->check(CLI::ExistingFile);
   app.add_option("--set", o->sets, "Override a scenario key: key.path=value (repeatable)");
-  app.add_option("--trials", o->trials, "Number of trials (default: the scenario's)");
+  app.add_option("--trials", o->trials, "Number of trials (0, the default: the scenario's)")->check(numberFrom0(true));
   app.add_option("--first-trial", o->first_trial,
                  "Index of the first trial (its seed is that trial's in a longer run: --first-trial 3 --trials 1 "
                  "repeats trial 3 alone, with its sample frames and scene)")
@@ -621,7 +643,7 @@ Command addFig9Command(CLI::App& app) {
       ->default_val(std::string(BILLETMARK_SCENARIO_DIR) + "/fig9.yaml")
       ->check(CLI::ExistingFile);
   app.add_option("--set", o->sets, "Override a scenario key: key.path=value (repeatable)");
-  app.add_option("--trials", o->trials, "Number of trials")->capture_default_str();
+  app.add_option("--trials", o->trials, "Number of trials")->check(numberFrom0(false))->capture_default_str();
   app.add_option("--jobs", o->jobs, "Trials run at once (0: one more than the cores)")->capture_default_str();
   app.add_option("--out", o->out_dir, "Output directory")->required();
   return [o] { return fig9Command(*o); };

@@ -20,6 +20,7 @@
 #include <set>
 #include <sstream>
 
+#include "cli_checks.hpp"
 #include "cli_error.hpp"
 #include "commands.hpp"
 #include "calibration_codec.hpp"
@@ -697,7 +698,8 @@ Command addSweepCommand(CLI::App& app) {
   app.add_option("--values", o->values, "Its values, comma-separated scalars (a key that holds a list cannot "
                  "be swept)")->required();
   app.add_option("--modes", o->modes, "Relocalization modes, comma-separated")->capture_default_str();
-  app.add_option("--trials", o->trials, "Trials per value and mode (default: the scenario's)");
+  app.add_option("--trials", o->trials, "Trials per value and mode (0, the default: the scenario's)")
+      ->check(numberFrom0(true));
   app.add_option("--jobs", o->jobs, "Trials run at once, each in a worker process (0: as many as the cores)")->capture_default_str();
   app.add_option("--shard", o->shard, "Run only part i of N of the trials (a batch array job); "
                  "combine the parts with `billetmark merge`")->capture_default_str();

@@ -1022,6 +1022,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
     t.controller.pen_lead_s = s.pen_lead_ms >= 0.0 ? s.pen_lead_ms * 1e-3 : mc.pen_time_s * (1.0 - depth);
     t.controller.lift_lead_s = s.lift_lead_ms >= 0.0 ? s.lift_lead_ms * 1e-3 : mc.pen_time_s * depth;
   }
+  t.line.twin.manipulator.chalk_width_m = s.chalk_width_mm * 1e-3;
   t.controller.overdraw_m = s.overdraw_mm * 1e-3;
   t.controller.move_speed_m_s = s.move_speed_m_s;
   t.controller.press_depth_m = s.press_depth_mm * 1e-3;
@@ -1045,11 +1046,13 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
     d.cell_mm = s.descriptor_cell_mm;
     d.smooth_mm = s.descriptor_smooth_mm;
     d.search_half_across_mm = d.search_half_along_mm = s.descriptor_search_half_mm;
+    if (s.descriptor_search_half_along_mm > 0.0) d.search_half_along_mm = s.descriptor_search_half_along_mm;
     d.flaw_mask_half_width_mm = s.descriptor_mask_half_width_mm;
     d.refine_grid = s.descriptor_refine_grid;
     d.refine_half_mm = s.descriptor_refine_half_mm;
     t.controller.detection.descriptor = d;  // D_2d and D_3d alike
     t.controller.fusion.h2_m = s.fusion_h2_mm * 1e-3;
+    t.controller.fusion.along_from_descriptor = s.fusion_along_from_descriptor;
   }
   t.controller.x2d_perspective = s.x2d_perspective;
   t.controller.mt_standoff_m = t.line.layout.mt_standoff_m;
@@ -1069,7 +1072,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.detection.edge_margin_mm = s.corner_radius_mm + 2.5;
   t.controller.detection.max_width_mm = s.detection_max_width_mm;
   // x_2d from the face's centre between the corners' glow: the billet's shift across and up at
-  // the detection station stays out of it (README, 'Where the deviation comes from').
+  // the detection station stays out of it (docs/figures.md, 'Where the deviation comes from').
   t.controller.detection.track_face_edges = s.track_face_edges;
   t.controller.detection.edge_search_mm = s.edge_search_mm;
   t.controller.detection.edge_pair_tolerance_mm = s.edge_pair_tolerance_mm;

@@ -125,7 +125,7 @@ target_compile_definitions(test_scenario PRIVATE BILLETMARK_SCENARIO_DIR="${PROJ
 foreach(s nominal nominal_none vibration_low vibration_medium vibration_high rotation
           lateral_drift lighting_change fast_line_1ms fast_line_2ms sensor_dropout back_to_back
           two_flaws rotation_10deg rotation_10deg_refresh nominal_refresh bowed bowed_none billet_ends
-          wheel_slip wheel_slip_unscaled)
+          wheel_slip wheel_slip_unscaled wheel_slip_varying)
   add_test(NAME scenario_${s}
     COMMAND $<TARGET_FILE:billetmark> run --scenario ${PROJECT_SOURCE_DIR}/scenarios/${s}.yaml
             --out ${CMAKE_CURRENT_BINARY_DIR}/scenario_runs/${s})

@@ -92,6 +92,7 @@ struct RelocOutput {
   std::optional<BilletFrame> frame;  ///< pose_refresh: the billet's frame in this 3D frame
   std::string message;
   std::optional<Eigen::Vector3d> p_proj, p_sif;
+  std::optional<Eigen::Vector3d> along_axis;  ///< the billet's axis toward its tail, camera frame
   pipeline::FusionResult fused;
   double descriptor_distance = 0.0;
   std::vector<StepLatency> latencies;
@@ -130,12 +131,11 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
     return out;
   }
   out.p_proj = proj.point_cam_m;
-  if (want_descriptor && d2d) {
-    t1 = threadCpuS();
-    // Face axes on the fitted plane: across from the reference edge toward the other (x_2d grows
-    // toward -x_3d), along toward the billet's tail (-y_3d).
-    pipeline::FacePlaneView view;
-    view.origin = proj.point_cam_m;
+  // Face axes on the fitted plane: across from the reference edge toward the other (x_2d grows
+  // toward -x_3d), along toward the billet's tail (-y_3d).
+  pipeline::FacePlaneView view;
+  view.origin = proj.point_cam_m;
+  {
     const Eigen::Vector3d n = fit.plane.normal;
     Eigen::Vector3d across = cfg.projection.edge(face) == pipeline::ReferenceEdge::kXMax
                                  ? fit.edge_min_at_y0 - fit.edge_max_at_y0
@@ -145,6 +145,10 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
     along = (along - along.dot(n) * n - along.dot(across) * across).normalized();
     view.axis_across = across;
     view.axis_along = along;
+    if (along.allFinite()) out.along_axis = along;
+  }
+  if (want_descriptor && d2d) {
+    t1 = threadCpuS();
     const pipeline::DescriptorLocation loc =
         pipeline::locateByDescriptor(*d2d, view, frame.intensity, cloud, cfg.descriptor);
     out.latencies.push_back({"descriptor", msSince(t1)});
@@ -152,8 +156,17 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
     if (loc.ok) out.p_sif = loc.point_cam_m;
   }
   t1 = threadCpuS();
-  out.fused = pipeline::fuse(out.p_proj, out.p_sif, cfg.fusion);
+  // Mode line places its path by the frames along the flaw, which have no descriptor: only the
+  // start's would move along, so there Eq. 6 stays as written.
+  pipeline::FusionConfig fusion = cfg.fusion;
+  if (cfg.mode == RelocMode::kLine) fusion.along_from_descriptor = false;
+  out.fused = pipeline::fuse(out.p_proj, out.p_sif, fusion, out.along_axis);
   out.latencies.push_back({"fusion", msSince(t1)});
+  if (!out.fused.ok) {
+    out.message = "fusion: " + out.fused.message;
+    out.cpu_ms = msSince(t0);
+    return out;
+  }
   out.ok = true;
   out.cpu_ms = msSince(t0);
   return out;
@@ -1324,6 +1337,7 @@ struct LineController::Impl {
               r.p_proj_cam = out.p_proj;
               r.p_sif_cam = out.p_sif;
               r.descriptor_distance = out.descriptor_distance;
+              if (out.p_sif && out.along_axis) r.sif_along_m = out.fused.sif_along_m;
               // Eq. 6 is applied in modes fused and line only: the others record no branch.
               if (cfg.mode == RelocMode::kFused || cfg.mode == RelocMode::kLine) {
                 r.fusion_branch = pipeline::toString(out.fused.branch);

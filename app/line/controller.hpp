@@ -221,6 +221,9 @@ struct FlawRecord {
   std::optional<double> mt_section_roll_deg;
   std::string x2d_note;
   double descriptor_distance = 0.0;
+  /// Where the descriptor found the start along the billet, from where the encoders put it
+  /// (+ toward the tail), m; nullopt without a match (fusion.along_from_descriptor takes it).
+  std::optional<double> sif_along_m;
   Outcome outcome = Outcome::kPending;
   /// E1's travel per metre of E2's on this flaw's billet when its pen went up (1: not measured or
   /// not used; controller.e1_scale_from_e2), and with that setting on, how it was measured.

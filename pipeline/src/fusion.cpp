@@ -20,13 +20,19 @@ const char* toString(FusionBranch b) {
 }
 
 FusionResult fuse(const std::optional<Eigen::Vector3d>& p_proj,
-                  const std::optional<Eigen::Vector3d>& p_sif, const FusionConfig& config) {
+                  const std::optional<Eigen::Vector3d>& p_sif, const FusionConfig& config,
+                  const std::optional<Eigen::Vector3d>& along_axis) {
   FusionResult r;
   r.p_proj = p_proj;
   r.p_sif = p_sif;
   const std::string err = config.validate();
   if (!err.empty()) {
     r.message = err;
+    return r;
+  }
+  const bool axis_ok = along_axis && along_axis->allFinite() && std::abs(along_axis->norm() - 1.0) < 1e-6;
+  if (config.along_from_descriptor && !axis_ok) {
+    r.message = "fusion.along_from_descriptor needs the billet's axis (a finite unit vector)";
     return r;
   }
   if (!p_proj || !p_proj->allFinite()) {
@@ -41,7 +47,12 @@ FusionResult fuse(const std::optional<Eigen::Vector3d>& p_proj,
     r.p_sif.reset();
     return r;
   }
-  r.separation_m = (*p_proj - *p_sif).norm();
+  Eigen::Vector3d d = *p_sif - *p_proj;
+  if (axis_ok) {
+    r.sif_along_m = d.dot(*along_axis);
+    if (config.along_from_descriptor) d -= r.sif_along_m * *along_axis;
+  }
+  r.separation_m = d.norm();
   if (r.separation_m <= config.h2_m) {
     r.branch = FusionBranch::kDescriptor;
     r.point_cam_m = *p_sif;

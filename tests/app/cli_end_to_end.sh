@@ -325,6 +325,19 @@ printf 'P5 10 10 255\n' >"$work/tiny.pgm" && head -c 100 /dev/zero >>"$work/tiny
 fails_with "10x10, but the scenario's camera of face B is 1936x1216" "$bm" marks --scenario "$scn" --face B --before "$work/tiny.pgm" --after "$work/tiny.pgm"
 check "marks: a frame of another size refused" test $? -eq 0
 
+# fig9: two short trials with and without the relocalization, on a 6 mm chalk: a row per trial,
+# both panels drawn, the summary's keys, and each trial's coverage bound at the chalk's half
+# less its own flaw's half width
+"$bm" fig9 "${short[@]}" --set marking.chalk_width_mm=6 --trials 2 --out "$work/fig9" >"$work/fig9.txt" 2>&1
+check "fig9 exits 0" test $? -eq 0
+check "fig9.csv: a row per trial" test "$(($(wc -l <"$work/fig9/fig9.csv") - 1))" -eq 2
+check "fig9 png and svg" test -s "$work/fig9/fig9.png" -a -s "$work/fig9/fig9.svg"
+check "fig9 summary" test "$(json "$work/fig9/summary.json" "d['summary']['with_reloc']['trials'] + d['summary']['without_reloc']['trials']")" = 4
+check "fig9 says the chalk it was run with" grep -q "flaw width, 6 mm chalk" "$work/fig9/fig9_png.gp"
+check "fig9 bound from each flaw's width" grep -q "(3 - \$4 / 2)" "$work/fig9/fig9_png.gp"
+check "fig9.csv has the flaw's width" test "$(head -1 "$work/fig9/fig9.csv" | cut -d, -f4)" = width_mm
+fails_with "trials" "$bm" fig9 --trials 0 --out "$work/fig9_none"
+
 # line: the controller on plant devices; what it cannot run on is refused by name before it starts
 cat >"$work/line_site.yaml" <<'YAML'
 site: bench

@@ -279,6 +279,41 @@ TEST(TrialAccuracy, E1sScaleMeasuredAgainstE2TakesItsSlipOutOfTheTracking) {
   }
 }
 
+// E1's wheel slips 1.2% again, and the flaw 2 m behind the head is reported 24 mm short. At the
+// 3D camera the descriptor finds its start 24 mm further along the billet than the encoders put
+// it, and as close as ever across. Eq. 6 as written (the 3D distance) refuses that P_sif, and
+// the chalk comes 24 mm early; with fusion.along_from_descriptor (across the billet only, and a
+// window reaching 40 mm along) it is taken, the arm presses where the start is, and the chalk
+// covers the flaw from the overdraw before it.
+TEST(TrialAccuracy, TheDescriptorsPlaceAlongTheBilletTakesTheEncodersErrorOut) {
+  for (const bool on : {false, true}) {
+    SCOPED_TRACE(on ? "along from the descriptor" : "Eq. 6 as written");
+    app::TrialSpec spec = shortLine("fused", {"sensors.e1_slip_fraction=0.012", "descriptor.search_half_along_mm=40",
+                                              std::string("fusion.along_from_descriptor=") + (on ? "true" : "false")});
+    spec.flaws[0].start_m = 2.0;
+    const app::TrialResult r = calibrateAndRun(spec);
+    ASSERT_EQ(r.error, "");
+    ASSERT_EQ(r.flaws.size(), 1u);
+    const app::FlawResult& f = r.flaws[0];
+    ASSERT_TRUE(f.record.has_value()) << f.reason;
+    EXPECT_EQ(f.outcome, "marked") << f.reason;
+    const double short_by_mm = f.truth.start_m * 1e3 - f.record->detection.start_mm;
+    EXPECT_NEAR(short_by_mm, 24.0, 4.0) << "E1 reports it short";
+    ASSERT_TRUE(f.record->sif_along_m.has_value()) << "the descriptor matched the start";
+    EXPECT_NEAR(*f.record->sif_along_m * 1e3, short_by_mm, 1.5) << "it lies where the flaw starts";
+    if (on) {
+      EXPECT_EQ(f.record->fusion_branch, "descriptor");
+      EXPECT_NEAR(f.deviation.start_offset_m, -spec.controller.overdraw_m, 0.002);
+      EXPECT_TRUE(f.deviation.fully_covered) << f.deviation.covered_fraction;
+    } else {
+      EXPECT_EQ(f.record->fusion_branch, "projection_disagree");
+      EXPECT_NEAR(f.deviation.start_offset_m, -short_by_mm * 1e-3 - spec.controller.overdraw_m, 0.003);
+      EXPECT_FALSE(f.deviation.fully_covered) << f.deviation.covered_fraction;
+    }
+    EXPECT_LT(f.deviation.mean_abs_dev_m, 0.001) << "across the face the chalk is on the flaw";
+  }
+}
+
 // A scale beyond line.e1_scale_max_deviation (E1 slips 2%, the limit set to 1%) is a fault of the
 // wheels, not a scale to track by: said once, and the billet tracked by E2 unscaled. A billet
 // shorter than the stations' distance has no stretch under both wheels and is not rescaled.
@@ -834,6 +869,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_FALSE(defaults.controller.e1_scale_from_e2);
   EXPECT_DOUBLE_EQ(defaults.controller.e1_scale_min_travel_m, base.e1_scale_min_travel_m);
   EXPECT_DOUBLE_EQ(defaults.controller.e1_scale_max_deviation, base.e1_scale_max_deviation);
+  EXPECT_DOUBLE_EQ(pen.chalk_width_m, sim::ManipulatorConfig{}.chalk_width_m);
 
   const app::TrialSpec set = app::scenarioTrialSpec(scenarios::loadScenario(
       nominal, {"marking.overdraw_mm=8", "marking.pen_lead_ms=220", "marking.lift_lead_ms=35", "marking.move_speed_m_s=0.6",
@@ -845,12 +881,13 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
                 "detection.tail_frames_grace_ms=400", "detection.coverage_tolerance_mm=5", "detection.e1_standstill_ms=20",
                 "sensors.trigger_from_head=false", "sensors.e1_at_detection_eye=false",
                 "sensors.latch_eyes=false", "line.e1_scale_from_e2=true", "line.e1_scale_min_travel_m=1.5",
-                "line.e1_scale_max_deviation=0.02"}));
+                "line.e1_scale_max_deviation=0.02", "marking.chalk_width_mm=6"}));
   EXPECT_DOUBLE_EQ(set.controller.overdraw_m, 0.008);
   EXPECT_DOUBLE_EQ(set.controller.pen_lead_s, 0.22);
   EXPECT_DOUBLE_EQ(set.controller.lift_lead_s, 0.035);
   EXPECT_DOUBLE_EQ(set.controller.move_speed_m_s, 0.6);
   EXPECT_DOUBLE_EQ(set.controller.press_depth_m, 0.003);
+  EXPECT_DOUBLE_EQ(set.line.twin.manipulator.chalk_width_m, 0.006);
   EXPECT_DOUBLE_EQ(set.controller.chalk_contact_min_m, 0.0015);
   EXPECT_DOUBLE_EQ(set.controller.chalk_min_contact_fraction, 0.6);
   EXPECT_DOUBLE_EQ(set.controller.max_late_start_m, 0.02);
@@ -895,6 +932,7 @@ TEST(TrialSpecFromScenario, DescriptorAndFusionKeysReachBothEndsOfTheMatch) {
   EXPECT_EQ(defaults.controller.descriptor.refine_grid, d0.refine_grid);
   EXPECT_DOUBLE_EQ(defaults.controller.descriptor.refine_half_mm, d0.refine_half_mm);
   EXPECT_DOUBLE_EQ(defaults.controller.fusion.h2_m, pipeline::FusionConfig{}.h2_m);
+  EXPECT_FALSE(defaults.controller.fusion.along_from_descriptor);
 
   const app::TrialSpec set = app::scenarioTrialSpec(scenarios::loadScenario(
       nominal, {"descriptor.h1=0.35", "descriptor.grid=6", "descriptor.harmonic_m=1", "descriptor.cell_mm=2",
@@ -917,8 +955,19 @@ TEST(TrialSpecFromScenario, DescriptorAndFusionKeysReachBothEndsOfTheMatch) {
   EXPECT_DOUBLE_EQ(set.controller.fusion.h2_m, 0.0025);
   EXPECT_EQ(set.controller.validate(), "");
 
+  // The window along the billet on its own, and Eq. 6 across the billet only.
+  const app::TrialSpec along = app::scenarioTrialSpec(scenarios::loadScenario(
+      nominal, {"descriptor.search_half_mm=5", "descriptor.search_half_along_mm=40", "fusion.along_from_descriptor=true"}));
+  for (const pipeline::DescriptorConfig* d : {&along.controller.descriptor, &along.controller.detection.descriptor}) {
+    EXPECT_DOUBLE_EQ(d->search_half_across_mm, 5.0);
+    EXPECT_DOUBLE_EQ(d->search_half_along_mm, 40.0);
+  }
+  EXPECT_TRUE(along.controller.fusion.along_from_descriptor);
+
   for (const std::string bad : {"descriptor.h1=0", "descriptor.grid=0", "descriptor.cell_mm=0.5",
-                                "descriptor.refine_grid=-1", "descriptor.refine_half_mm=-1", "fusion.h2_mm=0"}) {
+                                "descriptor.refine_grid=-1", "descriptor.refine_half_mm=-1", "fusion.h2_mm=0",
+                                "descriptor.search_half_along_mm=-1", "descriptor.search_half_along_mm=101",
+                                "fusion.along_from_descriptor=3"}) {
     try {
       scenarios::loadScenario(nominal, {bad});
       ADD_FAILURE() << bad << " was accepted";

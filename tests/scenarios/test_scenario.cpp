@@ -59,7 +59,7 @@ TEST(Scenario, ShippedFilesLoadAndInheritTheNominalLine) {
   for (const char* f : {"nominal", "nominal_none", "fig9", "vibration_low", "vibration_medium", "vibration_high",
                         "rotation", "lateral_drift", "lighting_change", "fast_line_1ms", "fast_line_2ms",
                         "sensor_dropout", "back_to_back", "two_flaws", "billet_ends", "wheel_slip",
-                        "wheel_slip_unscaled"}) {
+                        "wheel_slip_unscaled", "wheel_slip_varying"}) {
     const auto s = loadScenario(dir + "/" + f + ".yaml");
     EXPECT_EQ(s.name, f);
     EXPECT_GT(s.roller_height_sigma_mm, 0.0) << f;  // every one builds on the nominal line
@@ -73,6 +73,12 @@ TEST(Scenario, ShippedFilesLoadAndInheritTheNominalLine) {
   const auto unscaled = loadScenario(dir + "/wheel_slip_unscaled.yaml");
   EXPECT_DOUBLE_EQ(unscaled.e1_slip_fraction, 0.003);
   EXPECT_FALSE(unscaled.e1_scale_from_e2);
+  const auto varying = loadScenario(dir + "/wheel_slip_varying.yaml");
+  EXPECT_DOUBLE_EQ(varying.e1_slip_sigma, 0.001);
+  EXPECT_TRUE(varying.e1_scale_from_e2);
+  EXPECT_TRUE(varying.fusion_along_from_descriptor);
+  EXPECT_DOUBLE_EQ(varying.descriptor_search_half_along_mm, 40.0);
+  EXPECT_DOUBLE_EQ(varying.descriptor_search_half_mm, 8.0) << "across, the window stays the nominal one";
 }
 
 TEST(Scenario, FlawsAtTheEndsAndTheAlarmsBound) {

@@ -1,6 +1,7 @@
 #pragma once
 // Fusion of the two relocalization candidates (Eq. 6): the descriptor's point P_sif when it lies
-// within h2 of the projection's point P_proj, else P_proj.
+// within h2 of the projection's point P_proj, else P_proj (optionally measured across the billet
+// only: FusionConfig::along_from_descriptor).
 
 #include <Eigen/Core>
 #include <optional>
@@ -12,8 +13,15 @@ struct FusionConfig {
   /// Eq. 6 threshold on |P_proj - P_sif|, m. The paper gives no value. The projection is good
   /// to about 0.2 mm across in the twin and a descriptor match to about 0.5 mm, so a match
   /// further than 1 mm from P_proj is more likely a wrong match than a better point
-  /// (README, 'Where the deviation comes from').
+  /// (docs/figures.md, 'Where the deviation comes from').
   double h2_m = 0.001;
+  /// Beyond the paper (off: Eq. 6 as written, on the 3D distance). P_proj's position along the
+  /// billet is not a measurement: it lies on y_3d = 0, where the encoders put the start. On, the
+  /// distance Eq. 6 compares with h2 leaves out the component along the billet's axis, and a
+  /// P_sif so taken brings its own position along the billet: the encoders' error in carrying the
+  /// start to the 3D camera is measured there and marked out, as far as the descriptor's search
+  /// window along the billet reaches (descriptor.search_half_along_mm).
+  bool along_from_descriptor = false;
   std::string validate() const;
 };
 
@@ -32,11 +40,19 @@ struct FusionResult {
   Eigen::Vector3d point_cam_m = Eigen::Vector3d::Zero();  ///< P_flaw-3d
   std::optional<Eigen::Vector3d> p_proj;
   std::optional<Eigen::Vector3d> p_sif;
-  double separation_m = 0.0;  ///< |P_proj - P_sif| when both exist
+  /// |P_proj - P_sif| when both exist; with along_from_descriptor, without the component along
+  /// the billet's axis.
+  double separation_m = 0.0;
+  /// (P_sif - P_proj) along the billet's axis when both exist and the axis was given, m: where
+  /// the descriptor found the start, from where the encoders put it (+ toward the tail).
+  double sif_along_m = 0.0;
   std::string message;
 };
 
+/// along_axis: the billet's axis in the camera frame, unit, pointing toward its tail. Needed
+/// with config.along_from_descriptor (refused without it); otherwise only sif_along_m uses it.
 FusionResult fuse(const std::optional<Eigen::Vector3d>& p_proj,
-                  const std::optional<Eigen::Vector3d>& p_sif, const FusionConfig& config = {});
+                  const std::optional<Eigen::Vector3d>& p_sif, const FusionConfig& config = {},
+                  const std::optional<Eigen::Vector3d>& along_axis = std::nullopt);
 
 }  // namespace billetmark::pipeline

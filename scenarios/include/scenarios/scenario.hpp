@@ -117,10 +117,12 @@ struct Scenario {
   double descriptor_cell_mm = 3.0;    ///< side of one subdivision on the face
   double descriptor_smooth_mm = 0.5;  ///< Gaussian sigma before gradients (0: off)
   double descriptor_search_half_mm = 8.0;  ///< search window half-size, across and along
+  double descriptor_search_half_along_mm = 0.0;  ///< along the billet, if not 0 (0: search_half_mm)
   double descriptor_mask_half_width_mm = 7.0;  ///< the flaw's own band left out of D (0: off)
   int descriptor_refine_grid = 8;     ///< the finer D that refines the match's position (0: off)
   double descriptor_refine_half_mm = 1.2;  ///< the refinement's search half-size around the match
   double fusion_h2_mm = 1.0;          ///< Eq. 6: P_sif is taken when within this of P_proj
+  bool fusion_along_from_descriptor = false;  ///< Eq. 6 across the billet only; P_sif's place along taken
   // a billet's ends at the detection station (line::ControllerConfig)
   double tail_frames_grace_ms = 200.0;  ///< after the tail, frames still on their way have this long
   double coverage_tolerance_mm = 3.0;   ///< a longer stretch at an end in no frame is a frame problem
@@ -132,6 +134,7 @@ struct Scenario {
   double lift_lead_ms = -1.0;  ///< the pen's time to take up the press depth after pen up (the lift is led by it,
                                ///< scaled by the holder's compression); < 0: the twin pen's
   double move_speed_m_s = 0.4;        ///< manipulator speed for moves to a flaw
+  double chalk_width_mm = 8.0;        ///< width of the line the twin's chalk leaves (the audit's)
   double press_depth_mm = 4.0;        ///< target this far into the surface (the holder takes it up)
   double chalk_contact_min_mm = 0.1;  ///< the holder pushed in this far: the chalk is on the surface
   double chalk_min_contact_fraction = 0.8;  ///< a stroke on the surface less than this is unmarked
