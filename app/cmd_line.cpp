@@ -168,6 +168,7 @@ int lineCommand(const LineOptions& o) {
                      {"length_mm", rounded(r.detection.length_mm, 1e-3)},
                      {"method", r.method},
                      {"fusion_branch", r.fusion_branch},
+                     {"sif_along_mm", r.sif_along_m ? Json(rounded(*r.sif_along_m * 1e3, 1e-3)) : Json(nullptr)},
                      {"outcome", line::toString(r.outcome)},
                      {"reason", r.reason},
                      {"t_press_s", rounded(r.t_press_s, 1e-3)},

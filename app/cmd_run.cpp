@@ -553,7 +553,7 @@ int fig9Command(const Fig9Options& o) {
   std::ostringstream chalk_label;
   chalk_label << std::defaultfloat << std::setprecision(3) << chalk_mm;
   const std::string bound_title =
-      "fully covered below this (the trial's flaw width, " + chalk_label.str() + " mm chalk)";
+      "covered across the face below this (the trial's flaw width, " + chalk_label.str() + " mm chalk)";
   for (const char* term : {"png", "svg"}) {
     std::ofstream gp(dir / (std::string("fig9_") + term + ".gp"));
     if (std::string(term) == "png") {
@@ -571,7 +571,7 @@ int fig9Command(const Fig9Options& o) {
          << "'' every ::1 using 1:" << mean_col << " with boxes lc rgb '" << light << "' title 'mean |d|', "
          << "'' every ::1 using 1:(0.15):(label(stringcolumn(" << outcome_col << "), $" << mean_col + 3 << ", $"
          << mean_col + 2 << ")) with labels rotate left font ',10' notitle, "
-         << "'' every ::1 using ($1 - 0.3):(" << chalk_mm * 0.5 << " - $4 / 2):(0.6):(0) with vectors nohead dt 2 lw 1.5 "
+         << "'' every ::1 using ($1 - 0.3):(max0(" << chalk_mm * 0.5 << " - $4 / 2)):(0.6):(0) with vectors nohead dt 2 lw 1.5 "
          << "lc rgb 'black' title \"" << bound_title << "\"\n";
     };
     gp << "set output '" << (dir / (std::string("fig9.") + term)).string() << "'\n"
@@ -581,9 +581,13 @@ int fig9Command(const Fig9Options& o) {
        << "set xlabel 'trial'\nset ylabel 'deviation |d| (mm)'\nset xrange [0.3:" << o.trials + 0.7 << "]\nset xtics 1\n"
        << "set style fill solid 0.6\nset boxwidth 0.35\n"
        << "set yrange [0:" << top_mm << "]\n"
-       << "label(out, full, frac) = out eq 'unmarked' ? 'unmarked' : (full > 0 ? 'covered' : sprintf('%.0f%% covered', 100 * frac))\n";
+       << "label(out, full, frac) = out eq 'unmarked' ? 'unmarked' : (full > 0 ? 'covered' : sprintf('%.0f%% covered', 100 * frac))\n"
+       << "max0(v) = v > 0 ? v : 0\n";
     panel("(a) without relocalization: static 2D-camera calibration + encoder", 9, "#aa0000", "#dd6655", 14);
-    panel("(b) with the 3D camera relocalization (Eq. 6)", 5, "#003399", "#5588dd", 13);
+    panel(base.controller.fusion.along_from_descriptor
+              ? "(b) with the 3D camera relocalization (Eq. 6 across the billet, P_sif's place along)"
+              : "(b) with the 3D camera relocalization (Eq. 6)",
+          5, "#003399", "#5588dd", 13);
     gp << "unset multiplot\n";
   }
   gnuplot((dir / "fig9_png.gp").string());

@@ -51,7 +51,10 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help and --version print and succeed; a bad command line is one line, as every error.
+    if (e.get_exit_code() == 0) return app.exit(e);
+    std::cerr << "billetmark: error: " << e.what() << " (see --help)\n";
+    return e.get_exit_code();
   }
   try {
     for (auto& [sub, run] : commands)

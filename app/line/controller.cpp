@@ -135,6 +135,7 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
   // toward -x_3d), along toward the billet's tail (-y_3d).
   pipeline::FacePlaneView view;
   view.origin = proj.point_cam_m;
+  bool sif_on_edge_along = false;
   {
     const Eigen::Vector3d n = fit.plane.normal;
     Eigen::Vector3d across = cfg.projection.edge(face) == pipeline::ReferenceEdge::kXMax
@@ -154,15 +155,19 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
     out.latencies.push_back({"descriptor", msSince(t1)});
     out.descriptor_distance = loc.match.distance;
     if (loc.ok) out.p_sif = loc.point_cam_m;
+    // A match on the window's edge along may have its true minimum beyond it: its place along
+    // is not taken (Eq. 6 as written judges it).
+    sif_on_edge_along = loc.ok && loc.match.on_window_edge_along;
   }
   t1 = threadCpuS();
   // Mode line places its path by the frames along the flaw, which have no descriptor: only the
   // start's would move along, so there Eq. 6 stays as written.
   pipeline::FusionConfig fusion = cfg.fusion;
-  if (cfg.mode == RelocMode::kLine) fusion.along_from_descriptor = false;
+  if (cfg.mode == RelocMode::kLine || sif_on_edge_along) fusion.along_from_descriptor = false;
   out.fused = pipeline::fuse(out.p_proj, out.p_sif, fusion, out.along_axis);
   out.latencies.push_back({"fusion", msSince(t1)});
-  if (!out.fused.ok) {
+  // Only modes fused and line take Eq. 6's point.
+  if (!out.fused.ok && (cfg.mode == RelocMode::kFused || cfg.mode == RelocMode::kLine)) {
     out.message = "fusion: " + out.fused.message;
     out.cpu_ms = msSince(t0);
     return out;
@@ -1337,7 +1342,7 @@ struct LineController::Impl {
               r.p_proj_cam = out.p_proj;
               r.p_sif_cam = out.p_sif;
               r.descriptor_distance = out.descriptor_distance;
-              if (out.p_sif && out.along_axis) r.sif_along_m = out.fused.sif_along_m;
+              if (out.fused.p_sif && out.along_axis) r.sif_along_m = out.fused.sif_along_m;
               // Eq. 6 is applied in modes fused and line only: the others record no branch.
               if (cfg.mode == RelocMode::kFused || cfg.mode == RelocMode::kLine) {
                 r.fusion_branch = pipeline::toString(out.fused.branch);

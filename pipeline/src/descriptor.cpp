@@ -559,6 +559,10 @@ DescriptorMatch matchDescriptor(const Descriptor& reference, const FaceGrid& reg
   }
   const int best = argminFinite(dist);
   m = pickBest(dist, best, wa, wl, region.pitch_mm, cfg.h1);
+  if (best >= 0) {
+    const int bj = best / (2 * wa + 1);
+    m.on_window_edge_along = wl > 0 && (bj == 0 || bj == 2 * wl);
+  }
   m.coarse_across_mm = m.across_mm;
   m.coarse_along_mm = m.along_mm;
   if (!m.matched || cfg.refine_grid <= 0 || reference.fine_grid != cfg.refine_grid ||

@@ -30,11 +30,6 @@ FusionResult fuse(const std::optional<Eigen::Vector3d>& p_proj,
     r.message = err;
     return r;
   }
-  const bool axis_ok = along_axis && along_axis->allFinite() && std::abs(along_axis->norm() - 1.0) < 1e-6;
-  if (config.along_from_descriptor && !axis_ok) {
-    r.message = "fusion.along_from_descriptor needs the billet's axis (a finite unit vector)";
-    return r;
-  }
   if (!p_proj || !p_proj->allFinite()) {
     r.message = "no projection point (face extraction or Eq. 5 failed)";
     r.p_proj.reset();
@@ -45,6 +40,12 @@ FusionResult fuse(const std::optional<Eigen::Vector3d>& p_proj,
     r.branch = FusionBranch::kProjectionNoMatch;
     r.point_cam_m = *p_proj;
     r.p_sif.reset();
+    return r;
+  }
+  const bool axis_ok = along_axis && along_axis->allFinite() && std::abs(along_axis->norm() - 1.0) < 1e-6;
+  if (config.along_from_descriptor && !axis_ok) {
+    r.ok = false;
+    r.message = "fusion.along_from_descriptor needs the billet's axis (a finite unit vector)";
     return r;
   }
   Eigen::Vector3d d = *p_sif - *p_proj;

@@ -253,7 +253,7 @@ const std::map<std::string, Field>& schema() {
       {"descriptor.cell_mm", number(&Scenario::descriptor_cell_mm, 0.8, 20)},
       {"descriptor.smooth_mm", number(&Scenario::descriptor_smooth_mm, 0, 5)},
       {"descriptor.search_half_mm", number(&Scenario::descriptor_search_half_mm, 0.5, 50)},
-      {"descriptor.search_half_along_mm", number(&Scenario::descriptor_search_half_along_mm, 0, 100)},
+      {"descriptor.search_half_along_mm", number(&Scenario::descriptor_search_half_along_mm, 0, 50)},
       {"descriptor.mask_half_width_mm", number(&Scenario::descriptor_mask_half_width_mm, 0, 20)},
       {"descriptor.refine_grid", integer(&Scenario::descriptor_refine_grid, 0, 32)},
       {"descriptor.refine_half_mm", number(&Scenario::descriptor_refine_half_mm, 0, 10)},
@@ -336,6 +336,8 @@ Scenario build(Leaves leaves, const std::string& origin, const std::vector<std::
   if (s.flaw_max_length_mm < s.flaw_min_length_mm) throw ConfigError(origin + ": flaws.max_length_mm < flaws.min_length_mm");
   if (s.flaw_max_width_mm < s.flaw_min_width_mm) throw ConfigError(origin + ": flaws.max_width_mm < flaws.min_width_mm");
   if (s.flaw_max_contrast < s.flaw_min_contrast) throw ConfigError(origin + ": flaws.max_contrast < flaws.min_contrast");
+  if (s.descriptor_search_half_along_mm > 0.0 && s.descriptor_search_half_along_mm < 0.5)
+    throw ConfigError(origin + ": descriptor.search_half_along_mm must be 0 (the same as search_half_mm) or from 0.5 to 50");
   if (s.refresh_min_s >= s.refresh_lead_s) throw ConfigError(origin + ": refresh.min_s must be < refresh.lead_s");
   if (s.flaw_max_length_mm > s.billet_length_m * 1e3 - s.flaw_head_margin_mm - s.flaw_tail_margin_mm - 300) {
     std::ostringstream m;

@@ -966,7 +966,8 @@ TEST(TrialSpecFromScenario, DescriptorAndFusionKeysReachBothEndsOfTheMatch) {
 
   for (const std::string bad : {"descriptor.h1=0", "descriptor.grid=0", "descriptor.cell_mm=0.5",
                                 "descriptor.refine_grid=-1", "descriptor.refine_half_mm=-1", "fusion.h2_mm=0",
-                                "descriptor.search_half_along_mm=-1", "descriptor.search_half_along_mm=101",
+                                "descriptor.search_half_along_mm=-1", "descriptor.search_half_along_mm=51",
+                                "descriptor.search_half_along_mm=0.3",
                                 "fusion.along_from_descriptor=3"}) {
     try {
       scenarios::loadScenario(nominal, {bad});

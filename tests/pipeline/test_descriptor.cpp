@@ -431,3 +431,32 @@ TEST(DescriptorAccuracy, ErrorVersusRotationCurve) {
   }
   EXPECT_LE(worst_to_3, 0.5);
 }
+
+// A start 8.6 mm along from the window's centre, just beyond its 8 mm: the nearest the window
+// holds is on its edge toward the start, and the match says so (fusion.along_from_descriptor
+// does not take such a place along). 7 mm from the centre, inside the window, it does not.
+// (Further beyond, the nearest lies anywhere in the window, mostly above h1.)
+TEST(Descriptor, ANearestOnTheWindowsEdgeAlongIsFlagged) {
+  DescriptorConfig cfg;
+  cfg.h1 = 2.0;  // every nearest a match: the flag is what is tested
+  const UvViewConfig uv;
+  const Descriptor d2d = uvDescriptor(cfg, uv);
+  const int na = bm::pipeline::searchSamplesAcross(cfg), nl = bm::pipeline::searchSamplesAlong(cfg);
+  const int px = static_cast<int>(std::ceil(std::max(na, nl) * cfg.sample_mm / uv.mm_per_px)) + 80;
+  const cv::Mat img = bm::testing::renderUvView(kStartAcross, kStartAlong, px, px, uv, kTexture);
+  auto region = [&](double dl) {
+    FaceToImage map;
+    map.col0 = 0.5 * (px - 1);
+    map.row0 = 0.5 * (px - 1) + dl / uv.mm_per_px;
+    map.dcol_dacross = map.drow_dalong = 1.0 / uv.mm_per_px;
+    return bm::pipeline::sampleImage(img, map, na, nl, cfg.sample_mm);
+  };
+  const auto inside = bm::pipeline::matchDescriptor(d2d, region(7.0), cfg);
+  ASSERT_TRUE(inside.matched) << inside.message;
+  EXPECT_NEAR(inside.along_mm, -7.0, 0.1);
+  EXPECT_FALSE(inside.on_window_edge_along);
+  const auto beyond = bm::pipeline::matchDescriptor(d2d, region(8.6), cfg);
+  ASSERT_TRUE(beyond.matched) << beyond.message;
+  EXPECT_TRUE(beyond.on_window_edge_along) << "nearest at " << beyond.coarse_along_mm << " mm";
+  EXPECT_LE(beyond.coarse_along_mm, -cfg.search_half_along_mm + cfg.sample_mm);
+}

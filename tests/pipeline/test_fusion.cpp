@@ -103,6 +103,10 @@ TEST(Fusion, AlongFromTheDescriptorWithoutTheBilletsAxisIsRefused) {
     EXPECT_FALSE(r.ok);
     EXPECT_NE(r.message.find("along_from_descriptor"), std::string::npos) << r.message;
   }
+  // Without a P_sif there is nothing to judge along: no axis is needed.
+  const auto no_match = fuse(kProj, std::nullopt, along);
+  ASSERT_TRUE(no_match.ok) << no_match.message;
+  EXPECT_EQ(no_match.branch, FusionBranch::kProjectionNoMatch);
   // Off, no axis is needed, and the place along is not measured.
   const auto off = fuse(kProj, kProj + Eigen::Vector3d(0, 0.01, 0));
   ASSERT_TRUE(off.ok);

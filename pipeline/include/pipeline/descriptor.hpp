@@ -136,6 +136,9 @@ struct DescriptorMatch {
   std::string message;         ///< why not, when !matched
   double distance = 0.0;       ///< best Eq. 3 distance
   double second_distance = 0.0;///< best distance outside the best's neighbourhood
+  /// The coarse nearest lies on the first or last row of the window along: the true minimum may
+  /// lie beyond it, so the match's place along is not to be trusted.
+  bool on_window_edge_along = false;
   double across_mm = 0.0;      ///< offset of the best match from the region's centre, sub-pixel
   double along_mm = 0.0;
   int candidates = 0;          ///< positions evaluated

@@ -13,7 +13,8 @@ struct FusionConfig {
   /// Eq. 6 threshold on |P_proj - P_sif|, m. The paper gives no value. The projection is good
   /// to about 0.2 mm across in the twin and a descriptor match to about 0.5 mm, so a match
   /// further than 1 mm from P_proj is more likely a wrong match than a better point
-  /// (docs/figures.md, 'Where the deviation comes from').
+  /// (docs/figures.md, 'Where the deviation comes from'). With along_from_descriptor that holds
+  /// across the billet; along it the descriptor's window bounds the match.
   double h2_m = 0.001;
   /// Beyond the paper (off: Eq. 6 as written, on the 3D distance). P_proj's position along the
   /// billet is not a measurement: it lies on y_3d = 0, where the encoders put the start. On, the
@@ -50,7 +51,8 @@ struct FusionResult {
 };
 
 /// along_axis: the billet's axis in the camera frame, unit, pointing toward its tail. Needed
-/// with config.along_from_descriptor (refused without it); otherwise only sif_along_m uses it.
+/// with config.along_from_descriptor when there is a P_sif (refused without it); otherwise only
+/// sif_along_m uses it.
 FusionResult fuse(const std::optional<Eigen::Vector3d>& p_proj,
                   const std::optional<Eigen::Vector3d>& p_sif, const FusionConfig& config = {},
                   const std::optional<Eigen::Vector3d>& along_axis = std::nullopt);

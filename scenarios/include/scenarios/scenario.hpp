@@ -116,7 +116,7 @@ struct Scenario {
   int descriptor_harmonic_m = 2;      ///< m of Eq. 2
   double descriptor_cell_mm = 3.0;    ///< side of one subdivision on the face
   double descriptor_smooth_mm = 0.5;  ///< Gaussian sigma before gradients (0: off)
-  double descriptor_search_half_mm = 8.0;  ///< search window half-size, across and along
+  double descriptor_search_half_mm = 8.0;  ///< search window half-size, across (and along, by default)
   double descriptor_search_half_along_mm = 0.0;  ///< along the billet, if not 0 (0: search_half_mm)
   double descriptor_mask_half_width_mm = 7.0;  ///< the flaw's own band left out of D (0: off)
   int descriptor_refine_grid = 8;     ///< the finer D that refines the match's position (0: off)
