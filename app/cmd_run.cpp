@@ -365,6 +365,7 @@ int runCommand(const RunOptions& o) {
   Json report;
   report["scenario"] = sc.name;
   report["scenario_file"] = sc.origin;
+  report["sets"] = o.sets;  // the overrides on the command line, in order: with the file, the run
   report["seed"] = sc.seed;
   report["first_trial"] = o.first_trial;
   report["mode"] = sc.mode;
@@ -601,6 +602,8 @@ int fig9Command(const Fig9Options& o) {
   };
   Json summary;
   summary["scenario"] = sc.name;
+  summary["scenario_file"] = sc.origin;
+  summary["sets"] = o.sets;
   summary["seed"] = sc.seed;
   summary["calibration"] = calibrationJson(cal);
   summary["summary"] = {{"with_reloc", block(sw)}, {"without_reloc", block(sn)}};

@@ -50,6 +50,7 @@ struct SweepOptions {
 struct SweepPlan {
   std::string scenario_file;
   std::string fingerprint;  ///< of the scenario's text, the overrides, param, values, modes, trials
+  std::vector<std::string> sets;  ///< the overrides (--set), in order
   std::string param;
   std::vector<std::string> values;
   std::vector<std::string> modes;
@@ -233,7 +234,7 @@ std::vector<Row> decodeRows(const std::string& text) {
 
 
 Json planJson(const SweepPlan& p, int units_done) {
-  return {{"scenario_file", p.scenario_file}, {"fingerprint", p.fingerprint}, {"param", p.param},
+  return {{"scenario_file", p.scenario_file}, {"sets", p.sets}, {"fingerprint", p.fingerprint}, {"param", p.param},
           {"values", p.values},   {"modes", p.modes},      {"trials", p.trials},
           {"shard", p.shard},     {"shards", p.shards},    {"units_total", p.units()},
           {"units_done", units_done}};
@@ -244,6 +245,7 @@ SweepPlan planFromJson(const Json& j, const std::string& where) {
     SweepPlan p;
     p.scenario_file = j.at("scenario_file").get<std::string>();
     p.fingerprint = j.at("fingerprint").get<std::string>();
+    p.sets = j.value("sets", std::vector<std::string>{});  // manifests of earlier builds have none
     p.param = j.at("param").get<std::string>();
     p.values = j.at("values").get<std::vector<std::string>>();
     p.modes = j.at("modes").get<std::vector<std::string>>();
@@ -406,6 +408,7 @@ bool writeTables(const fs::path& dir, const SweepPlan& plan, const std::vector<R
 SweepPlan makePlan(const SweepOptions& o, const scenarios::Scenario& sc) {
   SweepPlan p;
   p.scenario_file = fs::absolute(o.scenario).lexically_normal().string();
+  p.sets = o.sets;
   p.param = o.param;
   p.values = splitList(o.values, "--values");
   p.modes = splitList(o.modes, "--modes");

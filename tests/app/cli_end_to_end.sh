@@ -197,6 +197,7 @@ check "replay flaws same" test "$(json "$work/replay/replay.json" "d['summary'][
   --samples-every 1 --samples-max-mb 3 --out "$work/dm_run" >"$work/dm.txt" 2>&1
 check "a broken descriptor bound exits 3" test $? -eq 3
 check "the broken descriptor bound is named" grep -q "expect broken: nominal: descriptor_matched: no flaw reached Eq. 6" "$work/dm.txt"
+check "the report says the overrides" test "$(json "$work/rec_run/report.json" "d['sets'][0]")" = billet.length_m=6
 check "no samples asked, none written" test "$(json "$work/rec_run/report.json" "(d['samples']['files'], d['samples']['frames_skipped'], d['samples']['note'])")" = "(0, 0, '')"
 check "no samples asked, the folder empty" test -z "$(ls -A "$work/rec_run/samples")"
 check "the samples stop at their budget, keep half of it for the 3D frames, and say so" python3 -c "
@@ -333,6 +334,7 @@ check "fig9 exits 0" test $? -eq 0
 check "fig9.csv: a row per trial" test "$(($(wc -l <"$work/fig9/fig9.csv") - 1))" -eq 2
 check "fig9 png and svg" test -s "$work/fig9/fig9.png" -a -s "$work/fig9/fig9.svg"
 check "fig9 summary" test "$(json "$work/fig9/summary.json" "d['summary']['with_reloc']['trials'] + d['summary']['without_reloc']['trials']")" = 4
+check "fig9 summary says the overrides" test "$(json "$work/fig9/summary.json" "d['sets'][-1]")" = marking.chalk_width_mm=6
 check "fig9 says the chalk it was run with" grep -q "flaw width, 6 mm chalk" "$work/fig9/fig9_png.gp"
 check "fig9 bound from each flaw's width" grep -q "(max0(3 - \$4 / 2))" "$work/fig9/fig9_png.gp"
 check "fig9.csv has the flaw's width" test "$(head -1 "$work/fig9/fig9.csv" | cut -d, -f4)" = width_mm

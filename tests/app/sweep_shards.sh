@@ -43,6 +43,7 @@ done
 check "units identical but for wall time" \
   cmp <(cut -d, -f1-18,20- "$work/one/units.csv") <(cut -d, -f1-18,20- "$work/m/units.csv")
 check "one row per value and mode" test "$(tail -n +2 "$work/one/sweep.csv" | wc -l)" -eq 4
+check "sweep.json says the overrides" test "$(python3 -c "import json; print(json.load(open('$work/one/sweep.json'))['sets'])")" = "['billet.length_m=6', 'flaws.per_billet=1']"
 check "every flaw counted" test "$(awk -F, 'NR > 1 { n += $6 } END { print n }' "$work/one/sweep.csv")" -eq 4
 check "plots drawn" test -s "$work/one/sweep.png" -a -s "$work/one/sweep.svg"
 # fused is no worse than none on the same seeds at both values (mean |d|, column 13)
