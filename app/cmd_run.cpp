@@ -551,10 +551,13 @@ int fig9Command(const Fig9Options& o) {
       if (f.deviation.samples_with_chalk && std::isfinite(f.deviation.max_abs_dev_m))
         top_mm = std::max(top_mm, std::ceil(f.deviation.max_abs_dev_m * 1e3 * 1.1 + 0.5));
     }
-  std::ostringstream chalk_label;
-  chalk_label << std::defaultfloat << std::setprecision(3) << chalk_mm;
-  const std::string bound_title =
-      "covered across the face below this (the trial's flaw width, " + chalk_label.str() + " mm chalk)";
+  auto mmLabel = [](double v) {
+    std::ostringstream s;
+    s << std::defaultfloat << std::setprecision(3) << v;
+    return s.str();
+  };
+  const std::string bound_title = "covered across below this: " + mmLabel(chalk_mm * 0.5) + " mm - flaw width/2 (" +
+                                  mmLabel(chalk_mm) + " mm chalk)";
   for (const char* term : {"png", "svg"}) {
     std::ofstream gp(dir / (std::string("fig9_") + term + ".gp"));
     if (std::string(term) == "png") {

@@ -335,7 +335,7 @@ check "fig9.csv: a row per trial" test "$(($(wc -l <"$work/fig9/fig9.csv") - 1))
 check "fig9 png and svg" test -s "$work/fig9/fig9.png" -a -s "$work/fig9/fig9.svg"
 check "fig9 summary" test "$(json "$work/fig9/summary.json" "d['summary']['with_reloc']['trials'] + d['summary']['without_reloc']['trials']")" = 4
 check "fig9 summary says the overrides" test "$(json "$work/fig9/summary.json" "d['sets'][-1]")" = marking.chalk_width_mm=6
-check "fig9 says the chalk it was run with" grep -q "flaw width, 6 mm chalk" "$work/fig9/fig9_png.gp"
+check "fig9 says the chalk it was run with" grep -q "3 mm - flaw width/2 (6 mm chalk)" "$work/fig9/fig9_png.gp"
 check "fig9 bound from each flaw's width" grep -q "(max0(3 - \$4 / 2))" "$work/fig9/fig9_png.gp"
 check "fig9.csv has the flaw's width" test "$(head -1 "$work/fig9/fig9.csv" | cut -d, -f4)" = width_mm
 fails_with "trials" "$bm" fig9 --trials 0 --out "$work/fig9_none"
