@@ -3,6 +3,9 @@
 // 16-bit depth PNG with an intrinsics file. Everything becomes a pipeline::PointCloud in metres.
 
 #include <string>
+#include <utility>
+
+#include "cli_error.hpp"
 
 #include "pipeline/point_cloud.hpp"
 
@@ -14,8 +17,21 @@ struct CloudReadOptions {
   double max_plausible_depth_mm = 10000.0; ///< median depth above this: not millimetres
 };
 
-/// Loads a frame by its extension (.pcd, .ply, .png). Throws CliError with one clear line for a
-/// missing, unreadable or corrupt file, a cloud without valid points, or one not in millimetres.
+/// A frame that could not be read: a CliError with a status, `no_cloud` (the file holds no point,
+/// or no valid one) or `unreadable_cloud` (missing, of an unknown format, corrupt, truncated, or
+/// not in millimetres).
+class CloudReadError : public CliError {
+ public:
+  CloudReadError(std::string status, const std::string& message) : CliError(message), status_(std::move(status)) {}
+  const std::string& status() const { return status_; }
+
+ private:
+  std::string status_;
+};
+
+/// Loads a frame by its extension (.pcd, .ply, .png). Throws CloudReadError with one clear line
+/// for a missing, unreadable or corrupt file, a cloud without valid points, or one not in
+/// millimetres.
 pipeline::PointCloud readCloud(const std::string& path, const CloudReadOptions& options = {});
 
 /// Writes a frame in millimetres by extension: .pcd (binary, organized kept), .ply (ASCII).

@@ -36,6 +36,7 @@ struct DetectOptions {
   double min_length_mm = -1.0;
   double max_gap_mm = -1.0;
   double peak_threshold_sigma = -1.0;
+  double corner_radius_mm = 4.0;
   bool json = false;
   std::string overlay_dir;
 };
@@ -209,6 +210,10 @@ int run(const DetectOptions& o) {
   if (o.min_length_mm >= 0) cfg.min_length_mm = o.min_length_mm;
   if (o.max_gap_mm >= 0) cfg.max_gap_mm = o.max_gap_mm;
   if (o.peak_threshold_sigma > 0) cfg.peak_threshold_sigma = o.peak_threshold_sigma;
+  // The glow along a rounded corner reaches onto the face: the edge margin covers the radius, as
+  // a scenario's billet.corner_radius_mm sets it for the line.
+  cfg.edge_margin_mm = o.corner_radius_mm + 2.5;
+  cfg.edge_glow_inset_mm = (1.0 - 1.0 / std::sqrt(2.0)) * o.corner_radius_mm;
   const pipeline::Face face = o.face == "A" ? pipeline::Face::kA : pipeline::Face::kB;
   pipeline::FlawDetector det(face, cam, cfg);
   if (!det.configError().empty()) throw CliError(det.configError());
@@ -313,6 +318,11 @@ Command addDetectCommand(CLI::App& app) {
   app.add_option("--face-range-mm", o->face_range_mm,
                  "The face's extent in x_2d, MIN,MAX mm: lines within the edge margin are corner glow")
       ->delimiter(',');
+  app.add_option("--corner-radius-mm", o->corner_radius_mm,
+                 "The billet's corner radius, mm: with --face-range-mm, lines within it and 2.5 mm more of "
+                 "the face's ends are corner glow")
+      ->check(CLI::Range(0.0, 30.0))
+      ->capture_default_str();
   app.add_option("--billet-length-mm", o->billet_length_mm, "Rows past the tail are ignored");
   app.add_option("--min-length-mm", o->min_length_mm, "Shorter lines are rejected (default 40)");
   app.add_option("--max-gap-mm", o->max_gap_mm, "Gaps between dashes bridged up to (default 15)");

@@ -169,6 +169,8 @@ int lineCommand(const LineOptions& o) {
                      {"method", r.method},
                      {"fusion_branch", r.fusion_branch},
                      {"sif_along_mm", r.sif_along_m ? Json(rounded(*r.sif_along_m * 1e3, 1e-3)) : Json(nullptr)},
+                     {"start_past_plane_mm",
+                      r.start_past_plane_m ? Json(rounded(*r.start_past_plane_m * 1e3, 1e-3)) : Json(nullptr)},
                      {"outcome", line::toString(r.outcome)},
                      {"reason", r.reason},
                      {"t_press_s", rounded(r.t_press_s, 1e-3)},

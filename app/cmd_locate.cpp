@@ -60,7 +60,23 @@ int run(const LocateOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   CloudReadOptions read;
   read.intrinsics_path = o.intrinsics_path;
-  const pipeline::PointCloud cloud = readCloud(o.cloud_path, read);
+  pipeline::PointCloud cloud;
+  try {
+    cloud = readCloud(o.cloud_path, read);
+  } catch (const CloudReadError& e) {
+    // A frame that cannot be read is a typed failure too: --json still prints the object.
+    if (o.json) {
+      Json j;
+      j["cloud"] = o.cloud_path;
+      j["method"] = pipeline::toString(cfg.method);
+      j["face"] = o.face;
+      j["x2d_mm"] = o.x2d_mm;
+      j["status"] = e.status();
+      j["error"] = e.what();
+      std::cout << j.dump(2) << "\n";
+    }
+    throw;
+  }
   const double load_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 

@@ -98,10 +98,18 @@ std::vector<std::string> differences(const Json& a, const Json& b, double& max_t
     const double dist = (vecOf(field(ca[i], "target_m"), "a target") - vecOf(field(cb[i], "target_m"), "a target")).norm() * 1e3;
     const Json ta = field(ca[i], "t_s"), tb = field(cb[i], "t_s");
     max_target_mm = std::max(max_target_mm, dist);
-    if (dist > 1e-6 || ta != tb) {
+    // The times as the other numbers: the same to 1e-9 of their size (a clock summed in another
+    // order differs in the last bits).
+    const bool same_t = ta.is_number() && tb.is_number()
+                            ? std::abs(ta.get<double>() - tb.get<double>()) <= 1e-9 * std::max(1.0, std::abs(ta.get<double>()))
+                            : ta == tb;
+    if (dist > 1e-6 || !same_t) {
       std::ostringstream s;
-      s << "target " << i + 1 << ": moved by " << std::setprecision(4) << dist << " mm, sent at " << ta.dump()
-        << " -> " << tb.dump() << " s";
+      s << "target " << i + 1 << ": moved by " << std::setprecision(4) << dist << " mm, sent at ";
+      if (ta.is_number() && tb.is_number())
+        s << std::setprecision(10) << ta.get<double>() << " -> " << tb.get<double>() << " s";
+      else
+        s << ta.dump() << " -> " << tb.dump() << " s";
       d.push_back(s.str());
     }
   }

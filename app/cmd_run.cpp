@@ -46,6 +46,8 @@ Json flawJson(const FlawResult& f, int trial) {
                 {"width_mm", rounded(f.truth.width_m * 1e3, 1e-3)}};
   if (f.record) {
     const auto& r = *f.record;
+    // P_proj and P_sif where the 3D frame shows the start; p_cam the point the calibration takes
+    // to the chalk, Eq. 6's moved back along to y_3d = 0 by start_past_plane_mm.
     j["estimate"] = {{"x2d_mm", rounded(r.detection.x2d_mm, 1e-3)},
                      {"start_mm", rounded(r.detection.start_mm, 1e-3)},
                      {"length_mm", rounded(r.detection.length_mm, 1e-3)},
@@ -59,6 +61,9 @@ Json flawJson(const FlawResult& f, int trial) {
     // Where the descriptor found the start along the billet from where the encoders put it
     // (+ toward the tail): the tracking's error at the 3D camera, when the match is right.
     j["sif_along_mm"] = r.sif_along_m ? Json(rounded(*r.sif_along_m * 1e3, 1e-3)) : Json(nullptr);
+    // How far the start had passed the plane y_3d = 0 at the exposure (+ in the travel
+    // direction): where P_proj and the descriptor's window are placed along.
+    j["start_past_plane_mm"] = r.start_past_plane_m ? Json(rounded(*r.start_past_plane_m * 1e3, 1e-3)) : Json(nullptr);
     j["has_d2d"] = r.detection.descriptor.has_value();
     if (!r.detection.descriptor) j["d2d_note"] = r.detection.descriptor_note;  // why the 2D side has none
     j["late"] = r.late;
@@ -276,8 +281,6 @@ int runCommand(const RunOptions& o) {
   const int trials = o.trials > 0 ? o.trials : sc.trials;
   const fs::path dir(o.out_dir);
   std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) throw CliError("cannot create " + dir.string() + ": " + ec.message());
   TrialSpec spec = scenarioTrialSpec(sc);
   const std::string err = spec.validate();
   if (!err.empty()) throw CliError(sc.origin + ": " + err);
@@ -299,6 +302,10 @@ int runCommand(const RunOptions& o) {
                        "`billetmark devices --site " + o.site + "`, run the line on them with `billetmark line`)");
     }
   }
+  // The output folder once the scenario, the recording's folder and the site are known good: a
+  // refused command leaves nothing behind.
+  fs::create_directories(dir, ec);
+  if (ec) throw CliError("cannot create " + dir.string() + ": " + ec.message());
   const CalibrationOutcome cal = calibrateInTwin(spec.line, spec.controller.chalk_offset_m, sc.seed,
                                                  scenarioCalibration(sc));
   if (!cal.error.empty()) throw CliError(cal.error);

@@ -3,7 +3,9 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iomanip>
 #include <iostream>
+#include <sstream>
 
 #include "cli_error.hpp"
 #include "cloud_io.hpp"
@@ -38,8 +40,6 @@ int runSim(const SimOptions& o) {
   if (!(o.at_m >= 0.0) || !std::isfinite(o.at_m)) throw CliError("--at-m must be >= 0");
   const fs::path dir(o.out_dir);
   std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) throw CliError("cannot create " + dir.string() + ": " + ec.message());
 
   hal::SimLine line(spec.line, sc.seed);
   sim::Twin& twin = line.twin();
@@ -48,6 +48,20 @@ int runSim(const SimOptions& o) {
   sim::BilletGeometry g = spec.billet;
   const double head0 = spec.head_start_y_m;
   const double head_at = head0 + o.at_m;
+  {
+    // Past this the billet's middle is beyond the last roller and it tips off the table's end.
+    const sim::LineConfig& lc = spec.line.twin.line;
+    const double max_at = lc.last_roller_y_m + 0.5 * g.length_m - lc.roller_pitch_m - head0;
+    if (o.at_m > max_at) {
+      std::ostringstream m;
+      m << "--at-m " << o.at_m << ": the roller table ends at y = " << lc.last_roller_y_m << " m, and a "
+        << g.length_m << " m billet starting with its head at y = " << head0 << " m stays on it for at most "
+        << std::fixed << std::setprecision(1) << max_at << " m of travel";
+      throw CliError(m.str());
+    }
+  }
+  fs::create_directories(dir, ec);
+  if (ec) throw CliError("cannot create " + dir.string() + ": " + ec.message());
   const double y3d = spec.line.camera3d.T_world_camera.translation().y();
   const double y2d = hal::mtCameraGeometry(spec.line.camera_a, sim::BilletFace::kA, spec.line.layout).row0_y_m;
   std::vector<sim::FlawLine> flaws;

@@ -26,6 +26,7 @@
 #include "calibration_codec.hpp"
 #include "process_pool.hpp"
 #include "run_support.hpp"
+#include "scenarios/config_error.hpp"
 #include "scenarios/scenario.hpp"
 
 namespace billetmark::app {
@@ -473,7 +474,18 @@ int sweepCommand(const SweepOptions& o) {
   for (const auto& v : plan.values) {
     std::vector<std::string> sets = o.sets;
     sets.push_back(plan.param + "=" + v);
-    scenarios::Scenario sc = scenarios::loadScenario(o.scenario, sets);
+    scenarios::Scenario sc;
+    try {
+      sc = scenarios::loadScenario(o.scenario, sets);
+    } catch (const scenarios::ConfigError& e) {
+      // The other overrides were checked above: this is --param's key or this value. Say so by
+      // the options the user gave.
+      const std::string m = e.what(), pre = "--set " + plan.param + ": ";
+      if (m.rfind(pre, 0) != 0) throw;
+      const std::string why = m.substr(pre.size());
+      if (why == "unknown key") throw CliError("--param " + plan.param + ": unknown key");
+      throw CliError("--param " + plan.param + ", --values " + v + ": " + why);
+    }
     TrialSpec spec = scenarioTrialSpec(sc);
     const std::string err = spec.validate();
     if (!err.empty()) throw CliError(plan.param + "=" + v + ": " + err);

@@ -6,8 +6,8 @@ base: nominal.yaml
 name: bowed
 billet:
   bow_mm: 10
-# expect: this file's 4 flaws gave 4 fully covered, mean 1.29 mm and p95 2.43 mm; 48 flaws on
-# 3 billets, 42 covered, 1.28 / 3.37 mm.
+# expect: this file's 4 flaws gave 4 fully covered, mean 1.30 mm and p95 2.43 mm; 48 flaws on
+# 3 billets, 42 covered, 1.27 / 3.45 mm.
 expect:
   mean_dev_mm_max: 2.0
   p95_dev_mm_max: 4.0

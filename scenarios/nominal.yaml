@@ -35,6 +35,6 @@ expect:
   p95_dev_mm_max: 1.0
   false_detections_max: 0
   fully_covered_min: 1.0
-  # Eq. 3 on the twin's frames: the descriptor matched 3 of these 4 starts (157 of 203 on 13
+  # Eq. 3 on the twin's frames: the descriptor matched 3 of these 4 starts (158 of 203 on 13
   # billets of 16 flaws).
   descriptor_matched_min: 0.5

@@ -9,7 +9,7 @@ trials: 4
 flaws:
   per_billet: 10
 # Measured (docs/figures.md, "The whole line in the twin"), 4 trials, 40 flaws: 38 marked, 34
-# fully covered, mean 1.32 mm, p95 3.22 mm (over the 38). The other 2: the billet rocked, and the
+# fully covered, mean 1.32 mm, p95 3.23 mm (over the 38). The other 2: the billet rocked, and the
 # chalk stopped short of the surface for the whole stroke (the chalk holder's sensor says so,
 # and the twin's audit agrees: no chalk on them). The issue's target is p95 <= 1.5 mm.
 expect:

@@ -15,7 +15,7 @@ fusion:
 flaws:
   per_billet: 16
 # expect: the nominal bounds (base) but for coverage: of these 16 flaws 15 are fully covered
-# (p95 0.52 mm); the one left had no descriptor match (Eq. 3 above h1) and kept the scale's
+# (p95 0.51 mm); the one left had no descriptor match (Eq. 3 above h1) and kept the scale's
 # residual, 35 mm. Without fusion.along_from_descriptor 11 of 16 are.
 expect:
   fully_covered_min: 0.9

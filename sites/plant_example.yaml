@@ -2,7 +2,7 @@
 # encoders and the line's I/O and the robot cell's controller on Modbus TCP (libmodbus). Check the
 # devices with
 #   billetmark devices --site sites/plant_example.yaml --out devs
-# Every setting of each backend: hal/plant_backends.hpp.
+# Every setting of each backend: hal/include/hal/plant_backends.hpp.
 site: plant-line-2
 clock: steady
 devices:

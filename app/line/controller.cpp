@@ -91,17 +91,27 @@ struct RelocOutput {
   bool ok = false;
   std::optional<BilletFrame> frame;  ///< pose_refresh: the billet's frame in this 3D frame
   std::string message;
+  /// P_proj and P_sif where the frame shows the start: P_proj is Eqs. 4-5's point on y_3d = 0
+  /// moved along the billet to where the encoders put the start at the exposure.
   std::optional<Eigen::Vector3d> p_proj, p_sif;
   std::optional<Eigen::Vector3d> along_axis;  ///< the billet's axis toward its tail, camera frame
+  /// What takes a point where the frame shows the start to the same point on y_3d = 0, where the
+  /// calibration's chalk is reached by the press timing (the encoders): start_past_plane_m along
+  /// the axis toward the tail.
+  Eigen::Vector3d to_plane = Eigen::Vector3d::Zero();
   pipeline::FusionResult fused;
   double descriptor_distance = 0.0;
   std::vector<StepLatency> latencies;
   double cpu_ms = 0.0;
 };
 
+/// start_past_plane_m: how far the flaw's start had passed the plane y_3d = 0 when the frame was
+/// exposed (+ in the travel direction), by the encoders. The camera is triggered at the first
+/// tick at which the start has reached the plane, so up to a tick's travel past it; further when
+/// the camera was still busy then (up to 50 mm, beyond which the flaw falls back).
 RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2d_m,
                        const std::optional<pipeline::Descriptor>& d2d, bool want_descriptor,
-                       const ControllerConfig& cfg) {
+                       double start_past_plane_m, const ControllerConfig& cfg) {
   RelocOutput out;
   const auto t0 = threadCpuS();
   const pipeline::PointCloud cloud = cloudOf(frame);
@@ -130,11 +140,9 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
     out.cpu_ms = msSince(t0);
     return out;
   }
-  out.p_proj = proj.point_cam_m;
   // Face axes on the fitted plane: across from the reference edge toward the other (x_2d grows
   // toward -x_3d), along toward the billet's tail (-y_3d).
   pipeline::FacePlaneView view;
-  view.origin = proj.point_cam_m;
   bool sif_on_edge_along = false;
   {
     const Eigen::Vector3d n = fit.plane.normal;
@@ -148,6 +156,12 @@ RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2
     view.axis_along = along;
     if (along.allFinite()) out.along_axis = along;
   }
+  // Eqs. 4-5 give the flaw's line on y_3d = 0. The start lies start_past_plane_m from there along
+  // the billet: Eq. 6 compares the descriptor's start with it, and the descriptor's window is
+  // centred on it. The arm's target goes back to y_3d = 0 (to_plane).
+  if (out.along_axis && std::isfinite(start_past_plane_m)) out.to_plane = start_past_plane_m * *out.along_axis;
+  out.p_proj = proj.point_cam_m - out.to_plane;
+  view.origin = *out.p_proj;
   if (want_descriptor && d2d) {
     t1 = threadCpuS();
     const pipeline::DescriptorLocation loc =
@@ -230,6 +244,7 @@ struct Work {
   double pending_ready_s = 0.0;
   std::optional<BilletFrame> frame0;   ///< the billet's frame at the first relocalization
   double frame0_past_m = 0.0;          ///< the head's distance past the 3D camera then (E2)
+  double capture_past_m = 0.0;         ///< the same at the trigger of the frame being acquired
   /// pose_refresh: the 3D camera's state for this flaw's refresh frames (kNone: one may be
   /// triggered; kDone: no more), and the frames measured but not yet usable (the latency model).
   enum class Refresh { kNone, kCapturing, kDone } refresh = Refresh::kNone;
@@ -1283,6 +1298,7 @@ struct LineController::Impl {
             camera3d_busy = true;
             camera3d_owner = wi;
             w.capture_started_s = now;
+            w.capture_past_m = *past;
             if (w.next_capture == 0) {
               r.t_capture_s = now;
               w.frame0_past_m = *past;
@@ -1311,9 +1327,13 @@ struct LineController::Impl {
           const double x2d = r.detection.x2d_mm * 1e-3;
           const pipeline::Face face = r.detection.face;
           const auto& d2d = r.detection.descriptor;
-          auto fut = std::async(std::launch::async, [&, x2d, face] {
+          // The frame is exposed at the trigger (the sim's; a real camera's delay from trigger
+          // to exposure is not modelled), with the point at capture_along_m that far past y_3d = 0.
+          const double start_past_plane_m = w.capture_past_m - w.capture_along_m[w.next_capture];
+          if (w.next_capture == 0) r.start_past_plane_m = start_past_plane_m;
+          auto fut = std::async(std::launch::async, [&, x2d, face, start_past_plane_m] {
             return relocalize(*f.value, face, x2d, w.next_capture == 0 ? d2d : std::nullopt,
-                              want_desc && w.next_capture == 0, cfg);
+                              want_desc && w.next_capture == 0, start_past_plane_m, cfg);
           });
           w.pending = fut.get();
           w.pending_ready_s = now + latencyFor(w.pending->cpu_ms);
@@ -1361,6 +1381,9 @@ struct LineController::Impl {
               p = out.fused.point_cam_m;
               method = cfg.mode == RelocMode::kLine ? "line" : "fused";
             }
+            // The point the calibration takes to the chalk: on y_3d = 0, as the press is timed by
+            // the encoders for the start to reach the chalk.
+            p += out.to_plane;
             if (w.next_capture == 0) {
               r.method = method;
               r.p_cam = p;

@@ -224,6 +224,10 @@ struct FlawRecord {
   /// Where the descriptor found the start along the billet, from where the encoders put it
   /// (+ toward the tail), m; nullopt without a match (fusion.along_from_descriptor takes it).
   std::optional<double> sif_along_m;
+  /// How far the start had passed the 3D camera's plane y_3d = 0 when its frame was exposed, by
+  /// the encoders (+ in the travel direction), m: up to a tick's travel, or up to 50 mm when the
+  /// camera was busy as the start reached the plane. P_proj is placed there.
+  std::optional<double> start_past_plane_m;
   Outcome outcome = Outcome::kPending;
   /// E1's travel per metre of E2's on this flaw's billet when its pen went up (1: not measured or
   /// not used; controller.e1_scale_from_e2), and with that setting on, how it was measured.

@@ -423,8 +423,14 @@ struct ReplayLog {
           sh->now = std::max(sh->now, c.t_after);
           return &c;
         }
+        // The same call at the same time is out of order with the clock: it came after another
+        // number of the clock's events (reads and waits) than it did in the recording.
+        const std::string order = c.kind == kind && c.args == args
+                                      ? " (the same call, after clock event " + std::to_string(sh->next_event) +
+                                            " here and " + std::to_string(c.event) + " in the recording)"
+                                      : std::string();
         sh->diverge(std::string(toString(role)) + ": call " + std::to_string(next + 1) + ": the controller asked " +
-                    callText(kind, args, t) + ", the recording has " + callText(c.kind.c_str(), c.args, c.t) +
+                    callText(kind, args, t) + ", the recording has " + callText(c.kind.c_str(), c.args, c.t) + order +
                     "; from here on it answers by the clock");
       } else {
         sh->diverge(std::string(toString(role)) + ": the controller asked " + callText(kind, args, t) +

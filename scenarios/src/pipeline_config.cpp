@@ -2,6 +2,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <cctype>
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -75,6 +76,51 @@ void readBindings(const detail::Doc& doc, const YAML::Node& map, const std::stri
   }
 }
 
+/// The config field a key sets: the key in SI units (crop_x_min_mm -> crop_x_min_m,
+/// nominal_roll_deg -> nominal_roll_rad), or the key itself.
+std::string fieldOf(const Binding& b) {
+  const std::string k = b.key;
+  auto ends = [&](const char* suffix) {
+    const std::string x = suffix;
+    return k.size() > x.size() && k.compare(k.size() - x.size(), x.size(), x) == 0;
+  };
+  if (b.scale == kMm && ends("_mm")) return k.substr(0, k.size() - 1);
+  if (b.scale == kDeg && ends("_deg")) return k.substr(0, k.size() - 3) + "rad";
+  return k;
+}
+
+/// A config's validation message speaks of its fields: said in the file's keys, at the line of the
+/// first key it names that the file sets (else at the section).
+[[noreturn]] void validationError(const detail::Doc& doc, const YAML::Node& map, const std::string& section,
+                                  const std::vector<Binding>& bindings, std::string why) {
+  auto isWord = [](char c) { return std::isalnum(static_cast<unsigned char>(c)) || c == '_'; };
+  auto findWord = [&](const std::string& text, const std::string& w, std::size_t from) {
+    for (std::size_t at = text.find(w, from); at != std::string::npos; at = text.find(w, at + 1)) {
+      const bool left = at == 0 || !isWord(text[at - 1]);
+      const bool right = at + w.size() >= text.size() || !isWord(text[at + w.size()]);
+      if (left && right) return at;
+    }
+    return std::string::npos;
+  };
+  for (const auto& b : bindings) {
+    const std::string field = fieldOf(b);
+    if (field == b.key) continue;
+    for (std::size_t at = findWord(why, field, 0); at != std::string::npos; at = findWord(why, field, at + 1))
+      why.replace(at, field.size(), b.key);
+  }
+  std::size_t first = std::string::npos;
+  const char* key = nullptr;
+  for (const auto& b : bindings) {
+    const std::size_t at = findWord(why, b.key, 0);
+    if (at != std::string::npos && at < first && map[b.key].IsDefined()) {
+      first = at;
+      key = b.key;
+    }
+  }
+  if (key) doc.error(map[key], section + "." + key, why);
+  doc.error(map, section, why);
+}
+
 pipeline::ReferenceEdge edgeOf(const detail::Doc& doc, const YAML::Node& map, const char* key,
                                pipeline::ReferenceEdge fallback) {
   const std::string v = doc.text(map, "projection", key, pipeline::toString(fallback));
@@ -104,7 +150,7 @@ RelocalizationConfig parseRelocalizationConfig(const std::string& yaml, const st
     cfg.face_extraction.ransac_seed = static_cast<unsigned>(
         doc.integer(fe, "face_extraction", "ransac_seed", static_cast<int>(cfg.face_extraction.ransac_seed)));
     if (const std::string why = cfg.face_extraction.validate(); !why.empty())
-      doc.error(fe, "face_extraction", why);
+      validationError(doc, fe, "face_extraction", faceBindings(cfg.face_extraction), why);
   }
   if (const YAML::Node pr = root["projection"]; pr.IsDefined()) {
     doc.requireMap(pr, "projection");
@@ -115,7 +161,7 @@ RelocalizationConfig parseRelocalizationConfig(const std::string& yaml, const st
     cfg.projection.edge_a = edgeOf(doc, pr, "edge_a", cfg.projection.edge_a);
     cfg.projection.edge_b = edgeOf(doc, pr, "edge_b", cfg.projection.edge_b);
     if (const std::string why = cfg.projection.validate(); !why.empty())
-      doc.error(pr, "projection", why);
+      validationError(doc, pr, "projection", projectionBindings(cfg.projection), why);
   }
   return cfg;
 }

@@ -23,6 +23,7 @@ struct Leaf {
 using Leaves = std::map<std::string, Leaf>;
 
 std::string where(const Leaf& l, const std::string& key) {
+  if (l.origin == "--set") return "--set " + key;  // a command-line override has no file line
   const int line = l.node.Mark().line >= 0 ? l.node.Mark().line + 1 : 0;
   return l.origin + (line > 0 ? ":" + std::to_string(line) : std::string()) + ": " + key;
 }

@@ -102,6 +102,25 @@ check "metres refused" test $? -eq 0
 printf 'ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nend_header\nnan nan nan\nnan nan nan\n' >"$work/nan.ply"
 fails_with "no valid" "$bm" locate --cloud "$work/nan.ply" --face A --x2d 10
 check "all-NaN refused" test $? -eq 0
+"$bm" locate --cloud "$work/nan.ply" --face A --x2d 10 --json >"$work/nan.json" 2>/dev/null
+check "json on an all-NaN cloud: no_cloud" test "$(json "$work/nan.json" "d['status']")" = "no_cloud"
+# files that are not PCD at all (PCL's reader crashed on these): refused by their header
+: >"$work/empty.pcd"
+fails_with "empty.pcd: not a PCD file (the file is empty)" "$bm" locate --cloud "$work/empty.pcd" --face A --x2d 10
+check "empty pcd refused" test $? -eq 0
+echo hello >"$work/hello.pcd"
+fails_with "hello.pcd: not a PCD file (line 1 starts with 'hello'" "$bm" locate --cloud "$work/hello.pcd" --face A --x2d 10
+check "text pcd refused" test $? -eq 0
+"$bm" locate --cloud "$work/hello.pcd" --face A --x2d 10 --json >"$work/hello.json" 2>/dev/null
+check "json on a file that is not a cloud: unreadable_cloud" test "$(json "$work/hello.json" "d['status']")" = "unreadable_cloud"
+printf 'VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 0\nHEIGHT 1\nPOINTS 0\nDATA ascii\n' >"$work/none.pcd"
+"$bm" locate --cloud "$work/none.pcd" --face A --x2d 10 --json >"$work/none.json" 2>/dev/null
+check "json on a cloud of 0 points: no_cloud" test "$(json "$work/none.json" "d['status']")" = "no_cloud"
+printf 'VERSION 0.7\nFIELDS x y\nSIZE 4 4\nTYPE F F\nCOUNT 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2\n' >"$work/noz.pcd"
+fails_with "its FIELDS have no z" "$bm" locate --cloud "$work/noz.pcd" --face A --x2d 10
+check "pcd without z refused" test $? -eq 0
+fails_with "cannot write: the folder" "$bm" synth-cloud --out "$work/no_such_dir/x.pcd"
+check "synth-cloud into a missing folder" test $? -eq 0
 "$bm" synth-cloud --out "$work/narrow.pcd" --width 300 --height 320 --seed 4 >/dev/null
 fails_with "face_occluded" "$bm" locate --cloud "$work/narrow.pcd" --face A --x2d 10
 check "face not fully visible" test $? -eq 0
@@ -110,8 +129,17 @@ check "x2d beyond the face" test $? -eq 0
 "$bm" locate --cloud "$work/narrow.pcd" --face A --x2d 10 --json >"$work/fail.json" 2>/dev/null
 check "json on failure names status" test "$(json "$work/fail.json" "d['status']")" = "face_occluded"
 printf 'face_extraction:\n  ransac_distance_mm: -1\n' >"$work/bad_config.yaml"
-fails_with "bad_config.yaml" "$bm" locate --cloud "$work/cloud.pcd" --face A --x2d 10 --config "$work/bad_config.yaml"
-check "bad config" test $? -eq 0
+fails_with "bad_config.yaml:2: face_extraction.ransac_distance_mm: ransac_distance_mm must be > 0" \
+  "$bm" locate --cloud "$work/cloud.pcd" --face A --x2d 10 --config "$work/bad_config.yaml"
+check "bad config: its line and key, in the file's units" test $? -eq 0
+printf 'face_extraction:\n  ransac_iterations: 100\n  crop_z_max_mm: 100\nprojection:\n  edge_a: x_max\n  face_width_mm: -5\n' >"$work/bad_config2.yaml"
+fails_with "bad_config2.yaml:3: face_extraction.crop_z_max_mm: crop_z_min_mm must be > 0 and below crop_z_max_mm" \
+  "$bm" locate --cloud "$work/cloud.pcd" --face A --x2d 10 --config "$work/bad_config2.yaml"
+check "a limit between two keys: at the one the file sets" test $? -eq 0
+printf 'projection:\n  edge_a: x_max\n  face_width_mm: -5\n' >"$work/bad_config3.yaml"
+fails_with "bad_config3.yaml:3: projection.face_width_mm: face_width_mm must be > 0" \
+  "$bm" locate --cloud "$work/cloud.pcd" --face A --x2d 10 --config "$work/bad_config3.yaml"
+check "a projection key at its line" test $? -eq 0
 
 # detect: recorded MT frames, JSON and overlays
 if [ -n "${MAKE_MT_FRAMES:-}" ]; then
@@ -173,6 +201,7 @@ sed -i '/e1:/d' "$work/plant.yaml"
 check "devices exits 0 when all answer" test $? -eq 0
 fails_with "run drives the twin" "$bm" run --scenario "$data/../../scenarios/nominal.yaml" --site "$work/plant.yaml" --out "$work/plant_run"
 check "run refuses plant devices" test $? -eq 0
+check "a refused run leaves no output folder" test ! -e "$work/plant_run"
 printf 'devices:\n  e1: {backend: modbus, adress: plc}\n' >"$work/typo.yaml"
 fails_with "unknown setting 'adress'" "$bm" devices --site "$work/typo.yaml"
 check "devices misspelt setting" test $? -eq 0
@@ -344,6 +373,19 @@ fails_with "trials" "$bm" run --scenario "$scn" --trials -1 --out "$work/neg_tri
 check "run refuses a negative trial count" test $? -eq 0
 fails_with "trials" "$bm" sweep --scenario "$scn" --param seed --values 1 --trials -1 --out "$work/neg_trials"
 check "sweep refuses a negative trial count" test $? -eq 0
+fails_with "billetmark: error: --param perturbations.roller_height_sigmaa_mm: unknown key" "$bm" sweep --scenario "$scn" \
+  --param perturbations.roller_height_sigmaa_mm --values 0 --out "$work/bad_param"
+check "sweep names --param for its unknown key" test $? -eq 0
+fails_with "billetmark: error: --param perturbations.roller_height_sigma_mm, --values x: expected a number" "$bm" sweep \
+  --scenario "$scn" --param perturbations.roller_height_sigma_mm --values 0,x --out "$work/bad_value"
+check "sweep names --values for its bad value" test $? -eq 0
+fails_with "billetmark: error: --set perturbations.roller_height_sigmaa_mm: unknown key" "$bm" run --scenario "$scn" \
+  --set perturbations.roller_height_sigmaa_mm=1 --out "$work/bad_set"
+check "an unknown --set key is named by --set, with no file line" test $? -eq 0
+fails_with "billetmark: error: --at-m 1000: the roller table ends at y = " "$bm" sim --scenario "$scn" --at-m 1000 \
+  --out "$work/sim_far"
+check "sim refuses a travel past the roller table's end" test $? -eq 0
+check "a refused sim leaves no output folder" test ! -e "$work/sim_far"
 
 # line: the controller on plant devices; what it cannot run on is refused by name before it starts
 cat >"$work/line_site.yaml" <<'YAML'

@@ -45,6 +45,25 @@ app::TrialSpec shortLine(const std::string& mode, const std::vector<std::string>
   return spec;
 }
 
+/// n flaws 120 mm long, faces alternating from A, the k-th starting 0.4 m + k spacing_m behind the
+/// head, across0_m + k across_step_m across and width0_m + k width_step_m wide.
+std::vector<sim::FlawLine> spacedFlaws(int n, double spacing_m, double across0_m, double across_step_m,
+                                       double width0_m, double width_step_m) {
+  std::vector<sim::FlawLine> flaws;
+  for (int k = 0; k < n; ++k) {
+    sim::FlawLine f;
+    f.id = k + 1;
+    f.face = k % 2 ? sim::BilletFace::kB : sim::BilletFace::kA;
+    f.across_m = across0_m + across_step_m * k;
+    f.start_m = 0.4 + spacing_m * k;
+    f.length_m = 0.12;
+    f.width_m = width0_m + width_step_m * k;
+    f.contrast = 0.6;
+    flaws.push_back(f);
+  }
+  return flaws;
+}
+
 /// The trial of `spec` with the calibration of Section 6.1 found in the twin first; a spec or a
 /// calibration that fails is the result's error.
 app::TrialResult calibrateAndRun(const app::TrialSpec& spec, std::uint64_t seed = 1000) {
@@ -427,18 +446,7 @@ TEST(TrialDescriptor, MatchesTheTwinsFramesAroundEveryFlawStart) {
   // build that faded the grain out of the 3D camera's view matched about one in five), and its
   // P_sif lies where P_proj does across the face (P_proj is good to about 0.1 mm there).
   app::TrialSpec spec = shortLine("fused");
-  spec.flaws.clear();
-  for (int k = 0; k < 12; ++k) {
-    sim::FlawLine f;
-    f.id = k + 1;
-    f.face = k % 2 ? sim::BilletFace::kB : sim::BilletFace::kA;
-    f.across_m = 0.025 + 0.008 * k;
-    f.start_m = 0.4 + 0.3 * k;
-    f.length_m = 0.12;
-    f.width_m = 0.0005 + 0.00015 * k;
-    f.contrast = 0.6;
-    spec.flaws.push_back(f);
-  }
+  spec.flaws = spacedFlaws(12, 0.3, 0.025, 0.008, 0.0005, 0.00015);
   const app::TrialResult r = calibrateAndRun(spec);
   ASSERT_EQ(r.error, "");
   ASSERT_EQ(r.flaws.size(), 12u);
@@ -460,6 +468,45 @@ TEST(TrialDescriptor, MatchesTheTwinsFramesAroundEveryFlawStart) {
     }
   }
   EXPECT_GE(matched, 8) << "of 12 flaw starts (10 on this build)";
+}
+
+// The 3D camera is triggered at the first tick (5 ms) at which a start has reached y_3d = 0: at
+// 1 m/s the start has then passed the plane by up to 5 mm. P_proj is placed where the encoders
+// put the start, so Eq. 6 compares the descriptor's start with the start, not with a point up to
+// 5 mm into the flaw (which failed h2 = 1 mm on most of these flaws), and the arm's target goes
+// back to the plane, where the press timing brings the start.
+TEST(TrialAccuracy, AFrameExposedAfterTheStartPassedThePlaneIsJudgedWhereTheStartIs) {
+  app::TrialSpec spec = shortLine("fused", {"line.speed_m_s=1"});
+  const double speed = 1.0;
+  // 0.8 m apart: the camera (0.7 s a frame) is free for each; the last ends 2 m before the tail,
+  // so that E2 still reads the billet when its stroke ends.
+  spec.flaws = spacedFlaws(5, 0.8, 0.035, 0.012, 0.001, 0.0);
+  const app::TrialResult r = calibrateAndRun(spec);
+  ASSERT_EQ(r.error, "");
+  ASSERT_EQ(r.flaws.size(), 5u);
+  int matched = 0, past_h2 = 0;
+  for (const app::FlawResult& f : r.flaws) {
+    SCOPED_TRACE("flaw " + std::to_string(f.truth.id));
+    ASSERT_TRUE(f.record.has_value()) << "not detected";
+    ASSERT_EQ(f.outcome, "marked") << f.reason;
+    const line::FlawRecord& rec = *f.record;
+    ASSERT_TRUE(rec.start_past_plane_m.has_value());
+    EXPECT_GE(*rec.start_past_plane_m, 0.0);
+    EXPECT_LE(*rec.start_past_plane_m, speed * spec.controller.tick_s + 1e-4) << "a tick's travel at most";
+    if (*rec.start_past_plane_m > spec.controller.fusion.h2_m) ++past_h2;
+    ASSERT_TRUE(rec.p_proj_cam && rec.p_cam);
+    EXPECT_TRUE(f.deviation.fully_covered) << f.deviation.covered_fraction;
+    if (!rec.p_sif_cam) continue;
+    ++matched;
+    EXPECT_LT((*rec.p_sif_cam - *rec.p_proj_cam).norm(), 0.0015) << "P_sif where P_proj puts the start";
+    EXPECT_EQ(rec.fusion_branch, "descriptor");
+    ASSERT_TRUE(rec.sif_along_m.has_value());
+    EXPECT_LT(std::abs(*rec.sif_along_m), 0.0015) << "the encoders are right on a quiet line";
+    // The target the calibration maps is back on y_3d = 0, within the descriptor's place along.
+    EXPECT_LT(std::abs(rec.p_cam->y()), 0.0015);
+  }
+  EXPECT_GE(past_h2, 2) << "the premise: starts more than h2 past the plane";
+  EXPECT_GE(matched, 3) << "of 5 flaw starts";
 }
 
 TEST(TrialAccuracy, A3dCameraThatNeverDeliversFallsBackToTheStaticCalibration) {
