@@ -127,8 +127,9 @@ void checkPcdHeader(const std::string& path) {
     if (key == "DATA") break;
   }
   if (!any) bad("the file is empty");
-  for (const char* k : {"FIELDS", "SIZE", "TYPE", "WIDTH", "DATA"})
+  for (const char* k : {"FIELDS", "SIZE", "TYPE", "DATA"})
     if (!fields.count(k)) bad(std::string("its header has no ") + k + " line");
+  if (!fields.count("WIDTH") && !fields.count("POINTS")) bad("its header has neither a WIDTH nor a POINTS line");
   const auto& f = fields["FIELDS"];
   for (const char* c : {"x", "y", "z"})
     if (std::find(f.begin(), f.end(), c) == f.end()) bad(std::string("its FIELDS have no ") + c);

@@ -14,8 +14,8 @@ refresh:
   # A frame may start while the next flaw is 0.8 s from the camera (its acquisition is 0.7 s).
   guard_s: 0.8
 # Measured, 4 trials, 40 flaws: all 40 marked, 39 fully covered, mean 0.63 mm, p95 2.13 mm;
-# over 24 trials (240 flaws) p95 1.45 mm, 12 of 240 over 1.5 mm, and over 48 trials (480 flaws)
-# 1.33 mm (docs/figures.md, "The targets in detail"). The issue's
+# over 24 trials (240 flaws) p95 1.45 mm, 11 of 240 over 1.5 mm, and over 48 trials (480 flaws)
+# 1.34 mm (docs/figures.md, "The targets in detail"). The issue's
 # target is p95 <= 1.5 mm; four trials are too few to show it, and this file's bounds are what
 # CI checks.
 expect:

@@ -9,4 +9,4 @@ sensors:
 line:
   e1_scale_from_e2: true
 # expect: the nominal line's bounds (base), met with the slip taken out: this file's 4 flaws
-# fully covered, p95 0.39 mm; 48 on 3 billets, 48, p95 0.71 mm.
+# fully covered, p95 0.39 mm; 48 on 3 billets, 48, p95 0.74 mm.
