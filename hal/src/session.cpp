@@ -383,6 +383,7 @@ struct ReplayShared {
   size_t next_event = 0;
   long replayed = 0;  ///< calls (and clock events) answered in the recorded order
   long timed = 0;     ///< answered by the clock after a divergence
+  bool clock_timed = false;  ///< the clock diverged: its events are no longer counted
   std::vector<std::string> details;  ///< the first divergence of each device and of the clock
   void diverge(const std::string& what) {
     if (details.size() < 10) details.push_back(what);
@@ -425,10 +426,11 @@ struct ReplayLog {
         }
         // The same call at the same time is out of order with the clock: it came after another
         // number of the clock's events (reads and waits) than it did in the recording.
-        const std::string order = c.kind == kind && c.args == args
-                                      ? " (the same call, after clock event " + std::to_string(sh->next_event) +
-                                            " here and " + std::to_string(c.event) + " in the recording)"
-                                      : std::string();
+        std::string order;
+        if (c.kind == kind && c.args == args)
+          order = sh->clock_timed ? " (the same call, out of order with the clock, which diverged before it)"
+                                  : " (the same call, after " + std::to_string(sh->next_event) + " clock events here and " +
+                                        std::to_string(c.event) + " in the recording)";
         sh->diverge(std::string(toString(role)) + ": call " + std::to_string(next + 1) + ": the controller asked " +
                     callText(kind, args, t) + ", the recording has " + callText(c.kind.c_str(), c.args, c.t) + order +
                     "; from here on it answers by the clock");
@@ -692,6 +694,7 @@ struct ReplayClock : Clock {
       }
       sh->diverge(std::string(b) + "; from here on the clock goes where it is asked");
       timed = true;
+      sh->clock_timed = true;
     }
     ++sh->timed;
   }
