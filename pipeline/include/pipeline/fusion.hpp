@@ -17,7 +17,7 @@ struct FusionConfig {
   /// across the billet; along it the descriptor's window bounds the match.
   double h2_m = 0.001;
   /// Beyond the paper (off: Eq. 6 as written, on the 3D distance). P_proj's position along the
-  /// billet is not a measurement: it lies on y_3d = 0, where the encoders put the start. On, the
+  /// billet is not a measurement: it lies where the encoders put the start. On, the
   /// distance Eq. 6 compares with h2 leaves out the component along the billet's axis, and a
   /// P_sif so taken brings its own position along the billet: the encoders' error in carrying the
   /// start to the 3D camera is measured there and marked out, as far as the descriptor's search
