@@ -212,8 +212,7 @@ int run(const DetectOptions& o) {
   if (o.peak_threshold_sigma > 0) cfg.peak_threshold_sigma = o.peak_threshold_sigma;
   // The glow along a rounded corner reaches onto the face: the edge margin covers the radius, as
   // a scenario's billet.corner_radius_mm sets it for the line.
-  cfg.edge_margin_mm = o.corner_radius_mm + 2.5;
-  cfg.edge_glow_inset_mm = (1.0 - 1.0 / std::sqrt(2.0)) * o.corner_radius_mm;
+  cfg.setCornerRadius(o.corner_radius_mm);
   const pipeline::Face face = o.face == "A" ? pipeline::Face::kA : pipeline::Face::kB;
   pipeline::FlawDetector det(face, cam, cfg);
   if (!det.configError().empty()) throw CliError(det.configError());

@@ -376,7 +376,7 @@ bool writeTables(const fs::path& dir, const SweepPlan& plan, const std::vector<R
     g << (term == "png" ? "set terminal pngcairo noenhanced size 1400,600 font 'Sans,12'\n"
                         : "set terminal svg noenhanced size 1400,600 font 'Sans,12'\n")
       << "set output '" << (dir / ("sweep." + term)).string() << "'\n"
-      << "set grid\nset key below horizontal\nset xlabel '" << plan.param << "'\n";
+      << "set grid\nset key below horizontal height 1.5\nset xlabel '" << plan.param << "'\n";
     if (!all_numeric) {
       g << "set xtics (";
       for (size_t v = 0; v < nv; ++v) g << (v ? ", " : "") << "'" << csvText(plan.values[v]) << "' " << v;

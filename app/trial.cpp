@@ -404,7 +404,7 @@ std::optional<DeviationBudget> deviationBudget(const hal::SimLine& simline, cons
                                                const line::FlawRecord& r, const line::FlawDeviation& dev) {
   if (!r.p_cam || r.targets_m.size() != 1 || r.outcome != line::Outcome::kMarked || !std::isfinite(dev.mean_dev_m))
     return std::nullopt;
-  const auto pose_capture = simline.billetPoseAt(b, r.t_capture_s);
+  const auto pose_capture = simline.billetPoseAt(b, r.t_exposure_s);
   if (!pose_capture) return std::nullopt;
   const sim::BilletGeometry& g = spec.billet;
   const Eigen::Isometry3d& T_wc = spec.line.camera3d.T_world_camera;
@@ -460,14 +460,14 @@ std::optional<DeviationBudget> deviationBudget(const hal::SimLine& simline, cons
   double transported = 0.0, refreshed = 0.0, at_frames = 0.0;
   bool any_frame = false;
   int used = 0;
-  double ts = r.t_capture_s;
+  double ts = r.t_exposure_s;
   const double dt = spec.line.truth_history_every_s;
   for (int k = 0; k < n_samples; ++k) {
     const double along = t.length_m * (k + 0.5) / n_samples;
     const Eigen::Vector3d q_b = sim::deformBilletPoint(g, sim::facePointStraight(g, t.face, t.across_m, t.start_m + along));
     const double y_goal = y0 + cc.chalk_offset_m;  // where the chalk stands, along Y
     std::optional<Eigen::Isometry3d> pose;
-    const double t_max = r.t_capture_s + 4.0 * (cc.chalk_offset_m + t.length_m) / speed;
+    const double t_max = r.t_exposure_s + 4.0 * (cc.chalk_offset_m + t.length_m) / speed;
     for (; ts < t_max; ts += dt) {
       pose = simline.billetPoseAt(b, ts);
       if (!pose) break;
@@ -966,6 +966,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.line.e1_at_detection_eye = s.e1_at_detection_eye;
   t.line.latch_eyes = s.latch_eyes;
   t.line.acquisition_s = s.acquisition_ms * 1e-3;
+  t.line.camera3d_exposure_delay_s = s.camera3d_exposure_delay_ms * 1e-3;
   t.line.camera3d_fail_probability = s.camera3d_fail_probability;
   t.line.chalk_sensor = s.chalk_sensor;
   t.line.chalk_sensor_fail_probability = s.chalk_sensor_fail_probability;
@@ -1036,6 +1037,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.preposition = s.preposition;
   t.controller.acquisition_timeout_s = s.acquisition_timeout_ms * 1e-3;
   t.controller.latch_retry_s = s.latch_retry_s;
+  t.controller.busy_capture_max_m = s.busy_camera_max_mm * 1e-3;
   t.controller.line_samples = s.line_frames;
   pipeline::parseProjectionScale(s.projection_scale, t.controller.projection.scale);
   {
@@ -1069,7 +1071,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.refresh_latency_quantum_s = s.refresh_quantum_ms * 1e-3;
   t.controller.tool_axis_m = t.line.twin.manipulator.tool_axis_in_m;
   // Glow along the rounded corners reaches onto the face: the edge margin covers the radius.
-  t.controller.detection.edge_margin_mm = s.corner_radius_mm + 2.5;
+  t.controller.detection.setCornerRadius(s.corner_radius_mm);
   t.controller.detection.max_width_mm = s.detection_max_width_mm;
   // x_2d from the face's centre between the corners' glow: the billet's shift across and up at
   // the detection station stays out of it (docs/figures.md, 'Where the deviation comes from').
@@ -1082,7 +1084,6 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.detection.edge_single_band_near_mm = s.edge_single_band_near_mm;
   t.controller.detection.edge_single_band_far_mm = s.edge_single_band_far_mm;
   t.controller.detection.edge_single_face_ratio = s.edge_single_face_ratio;
-  t.controller.detection.edge_glow_inset_mm = (1.0 - 1.0 / std::sqrt(2.0)) * s.corner_radius_mm;
   t.controller.projection.outer_edge_inset_m = (2.0 - std::sqrt(2.0)) * s.corner_radius_mm * 1e-3;
   t.controller.projection.face_width_m = s.billet_width_mm * 1e-3;
   t.controller.face_extraction.billet_width_m = s.billet_width_mm * 1e-3;

@@ -108,7 +108,8 @@ struct RelocOutput {
 /// start_past_plane_m: how far the flaw's start had passed the plane y_3d = 0 when the frame was
 /// exposed (+ in the travel direction), by the encoders. The camera is triggered at the first
 /// tick at which the start has reached the plane, so up to a tick's travel past it; further when
-/// the camera was still busy then (up to 50 mm, beyond which the flaw falls back).
+/// the camera was still busy then (up to busy_capture_max_m, beyond which the flaw falls back),
+/// and by the travel from the trigger to the exposure (the frame's timestamp).
 RelocOutput relocalize(const hal::Frame3D& frame, pipeline::Face face, double x2d_m,
                        const std::optional<pipeline::Descriptor>& d2d, bool want_descriptor,
                        double start_past_plane_m, const ControllerConfig& cfg) {
@@ -244,14 +245,16 @@ struct Work {
   double pending_ready_s = 0.0;
   std::optional<BilletFrame> frame0;   ///< the billet's frame at the first relocalization
   double frame0_past_m = 0.0;          ///< the head's distance past the 3D camera then (E2)
+  double frame0_exposure_s = 0.0;      ///< and when (its exposure)
   double capture_past_m = 0.0;         ///< the same at the trigger of the frame being acquired
+  double capture_exposure_s = 0.0;     ///< the exposure of the last frame fetched
   /// pose_refresh: the 3D camera's state for this flaw's refresh frames (kNone: one may be
   /// triggered; kDone: no more), and the frames measured but not yet usable (the latency model).
   enum class Refresh { kNone, kCapturing, kDone } refresh = Refresh::kNone;
   struct PendingRefresh {
     BilletFrame frame;
-    double past_m = 0.0;     ///< the head's distance past the 3D camera at its trigger (E2)
-    double trigger_s = 0.0;
+    double past_m = 0.0;     ///< the head's distance past the 3D camera at its exposure (E2)
+    double exposure_s = 0.0;
     double ready_s = 0.0;    ///< usable from
   };
   std::deque<PendingRefresh> refresh_pending;
@@ -328,6 +331,7 @@ std::string ControllerConfig::validate() const {
   if (!static_calibrated && mode == RelocMode::kNone)
     s << "mode none needs the static 2D camera calibration, and there is none (calibrate --mt-pairs); ";
   if (!(acquisition_timeout_s > 0.0)) s << "controller.acquisition_timeout_s must be > 0; ";
+  if (!(busy_capture_max_m >= 0.0)) s << "controller.busy_capture_max_m must be >= 0; ";
   if (!(latch_retry_s >= 0.0 && latch_retry_s <= 3600.0)) s << "controller.latch_retry_s must be in [0, 3600]; ";
   if (!(tail_frames_grace_s >= 0.0 && tail_frames_grace_s <= 10.0))
     s << "controller.tail_frames_grace_s must be in [0, 10]; ";
@@ -1185,8 +1189,8 @@ struct LineController::Impl {
       const std::optional<BilletFrame> frame = measureFrame(*f.value, cfg, cpu_ms, why);
       r.latencies.push_back({"refresh", cpu_ms});
       if (frame) {
-        const Work::PendingRefresh pr{*frame, w.refresh_trigger_past_m, w.refresh_trigger_s,
-                                      now + latencyFor(cpu_ms, cfg.refresh_latency_quantum_s)};
+        const Exposure e = exposure(r, *f.value, w.refresh_trigger_past_m, w.refresh_trigger_s, now);
+        const Work::PendingRefresh pr{*frame, e.past_m, e.t_s, now + latencyFor(cpu_ms, cfg.refresh_latency_quantum_s)};
         w.refresh_pending.push_back(pr);
         if (cfg.refresh_track) shareFrame(w, pr);
       } else if (r.refreshes == 0) {
@@ -1223,8 +1227,8 @@ struct LineController::Impl {
     }
     // A frame older than the one that moved the points last, or than the flaw's own 3D frame
     // (another flaw's relocalization, shared), has nothing newer to say.
-    if (w.points_frame_s && pr.trigger_s <= *w.points_frame_s) return;
-    if (pr.trigger_s <= w.capture_started_s) return;
+    if (w.points_frame_s && pr.exposure_s <= *w.points_frame_s) return;
+    if (pr.exposure_s <= w.capture_exposure_s) return;
     if (w.points_cam0.empty()) w.points_cam0 = w.points_cam;
     const BilletFrame& F0 = *w.frame0;
     BilletFrame F1 = pr.frame;
@@ -1265,9 +1269,9 @@ struct LineController::Impl {
       return;
     }
     w.points_cam = std::move(moved);
-    w.points_frame_s = pr.trigger_s;
+    w.points_frame_s = pr.exposure_s;
     r.refresh_shift_cam = shift;
-    r.t_refresh_s = pr.trigger_s;
+    r.t_refresh_s = pr.exposure_s;
     ++r.refreshes;
     if (!r.targets_m.empty()) {
       r.targets_m.clear();
@@ -1288,7 +1292,7 @@ struct LineController::Impl {
         const double at = w.capture_along_m[w.next_capture];
         if (*past >= at) {
           if (camera3d_busy) {
-            if (*past > at + 0.05) {
+            if (*past > at + cfg.busy_capture_max_m) {
               // The camera was busy while the flaw passed: fall back on the static calibration.
               w.fallback_none = true;
               r.reason = "3D camera busy when the flaw passed";
@@ -1327,10 +1331,16 @@ struct LineController::Impl {
           const double x2d = r.detection.x2d_mm * 1e-3;
           const pipeline::Face face = r.detection.face;
           const auto& d2d = r.detection.descriptor;
-          // The frame is exposed at the trigger (the sim's; a real camera's delay from trigger
-          // to exposure is not modelled), with the point at capture_along_m that far past y_3d = 0.
-          const double start_past_plane_m = w.capture_past_m - w.capture_along_m[w.next_capture];
-          if (w.next_capture == 0) r.start_past_plane_m = start_past_plane_m;
+          // The point at capture_along_m was this far past y_3d = 0 when the frame was exposed.
+          const Exposure e = exposure(r, *f.value, w.capture_past_m, w.capture_started_s, now);
+          w.capture_exposure_s = e.t_s;
+          const double start_past_plane_m = e.past_m - w.capture_along_m[w.next_capture];
+          if (w.next_capture == 0) {
+            r.start_past_plane_m = start_past_plane_m;
+            r.t_exposure_s = e.t_s;
+            w.frame0_past_m = e.past_m;
+            w.frame0_exposure_s = e.t_s;
+          }
           auto fut = std::async(std::launch::async, [&, x2d, face, start_past_plane_m] {
             return relocalize(*f.value, face, x2d, w.next_capture == 0 ? d2d : std::nullopt,
                               want_desc && w.next_capture == 0, start_past_plane_m, cfg);
@@ -1390,7 +1400,7 @@ struct LineController::Impl {
               w.frame0 = out.frame;
               // Tracking: this frame measured the billet too.
               if (cfg.refresh_track && cfg.pose_refresh && out.frame)
-                shareFrame(w, {*out.frame, w.frame0_past_m, w.capture_started_s, now});
+                shareFrame(w, {*out.frame, w.frame0_past_m, w.frame0_exposure_s, now});
             }
             w.points_cam.push_back(p);
             w.points_along_m.push_back(w.capture_along_m[w.next_capture]);
@@ -1712,6 +1722,20 @@ struct LineController::Impl {
   double speed_m_s = 0.2;
   /// The line speed (E2's, measured in updateSpeed) in E1's units on billet b (pastCamera3d's), m/s.
   double lineSpeed(const BilletTrack& b) const { return b.e1_per_e2 * speed_m_s; }
+
+  /// When a 3D frame triggered at trigger_s was exposed (its timestamp: a real camera exposes
+  /// some time after a software trigger), and how far the head of r's billet was past the 3D
+  /// camera then: past_at_trigger carried on at the line's speed. A timestamp before the trigger
+  /// or after the fetch (now) cannot be the exposure: the trigger's is taken.
+  struct Exposure {
+    double t_s = 0.0, past_m = 0.0;
+  };
+  Exposure exposure(const FlawRecord& r, const hal::Frame3D& f, double past_at_trigger, double trigger_s, double now) const {
+    const BilletTrack* b = billetByIndex(r.billet);
+    const double dt = f.timestamp_s - trigger_s;
+    if (!b || !(dt > 0.0) || f.timestamp_s > now + 1e-9) return {trigger_s, past_at_trigger};
+    return {f.timestamp_s, past_at_trigger + lineSpeed(*b) * dt};
+  }
 
   void updateSpeed(double now, std::int64_t e2) {
     // No billet under E2 once a tail has left it (between billets, after the last): its count

@@ -91,6 +91,10 @@ struct ControllerConfig {
   /// billet before the eye, s.
   double e1_standstill_s = 0.05;
   double acquisition_timeout_s = 3.0;  ///< a 3D acquisition that takes longer is a failure
+  /// A flaw whose start passed the 3D camera's plane while the camera was busy (acquiring for
+  /// another flaw) is captured late, up to this far past the plane; further past it is marked
+  /// from the static calibration, m.
+  double busy_capture_max_m = 0.05;
   /// An encoder's latch (Encoder::latch) that did not answer is not read again for this long,
   /// s: each read that times out holds the controller's tick.
   double latch_retry_s = 30.0;
@@ -225,8 +229,9 @@ struct FlawRecord {
   /// (+ toward the tail), m; nullopt without a match (fusion.along_from_descriptor takes it).
   std::optional<double> sif_along_m;
   /// How far the start had passed the 3D camera's plane y_3d = 0 when its frame was exposed, by
-  /// the encoders (+ in the travel direction), m: up to a tick's travel, or up to 50 mm when the
-  /// camera was busy as the start reached the plane. P_proj is placed there.
+  /// the encoders (+ in the travel direction), m: up to a tick's travel, or up to
+  /// busy_capture_max_m when the camera was busy as the start reached the plane, plus the
+  /// travel from the trigger to the exposure (the frame's timestamp). P_proj is placed there.
   std::optional<double> start_past_plane_m;
   Outcome outcome = Outcome::kPending;
   /// E1's travel per metre of E2's on this flaw's billet when its pen went up (1: not measured or
@@ -235,7 +240,9 @@ struct FlawRecord {
   std::string e1_scale_note;
   std::string reason;            ///< for fallbacks and unmarked flaws
   bool late = false;             ///< the result came after the deadline
-  double t_detected_s = 0.0, t_capture_s = 0.0, t_result_s = 0.0, t_deadline_s = 0.0;
+  /// t_capture_s: the first 3D frame's trigger; t_exposure_s: its exposure (the frame's
+  /// timestamp, at or after the trigger).
+  double t_detected_s = 0.0, t_capture_s = 0.0, t_exposure_s = 0.0, t_result_s = 0.0, t_deadline_s = 0.0;
   double t_press_s = 0.0, t_lift_s = 0.0;
   /// The chalk holder's readings while the flaw passed under the chalk: those read, those with
   /// the chalk on the surface, those bottomed out, those the manipulator failed to give; and

@@ -297,6 +297,7 @@ struct AravisDepthConfig {
   bool intensity = false;                    ///< a Mono8 part of a multipart frame is the intensity
   double exposure_us = -1.0;
   int buffers = 4;
+  double exposure_delay_s = 0.0;             ///< from the trigger to the instant the frame shows
 };
 
 /// The 3D camera (structured light) over GigE Vision / USB3 Vision: software-triggered, its
@@ -435,7 +436,7 @@ class AravisDepthCamera final : public Camera3D, AravisLink {
       f.intensity = cv::Mat(h, w, CV_8UC1);
       std::memcpy(f.intensity.data, idata, n);
     }
-    f.timestamp_s = t_trigger_;
+    f.timestamp_s = t_trigger_ + using_.exposure_delay_s;
     return Result<Frame3D>::success(std::move(f));
   }
 
@@ -461,6 +462,7 @@ DeviceHandle makeAravisDepth(const BackendContext& ctx, std::string& error) {
   c.intensity = s.choice("intensity", {"none", "multipart"}) == "multipart";
   c.exposure_us = s.number("exposure_us", 1.0, 1e8, -1.0);
   c.buffers = s.integer("buffers", 2, 64, 4);
+  c.exposure_delay_s = s.number("exposure_delay_ms", 0.0, 10000.0, 0.0) * 1e-3;
   s.refuseUnknown("aravis");
   if (!s.ok()) {
     error = s.error();

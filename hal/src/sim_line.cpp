@@ -39,6 +39,9 @@ std::string SimLineConfig::validate() const {
   if (!d.empty()) s << d << "; ";
   if (!(trigger_every_mm > 0.0)) s << "sensors.trigger_every_mm must be > 0; ";
   if (!(acquisition_s >= 0.0)) s << "sensors.acquisition_s must be >= 0; ";
+  if (!(camera3d_exposure_delay_s >= 0.0 && camera3d_exposure_delay_s <= acquisition_s)) {
+    s << "sensors.camera3d_exposure_delay_ms must be >= 0 and at most the acquisition time (sensors.acquisition_ms); ";
+  }
   if (!(truth_history_every_s > 0.0)) s << "sensors.truth_history_every_s must be > 0; ";
   if (!(camera3d_fail_probability >= 0.0 && camera3d_fail_probability <= 1.0)) {
     s << "sensors.camera3d_fail_probability must be in [0, 1]; ";
@@ -191,8 +194,10 @@ struct SimLine::Impl {
     Cam3D() : SimLifecycle<Camera3D>("camera3d") {}
     Impl* m;
     bool busy = false;
+    bool exposed = false;     ///< the scene of the acquisition under way is frozen
     double t_trigger = 0.0;
-    std::int64_t count_at = 0;
+    double t_exposure = 0.0;
+    std::int64_t count_at = 0;  ///< E2 at the exposure
     render::SceneState snapshot;
     std::uint64_t n = 0;
     Status trigger() override {
@@ -200,10 +205,19 @@ struct SimLine::Impl {
       if (s != Status::kOk) return s;
       if (busy) return Status::kBusy;
       busy = true;
+      exposed = false;
       t_trigger = m->twin.timeS();
+      exposeIfDue();
+      return Status::kOk;
+    }
+    /// Freezes the scene at the first instant (physics step) camera3d_exposure_delay_s after the
+    /// trigger.
+    void exposeIfDue() {
+      if (!busy || exposed || m->twin.timeS() < t_trigger + m->cfg.camera3d_exposure_delay_s - 1e-12) return;
+      exposed = true;
+      t_exposure = m->twin.timeS();
       count_at = m->e2.value();
       snapshot = m->scene();
-      return Status::kOk;
     }
     Result<Frame3D> fetch(double timeout_s) override {
       const Status s = check();
@@ -214,6 +228,7 @@ struct SimLine::Impl {
         m->clock.waitUntil(std::min(ready, m->twin.timeS() + timeout_s));
       }
       if (m->twin.timeS() < ready - 1e-12) return Result<Frame3D>::failure(Status::kTimeout, "acquiring");
+      exposeIfDue();  // a delay of the whole acquisition, fetched on the step that ends it
       busy = false;
       ++n;
       std::uniform_real_distribution<double> u(0.0, 1.0);
@@ -231,7 +246,7 @@ struct SimLine::Impl {
       f.depth_scale_m = c.depth_scale_m;
       f.intrinsics = {c.intrinsics.fx_px, c.intrinsics.fy_px, c.intrinsics.cx_px, c.intrinsics.cy_px};
       f.intensity = cv::Mat(f.height, f.width, CV_8UC1, const_cast<std::uint8_t*>(c.intensity.data())).clone();
-      f.timestamp_s = t_trigger;
+      f.timestamp_s = t_exposure;
       f.encoder_count = count_at;
       return Result<Frame3D>::success(std::move(f));
     }
@@ -457,6 +472,7 @@ struct SimLine::Impl {
   /// After every physics step: the pose history and the 2D cameras' encoder trigger.
   void afterStep() {
     recordPoses();
+    cam3d.exposeIfDue();
     const std::int64_t c = e1.value();
     const bool eye = billetAt(eye_y);
     // Each encoder latches the edges of its station's eye: E1 the detection eye's, E2 the 3D

@@ -245,6 +245,11 @@ std::string DetectionCameraConfig::validate() const {
   return joinProblems(s);
 }
 
+void DetectionConfig::setCornerRadius(double radius_mm) {
+  edge_margin_mm = kSharpEdgeMarginMm + radius_mm;
+  edge_glow_inset_mm = (1.0 - 1.0 / std::sqrt(2.0)) * radius_mm;
+}
+
 std::string DetectionConfig::validate() const {
   std::ostringstream s;
   if (strip_rows < 2 || strip_rows > 256) s << "detection.strip_rows must be 2..256; ";

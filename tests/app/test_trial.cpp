@@ -509,6 +509,41 @@ TEST(TrialAccuracy, AFrameExposedAfterTheStartPassedThePlaneIsJudgedWhereTheStar
   EXPECT_GE(matched, 3) << "of 5 flaw starts";
 }
 
+// A 3D camera that exposes some time after its trigger (a real camera's latency; here 30 ms, at
+// 1 m/s 30 mm of travel) shows the start that much further past y_3d = 0 than the trigger's tick
+// put it. Its frame's timestamp says when it was exposed, and P_proj is placed by the travel to
+// then: the descriptor's start is found where P_proj puts it, and the chalk still covers.
+TEST(TrialAccuracy, AFrameExposedAfterItsTriggerIsJudgedByTheTravelToItsExposure) {
+  const double speed = 1.0, delay_s = 0.030;
+  app::TrialSpec spec = shortLine("fused", {"line.speed_m_s=1", "sensors.camera3d_exposure_delay_ms=30"});
+  spec.flaws = spacedFlaws(5, 0.8, 0.035, 0.012, 0.001, 0.0);
+  const app::TrialResult r = calibrateAndRun(spec);
+  ASSERT_EQ(r.error, "");
+  ASSERT_EQ(r.flaws.size(), 5u);
+  int matched = 0;
+  for (const app::FlawResult& f : r.flaws) {
+    SCOPED_TRACE("flaw " + std::to_string(f.truth.id));
+    ASSERT_TRUE(f.record.has_value()) << "not detected";
+    ASSERT_EQ(f.outcome, "marked") << f.reason;
+    const line::FlawRecord& rec = *f.record;
+    EXPECT_NEAR(rec.t_exposure_s - rec.t_capture_s, delay_s, spec.line.twin.physics.time_step_s + 1e-9)
+        << "the frame's timestamp is its exposure";
+    ASSERT_TRUE(rec.start_past_plane_m.has_value());
+    EXPECT_GE(*rec.start_past_plane_m, speed * delay_s - 1e-3) << "the travel from the trigger to the exposure";
+    EXPECT_LE(*rec.start_past_plane_m, speed * (delay_s + spec.controller.tick_s) + 1e-3);
+    EXPECT_TRUE(f.deviation.fully_covered) << f.deviation.covered_fraction;
+    EXPECT_LT(f.deviation.mean_dev_m, 0.001);
+    ASSERT_TRUE(rec.p_proj_cam && rec.p_cam);
+    if (!rec.p_sif_cam) continue;
+    ++matched;
+    EXPECT_LT((*rec.p_sif_cam - *rec.p_proj_cam).norm(), 0.0015) << "P_sif where P_proj puts the start";
+    ASSERT_TRUE(rec.sif_along_m.has_value());
+    EXPECT_LT(std::abs(*rec.sif_along_m), 0.0015);
+    EXPECT_LT(std::abs(rec.p_cam->y()), 0.0015) << "the target back on y_3d = 0";
+  }
+  EXPECT_GE(matched, 3) << "of 5 flaw starts";
+}
+
 TEST(TrialAccuracy, A3dCameraThatNeverDeliversFallsBackToTheStaticCalibration) {
   const app::TrialResult r = calibrateAndRun(shortLine("fused", {"sensors.camera3d_fail_probability=1"}));
   ASSERT_EQ(r.error, "");
@@ -913,6 +948,8 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_TRUE(defaults.line.e1_at_detection_eye);
   EXPECT_TRUE(defaults.line.latch_eyes);
   EXPECT_DOUBLE_EQ(defaults.controller.latch_retry_s, base.latch_retry_s);
+  EXPECT_DOUBLE_EQ(defaults.controller.busy_capture_max_m, base.busy_capture_max_m);
+  EXPECT_DOUBLE_EQ(defaults.line.camera3d_exposure_delay_s, 0.0);
   EXPECT_FALSE(defaults.controller.e1_scale_from_e2);
   EXPECT_DOUBLE_EQ(defaults.controller.e1_scale_min_travel_m, base.e1_scale_min_travel_m);
   EXPECT_DOUBLE_EQ(defaults.controller.e1_scale_max_deviation, base.e1_scale_max_deviation);
@@ -921,7 +958,8 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   const app::TrialSpec set = app::scenarioTrialSpec(scenarios::loadScenario(
       nominal, {"marking.overdraw_mm=8", "marking.pen_lead_ms=220", "marking.lift_lead_ms=35", "marking.move_speed_m_s=0.6",
                 "marking.press_depth_mm=3", "marking.chalk_contact_min_mm=1.5", "marking.chalk_min_contact_fraction=0.6",
-                "marking.max_late_start_mm=20", "sensors.acquisition_timeout_ms=1500", "sensors.latch_retry_s=7", "relocalization.line_frames=5",
+                "marking.max_late_start_mm=20", "sensors.acquisition_timeout_ms=1500", "sensors.latch_retry_s=7",
+                "sensors.busy_camera_max_mm=30", "sensors.camera3d_exposure_delay_ms=12", "relocalization.line_frames=5",
                 "refresh.lead_s=3", "refresh.min_s=1.5", "refresh.guard_s=0.5", "refresh.max_shift_mm=6",
                 "refresh.crop_half_mm=200", "refresh.pixel_step=3", "refresh.quantum_ms=50", "detection.edge_search_mm=30", "detection.edge_pair_tolerance_mm=2",
                 "detection.edge_step_balance=0.7",
@@ -940,6 +978,8 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(set.controller.max_late_start_m, 0.02);
   EXPECT_DOUBLE_EQ(set.controller.acquisition_timeout_s, 1.5);
   EXPECT_DOUBLE_EQ(set.controller.latch_retry_s, 7.0);
+  EXPECT_DOUBLE_EQ(set.controller.busy_capture_max_m, 0.03);
+  EXPECT_DOUBLE_EQ(set.line.camera3d_exposure_delay_s, 0.012);
   EXPECT_EQ(set.controller.line_samples, 5);
   EXPECT_DOUBLE_EQ(set.controller.refresh_lead_s, 3.0);
   EXPECT_DOUBLE_EQ(set.controller.refresh_min_s, 1.5);

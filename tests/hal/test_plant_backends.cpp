@@ -599,6 +599,8 @@ TEST_F(PlantBackends, BadSettingsAreRefusedByName) {
             std::string::npos);
   EXPECT_NE(err("camera3d: {backend: aravis, id: Fake_1, every_mm: 100}").find("unknown setting 'every_mm'"),
             std::string::npos);
+  EXPECT_NE(err("camera3d: {backend: aravis, id: Fake_1, exposure_delay_ms: -5}").find("exposure_delay_ms: -5 is out of range"),
+            std::string::npos);
   EXPECT_NE(err("e1: {backend: aravis, id: Fake_1}").find("no backend 'aravis' for it"), std::string::npos);
 }
 
@@ -692,6 +694,31 @@ TEST_F(PlantBackends, AravisDepthCameraAcquiresOneRangeFramePerTrigger) {
   EXPECT_EQ(cam.fetch(0.1).status, Status::kInvalidArgument) << "fetched already";
   EXPECT_EQ(cam.stop(), Status::kOk);
   EXPECT_EQ(cam.close(), Status::kOk);
+}
+
+// A structured-light camera shows the line some time after its software trigger. The site
+// gives that delay, and the frame's timestamp is the trigger's time plus it: the controller
+// places the flaw's start by the billet's travel to then.
+TEST_F(PlantBackends, AravisDepthCameraStampsItsFrameWithTheExposureDelayTheSiteGives) {
+  hal::enableAravisFakeCamera();
+  for (const double delay_ms : {0.0, 40.0}) {
+    SCOPED_TRACE("exposure_delay_ms " + std::to_string(delay_ms));
+    d = {};
+    ASSERT_EQ(assemble("clock: sim\ndevices:\n  camera3d: {backend: aravis, id: Fake_1, depth_format: Mono16, "
+                       "depth_scale_mm: 0.05, fx_px: 1200, cx_px: 256, cy_px: 250" +
+                       (delay_ms > 0 ? ", exposure_delay_ms: 40" : std::string()) + "}\n"),
+              "");
+    hal::Camera3D& cam = *d.camera3d;
+    ASSERT_EQ(cam.open(), Status::kOk) << cam.lastError();
+    ASSERT_EQ(cam.start(), Status::kOk) << cam.lastError();
+    line.clock().waitUntil(line.clock().nowS() + 0.25);
+    const double t_trigger = line.clock().nowS();
+    ASSERT_EQ(cam.trigger(), Status::kOk) << cam.lastError();
+    const auto f = cam.fetch(5.0);
+    ASSERT_TRUE(f.ok()) << f.message;
+    EXPECT_DOUBLE_EQ(f.value->timestamp_s, t_trigger + delay_ms * 1e-3);
+    EXPECT_EQ(cam.close(), Status::kOk);
+  }
 }
 
 TEST_F(PlantBackends, AravisDepthCameraWithoutWhatItNeedsIsRefusedAtOpen) {

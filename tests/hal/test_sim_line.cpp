@@ -1,5 +1,5 @@
 // The twin's 2D trigger and encoder E1: each billet's frames start at its head, and E1 counts
-// the whole billet between the detection eye's edges.
+// the whole billet between the detection eye's edges; the 3D camera's exposure after its trigger.
 #include <gtest/gtest.h>
 
 #include <cstdint>
@@ -153,4 +153,62 @@ TEST(SimLineLatch, EachEncoderLatchesItsEyesEdgesInThePhysicsStepTheyCome) {
   ASSERT_EQ(line.e1().open(), hal::Status::kOk);
   ASSERT_EQ(line.e1().start(), hal::Status::kOk);
   EXPECT_EQ(line.e1().latch().status, hal::Status::kUnsupported);
+}
+
+namespace {
+
+struct Frame3dAt {
+  double trigger_s = 0.0;
+  hal::Result<hal::Frame3D> frame = hal::Result<hal::Frame3D>::failure(hal::Status::kTimeout, "not fetched");
+};
+
+/// A 3 m billet running under the 3D camera, one frame triggered at trigger_s.
+Frame3dAt frameTriggeredAt(double trigger_s, double exposure_delay_s) {
+  hal::SimLineConfig c;
+  c.camera3d_exposure_delay_s = exposure_delay_s;
+  hal::SimLine line(c, 3);
+  sim::BilletGeometry g;
+  g.length_m = 3.0;
+  line.twin().addBillet(g, {}, c.camera3d.T_world_camera.translation().y() + 1.5);
+  hal::Camera3D& cam = line.camera3d();
+  EXPECT_EQ(cam.open(), hal::Status::kOk);
+  EXPECT_EQ(cam.start(), hal::Status::kOk);
+  line.clock().waitUntil(trigger_s);
+  Frame3dAt out;
+  out.trigger_s = line.clock().nowS();
+  EXPECT_EQ(cam.trigger(), hal::Status::kOk);
+  out.frame = cam.fetch(c.acquisition_s + 0.1);
+  return out;
+}
+
+}  // namespace
+
+// The 3D camera exposes camera3d_exposure_delay_s after its trigger: its frame shows the line
+// as a frame triggered that much later without the delay does, and carries that instant's time
+// and E2 count.
+TEST(SimLineCamera3d, AFrameShowsTheLineItsExposureDelayAfterItsTrigger) {
+  const Frame3dAt late = frameTriggeredAt(0.5, 0.1);
+  const Frame3dAt now = frameTriggeredAt(0.6, 0.0);
+  ASSERT_TRUE(late.frame.ok()) << late.frame.message;
+  ASSERT_TRUE(now.frame.ok()) << now.frame.message;
+  EXPECT_NEAR(late.frame.value->timestamp_s, late.trigger_s + 0.1, 1e-9);
+  EXPECT_NEAR(now.frame.value->timestamp_s, now.trigger_s, 1e-9);
+  ASSERT_NEAR(late.frame.value->timestamp_s, now.frame.value->timestamp_s, 1e-9);
+  EXPECT_EQ(late.frame.value->encoder_count, now.frame.value->encoder_count);
+  EXPECT_TRUE(late.frame.value->depth == now.frame.value->depth) << "the same instant of the line";
+  // The premise: the billet moved in the delay, so a frame of the trigger's instant differs.
+  const Frame3dAt at_trigger = frameTriggeredAt(0.5, 0.0);
+  ASSERT_TRUE(at_trigger.frame.ok());
+  EXPECT_NE(at_trigger.frame.value->encoder_count, late.frame.value->encoder_count);
+  EXPECT_FALSE(at_trigger.frame.value->depth == late.frame.value->depth);
+}
+
+TEST(SimLineCamera3d, AnExposureDelayBeyondTheAcquisitionIsRefused) {
+  hal::SimLineConfig c;
+  c.camera3d_exposure_delay_s = c.acquisition_s + 0.01;
+  EXPECT_NE(c.validate().find("sensors.camera3d_exposure_delay_ms"), std::string::npos) << c.validate();
+  c.camera3d_exposure_delay_s = -0.01;
+  EXPECT_NE(c.validate().find("sensors.camera3d_exposure_delay_ms"), std::string::npos);
+  c.camera3d_exposure_delay_s = c.acquisition_s;
+  EXPECT_EQ(c.validate(), "");
 }

@@ -71,7 +71,11 @@
 //                    intensity, and the descriptor finds no match: Eq. 6 takes the projection)
 //   exposure_us      as above
 //   buffers          stream buffers (4)
-//   A frame's timestamp is the line clock's time at its trigger.
+//   exposure_delay_ms  the camera's latency from the software trigger to the instant its
+//                    frame shows the line, ms (0): measured at commissioning on a moving
+//                    billet (README, "Site files")
+//   A frame's timestamp is the line clock's time at its trigger plus exposure_delay_ms: the
+//   controller places the flaw's start by the billet's travel to then.
 //
 // Timestamps are the line clock's time when a frame or reply reaches the host.
 

@@ -6,8 +6,9 @@
 // - Camera2D A/B: a frame every trigger_every_mm of E1's travel, rendered at that instant, the
 //   E1 count latched with it; the count restarts, and a frame is taken, when the detection eye
 //   sees a head (trigger_from_head).
-// - Camera3D: trigger() freezes the scene at exposure; fetch() returns it rendered once
-//   acquisition_s has passed (structured light takes 0.5-1 s).
+// - Camera3D: trigger() freezes the scene at exposure (camera3d_exposure_delay_s after it);
+//   fetch() returns it rendered once acquisition_s has passed since the trigger (structured light
+//   takes 0.5-1 s), stamped with the exposure's time and E2 count.
 // - Encoders: the twin's 32-bit counters, unwrapped to 64 bits; each latches its count at the
 //   edges of its station's photo-eye (latch_eyes).
 // - Manipulator: the twin's robot in its own frame M.
@@ -52,6 +53,9 @@ struct SimLineConfig {
   /// (Encoder::latch), at the physics step of the edge; else the encoders latch nothing.
   bool latch_eyes = true;
   double acquisition_s = 0.7;                 ///< 3D acquisition time
+  /// The 3D frame shows the line this long after its trigger (a real camera's latency from a
+  /// software trigger to its exposure), within acquisition_s.
+  double camera3d_exposure_delay_s = 0.0;
   bool camera3d_fails = false;                ///< sensor dropout: every 3D fetch fails
   double camera3d_fail_probability = 0.0;     ///< ... or this share of them
   double camera2d_drop_probability = 0.0;     ///< share of 2D frames lost (blank)

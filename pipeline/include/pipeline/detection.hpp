@@ -62,7 +62,7 @@ struct DetectionConfig {
   double max_gap_mm = 15.0;            ///< gaps between dashes bridged up to this length
   double min_fill = 0.35;              ///< share of a line's strips that must carry a peak
   double min_contrast_sigma = 2.0;     ///< a line's mean contrast over the pixel noise, at least
-  double edge_margin_mm = 2.5;         ///< lines nearer the face's ends are corner glow
+  double edge_margin_mm = kSharpEdgeMarginMm;  ///< lines nearer the face's ends are corner glow
   double link_tolerance_mm = 0.5;      ///< lateral jitter allowed between consecutive strips
   double amplitude_ratio = 3.0;        ///< a peak this much brighter or dimmer than a line's
                                        ///< recent peaks is another object crossing it
@@ -98,6 +98,13 @@ struct DetectionConfig {
                                        ///< sharp edge (a rounded corner: about (1 - 1/sqrt 2) r)
   bool compute_descriptors = true;     ///< D_2d at each flaw start (Eq. 2)
   DescriptorConfig descriptor;         ///< the descriptor computed at the flaw start
+
+  /// Sets edge_margin_mm and edge_glow_inset_mm for a billet whose corners are rounded with
+  /// radius_mm: the glow along a rounded corner reaches onto the face by the radius beyond a
+  /// sharp corner's margin (kSharpEdgeMarginMm), and it is brightest (1 - 1/sqrt 2) r inside the
+  /// sharp edge, where the corner faces the light at 45 degrees.
+  void setCornerRadius(double radius_mm);
+  static constexpr double kSharpEdgeMarginMm = 2.5;
 
   std::string validate() const;        ///< empty when valid, else what is wrong, naming the field
 };

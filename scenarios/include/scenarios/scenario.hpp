@@ -79,6 +79,8 @@ struct Scenario {
   bool e1_at_detection_eye = true;  ///< E1's wheel at the detection photo-eye (hal::SimLineConfig)
   bool latch_eyes = true;  ///< E1 and E2 latch their count at their eyes' edges (hal::SimLineConfig)
   double acquisition_ms = 700.0;
+  /// The 3D frame shows the line this long after its trigger (hal::SimLineConfig).
+  double camera3d_exposure_delay_ms = 0.0;
   double camera3d_fail_probability = 0.0;
   double camera2d_drop_probability = 0.0;
   bool chalk_sensor = true;           ///< the chalk holder's travel sensor is fitted
@@ -143,6 +145,9 @@ struct Scenario {
   double stroke_gap_mm = 50.0;        ///< strokes closer than this along share the chalk (the later is unmarked)
   double acquisition_timeout_ms = 3000.0;  ///< a 3D acquisition that takes longer is a failure
   double latch_retry_s = 30.0;  ///< an encoder's latch that did not answer is not read again for this long
+  /// A start that passed the 3D camera's plane while the camera was busy is captured late up to
+  /// this far past it; further, the flaw is marked from the static calibration.
+  double busy_camera_max_mm = 50.0;
   int line_frames = 3;                ///< mode line: 3D frames along the flaw
   /// How x_2d is scaled onto the 3D face: nominal (from the ridge at the face width) or
   /// measured (the paper's Eq. 4 between the edges the 3D camera found); pipeline/projection.hpp.
