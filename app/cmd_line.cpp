@@ -180,6 +180,9 @@ int lineCommand(const LineOptions& o) {
     marked += r.outcome == line::Outcome::kMarked || r.outcome == line::Outcome::kMarkedFallback;
     unmarked += r.outcome == line::Outcome::kUnmarked;
   }
+  std::vector<const line::FlawRecord*> records;
+  for (const auto& r : ctl.flaws()) records.push_back(&r);
+  const line::DescriptorAlong along = line::descriptorAlong(records);
   Json devs = Json::object();
   for (hal::Role r : hal::kAllRoles) devs[hal::toString(r)] = spec.site.choice(r).backend;
   Json out = {{"site", {{"name", spec.site.name}, {"file", o.site}, {"clock", spec.site.clock}, {"devices", devs}}},
@@ -190,7 +193,8 @@ int lineCommand(const LineOptions& o) {
               {"ran_s", rounded(clock.nowS(), 1e-3)},
               {"stopped", g_stop.load() ? "signal" : "duration"},
               {"flaws", flaws},
-              {"summary", {{"flaws", ctl.flaws().size()}, {"marked", marked}, {"unmarked", unmarked}}},
+              {"summary", {{"flaws", ctl.flaws().size()}, {"marked", marked}, {"unmarked", unmarked},
+                           {"descriptor_along", descriptorAlongJson(along)}}},
               {"alarms", ctl.alarms()},
               {"frame_problems", ctl.frameProblems()}};
   const fs::path path = fs::path(o.out_dir) / "report.json";
@@ -198,8 +202,10 @@ int lineCommand(const LineOptions& o) {
   if (!fs::exists(path)) throw CliError("cannot write " + path.string());
   std::cout << "line stopped after " << std::fixed << std::setprecision(1) << clock.nowS() << " s: "
             << ctl.flaws().size() << " flaw(s), " << marked << " marked, " << unmarked << " unmarked; "
-            << ctl.alarms().size() << " alarm(s), " << ctl.frameProblems().size() << " frame problem(s)\n"
-            << "report: " << path.string() << "\n";
+            << ctl.alarms().size() << " alarm(s), " << ctl.frameProblems().size() << " frame problem(s)\n";
+  // On commissioning: a steady offset here is the 3D camera's exposure_delay_ms to correct.
+  if (sc.mode == "fused" || sc.mode == "descriptor" || sc.mode == "line") std::cout << descriptorAlongLine(along) << "\n";
+  std::cout << "report: " << path.string() << "\n";
   return 0;
 }
 

@@ -469,6 +469,7 @@ int runCommand(const RunOptions& o) {
       std::cout << ", " << s.missed_rejected << " of them where the detector rejected a candidate line (rejected_as in the report)";
     std::cout << "\n";
   }
+  if (s.along.matches > 0) std::cout << descriptorAlongLine(s.along) << "\n";
   std::cout << "calibration in the twin: " << cal.points << " dots at " << cal.placements << " placements, RMS "
             << cal.rms_mm << " mm\n";
   if (!s.budgets.empty()) {

@@ -8,6 +8,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <iostream>
+#include <sstream>
+#include <iomanip>
 #include <limits>
 
 #include "cli_error.hpp"
@@ -23,9 +25,30 @@ double quantile(std::vector<double> v, double q) {
   return v[i] + (pos - i) * (v[j] - v[i]);
 }
 
+Json descriptorAlongJson(const line::DescriptorAlong& a) {
+  auto num = [](double v, double q) { return std::isfinite(v) ? Json(rounded(v, q)) : Json(nullptr); };
+  return {{"matches", a.matches}, {"median_mm", num(a.median_mm, 1e-3)}, {"exposure_unaccounted_ms", num(a.exposure_ms, 1e-2)}};
+}
+
+std::string descriptorAlongLine(const line::DescriptorAlong& a) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(2) << "the descriptor's starts against the encoders': ";
+  if (a.matches == 0) {
+    s << "no match";
+    return s.str();
+  }
+  s << "median " << a.median_mm << " mm along over " << a.matches << " match" << (a.matches == 1 ? "" : "es");
+  if (std::isfinite(a.exposure_ms)) {
+    s << std::setprecision(1) << ", as a 3D exposure " << std::abs(a.exposure_ms) << " ms "
+      << (a.exposure_ms >= 0 ? "later" : "earlier") << " than its timestamps";
+  }
+  return s.str();
+}
+
 Summary summarize(const std::vector<TrialResult>& trials) {
   Summary s;
   std::vector<double> devs;
+  std::vector<const line::FlawRecord*> records;
   for (const auto& t : trials) {
     s.false_det += static_cast<int>(t.false_detections.size());
     s.alarms += static_cast<int>(t.alarms.size());
@@ -34,6 +57,7 @@ Summary summarize(const std::vector<TrialResult>& trials) {
       ++s.flaws;
       if (f.record) {
         ++s.detected;
+        records.push_back(&*f.record);
         if (!f.record->fusion_branch.empty()) ++s.branches[f.record->fusion_branch];
         for (const auto& l : f.record->latencies) s.latency_ms[l.step].push_back(l.ms);
       }
@@ -51,6 +75,7 @@ Summary summarize(const std::vector<TrialResult>& trials) {
   for (double d : devs) sum += d;
   s.mean_dev_mm = devs.empty() ? std::numeric_limits<double>::quiet_NaN() : sum / devs.size();
   s.p95_dev_mm = quantile(devs, 0.95);
+  s.along = line::descriptorAlong(records);
   return s;
 }
 
@@ -133,6 +158,7 @@ Json summaryJson(const Summary& s, int trials) {
   Json br = Json::object();
   for (const auto& [k, v] : s.branches) br[k] = v;
   j["fusion_branches"] = br;
+  j["descriptor_along"] = descriptorAlongJson(s.along);
   Json lat = Json::object();
   for (const auto& [k, v] : s.latency_ms) {
     lat[k] = {{"median_ms", num(quantile(v, 0.5))},

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <exception>
 #include <functional>
+#include <limits>
 #include <map>
 #include <mutex>
 #include <string>
@@ -33,6 +34,7 @@ struct Summary {
   std::map<std::string, int> rejects;  ///< candidate lines the 2D detectors rejected, by reason
   int missed_rejected = 0;             ///< flaws not detected where a candidate was rejected
   int alarms = 0;                      ///< operator alarms and frame problems, every trial
+  line::DescriptorAlong along;
 };
 
 /// The budget's terms by name, in report order.
@@ -43,6 +45,12 @@ struct BudgetTerm {
 const std::vector<BudgetTerm>& budgetTerms();
 /// "face A (n flaws): relocalization -0.07 +- 0.20, ..." (mean +- standard deviation, mm).
 std::string budgetLine(const std::string& face, const std::vector<DeviationBudget>& v);
+
+/// {"matches", "median_mm", "exposure_unaccounted_ms"} (nulls without a match).
+Json descriptorAlongJson(const line::DescriptorAlong& a);
+/// "the descriptor's starts against the encoders': median -4.08 mm along over 39 matches, as a
+/// 3D exposure 20.4 ms later than its timestamps" (or that there was no match).
+std::string descriptorAlongLine(const line::DescriptorAlong& a);
 
 Summary summarize(const std::vector<TrialResult>& trials);
 Json summaryJson(const Summary& s, int trials);

@@ -967,6 +967,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.line.latch_eyes = s.latch_eyes;
   t.line.acquisition_s = s.acquisition_ms * 1e-3;
   t.line.camera3d_exposure_delay_s = s.camera3d_exposure_delay_ms * 1e-3;
+  t.line.camera3d_stamps_exposure = s.camera3d_stamps_exposure;
   t.line.camera3d_fail_probability = s.camera3d_fail_probability;
   t.line.chalk_sensor = s.chalk_sensor;
   t.line.chalk_sensor_fail_probability = s.chalk_sensor_fail_probability;

@@ -1337,6 +1337,7 @@ struct LineController::Impl {
           const double start_past_plane_m = e.past_m - w.capture_along_m[w.next_capture];
           if (w.next_capture == 0) {
             r.start_past_plane_m = start_past_plane_m;
+            r.capture_speed_m_s = lineSpeed(*b);
             r.t_exposure_s = e.t_s;
             w.frame0_past_m = e.past_m;
             w.frame0_exposure_s = e.t_s;
@@ -1857,6 +1858,30 @@ std::string LineController::run(double t_end_s, const std::function<bool()>& don
 }
 
 const std::vector<FlawRecord>& LineController::flaws() const { return impl_->records; }
+namespace {
+/// The median (the mean of the middle two of an even count); NaN for none.
+double median(std::vector<double> v) {
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+}  // namespace
+
+DescriptorAlong descriptorAlong(const std::vector<const FlawRecord*>& records) {
+  std::vector<double> along_mm, exposure_ms;
+  for (const FlawRecord* r : records) {
+    if (!r || !r->sif_along_m || !std::isfinite(*r->sif_along_m)) continue;
+    along_mm.push_back(*r->sif_along_m * 1e3);
+    if (r->capture_speed_m_s > 1e-6) exposure_ms.push_back(-*r->sif_along_m / r->capture_speed_m_s * 1e3);
+  }
+  DescriptorAlong a;
+  a.matches = static_cast<int>(along_mm.size());
+  a.median_mm = median(along_mm);
+  a.exposure_ms = median(exposure_ms);
+  return a;
+}
+
 const std::vector<std::string>& LineController::alarms() const { return impl_->alarms; }
 const std::vector<std::string>& LineController::frameProblems() const { return impl_->frame_problems; }
 const SampleLog& LineController::samples() const { return impl_->sample_log; }

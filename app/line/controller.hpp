@@ -13,6 +13,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -233,6 +234,8 @@ struct FlawRecord {
   /// busy_capture_max_m when the camera was busy as the start reached the plane, plus the
   /// travel from the trigger to the exposure (the frame's timestamp). P_proj is placed there.
   std::optional<double> start_past_plane_m;
+  /// The line's speed by E2 at that frame's exposure, in E1's units, m/s (0: no frame).
+  double capture_speed_m_s = 0.0;
   Outcome outcome = Outcome::kPending;
   /// E1's travel per metre of E2's on this flaw's billet when its pen went up (1: not measured or
   /// not used; controller.e1_scale_from_e2), and with that setting on, how it was measured.
@@ -253,6 +256,20 @@ struct FlawRecord {
   std::string chalk_note;
   std::vector<StepLatency> latencies;
 };
+
+/// Where the descriptor found the flaws' starts against where the encoders put them
+/// (FlawRecord::sif_along_m), over every start it matched: a steady offset along is a 3D camera
+/// that shows the line later (or earlier) than its frames' timestamps say, by the offset over
+/// the line's speed, or encoders that place the starts off along. `billetmark line` on the
+/// plant prints it to check the camera's exposure_delay_ms.
+struct DescriptorAlong {
+  int matches = 0;
+  double median_mm = std::numeric_limits<double>::quiet_NaN();
+  /// The median over the matches of -sif_along / speed: how much later than its timestamp the
+  /// frame showed the line, if the encoders are right, ms.
+  double exposure_ms = std::numeric_limits<double>::quiet_NaN();
+};
+DescriptorAlong descriptorAlong(const std::vector<const FlawRecord*>& records);
 
 /// A candidate line a 2D detector did not report as a flaw, with its billet and face.
 struct RejectedCandidate {

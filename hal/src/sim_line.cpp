@@ -246,7 +246,7 @@ struct SimLine::Impl {
       f.depth_scale_m = c.depth_scale_m;
       f.intrinsics = {c.intrinsics.fx_px, c.intrinsics.fy_px, c.intrinsics.cx_px, c.intrinsics.cy_px};
       f.intensity = cv::Mat(f.height, f.width, CV_8UC1, const_cast<std::uint8_t*>(c.intensity.data())).clone();
-      f.timestamp_s = t_exposure;
+      f.timestamp_s = m->cfg.camera3d_stamps_exposure ? t_exposure : t_trigger;
       f.encoder_count = count_at;
       return Result<Frame3D>::success(std::move(f));
     }

@@ -219,6 +219,7 @@ const std::map<std::string, Field>& schema() {
       {"sensors.latch_eyes", boolean(&Scenario::latch_eyes)},
       {"sensors.acquisition_ms", number(&Scenario::acquisition_ms, 0, 10000)},
       {"sensors.camera3d_exposure_delay_ms", number(&Scenario::camera3d_exposure_delay_ms, 0, 10000)},
+      {"sensors.camera3d_stamps_exposure", boolean(&Scenario::camera3d_stamps_exposure)},
       {"sensors.camera3d_fail_probability", number(&Scenario::camera3d_fail_probability, 0, 1)},
       {"sensors.chalk_sensor", boolean(&Scenario::chalk_sensor)},
       {"sensors.chalk_sensor_fail_probability", number(&Scenario::chalk_sensor_fail_probability, 0, 1)},

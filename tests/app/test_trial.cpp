@@ -544,6 +544,32 @@ TEST(TrialAccuracy, AFrameExposedAfterItsTriggerIsJudgedByTheTravelToItsExposure
   EXPECT_GE(matched, 3) << "of 5 flaw starts";
 }
 
+// A 3D camera that exposes 5 ms after its trigger while its frames are stamped with the
+// trigger's time (a site file that does not give its delay): the descriptor finds each start
+// 5 mm past where the encoders put it at 1 m/s, and the median over its matches says the
+// exposure is 5 ms later than the timestamps, which is what `billetmark line` prints to
+// correct exposure_delay_ms by. With the delay in the timestamps it says about 0.
+TEST(TrialAccuracy, ADelayLeftOutOfThe3dFramesTimestampsIsMeasuredByTheDescriptor) {
+  for (const bool stamped : {false, true}) {
+    SCOPED_TRACE(stamped ? "stamped with the exposure" : "stamped with the trigger");
+    app::TrialSpec spec = shortLine("fused", {"line.speed_m_s=1", "sensors.camera3d_exposure_delay_ms=5",
+                                              std::string("sensors.camera3d_stamps_exposure=") + (stamped ? "true" : "false")});
+    spec.flaws = spacedFlaws(5, 0.8, 0.035, 0.012, 0.001, 0.0);
+    const app::TrialResult r = calibrateAndRun(spec);
+    ASSERT_EQ(r.error, "");
+    std::vector<const line::FlawRecord*> records;
+    for (const app::FlawResult& f : r.flaws) {
+      ASSERT_TRUE(f.record.has_value());
+      EXPECT_NEAR(f.record->capture_speed_m_s, 1.0, 0.01);
+      records.push_back(&*f.record);
+    }
+    const line::DescriptorAlong a = line::descriptorAlong(records);
+    ASSERT_GE(a.matches, 3) << "of 5 flaw starts";
+    EXPECT_NEAR(a.exposure_ms, stamped ? 0.0 : 5.0, 1.0);
+    EXPECT_NEAR(a.median_mm, stamped ? 0.0 : -5.0, 1.0) << "+ toward the tail: the start lies further on";
+  }
+}
+
 TEST(TrialAccuracy, A3dCameraThatNeverDeliversFallsBackToTheStaticCalibration) {
   const app::TrialResult r = calibrateAndRun(shortLine("fused", {"sensors.camera3d_fail_probability=1"}));
   ASSERT_EQ(r.error, "");

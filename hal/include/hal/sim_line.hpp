@@ -56,6 +56,9 @@ struct SimLineConfig {
   /// The 3D frame shows the line this long after its trigger (a real camera's latency from a
   /// software trigger to its exposure), within acquisition_s.
   double camera3d_exposure_delay_s = 0.0;
+  /// The 3D frame is stamped with its exposure's time (else with its trigger's, as a plant
+  /// camera whose delay the site file does not give: to rehearse measuring it).
+  bool camera3d_stamps_exposure = true;
   bool camera3d_fails = false;                ///< sensor dropout: every 3D fetch fails
   double camera3d_fail_probability = 0.0;     ///< ... or this share of them
   double camera2d_drop_probability = 0.0;     ///< share of 2D frames lost (blank)

@@ -81,6 +81,7 @@ struct Scenario {
   double acquisition_ms = 700.0;
   /// The 3D frame shows the line this long after its trigger (hal::SimLineConfig).
   double camera3d_exposure_delay_ms = 0.0;
+  bool camera3d_stamps_exposure = true;  ///< ... and stamps the frame with it (else the trigger's time)
   double camera3d_fail_probability = 0.0;
   double camera2d_drop_probability = 0.0;
   bool chalk_sensor = true;           ///< the chalk holder's travel sensor is fitted
