@@ -1858,6 +1858,7 @@ std::string LineController::run(double t_end_s, const std::function<bool()>& don
 }
 
 const std::vector<FlawRecord>& LineController::flaws() const { return impl_->records; }
+
 namespace {
 /// The median (the mean of the middle two of an even count); NaN for none.
 double median(std::vector<double> v) {

@@ -234,7 +234,7 @@ struct FlawRecord {
   /// busy_capture_max_m when the camera was busy as the start reached the plane, plus the
   /// travel from the trigger to the exposure (the frame's timestamp). P_proj is placed there.
   std::optional<double> start_past_plane_m;
-  /// The line's speed by E2 at that frame's exposure, in E1's units, m/s (0: no frame).
+  /// The line's speed by E2 when that frame came, in E1's units, m/s (0: no frame).
   double capture_speed_m_s = 0.0;
   Outcome outcome = Outcome::kPending;
   /// E1's travel per metre of E2's on this flaw's billet when its pen went up (1: not measured or
