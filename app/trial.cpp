@@ -1031,6 +1031,7 @@ TrialSpec scenarioTrialSpec(const scenarios::Scenario& s) {
   t.controller.chalk_contact_min_m = s.chalk_contact_min_mm * 1e-3;
   t.controller.chalk_min_contact_fraction = s.chalk_min_contact_fraction;
   t.controller.max_late_start_m = s.max_late_start_mm * 1e-3;
+  t.controller.fallback_margin_m = s.fallback_margin_mm * 1e-3;
   t.controller.tail_frames_grace_s = s.tail_frames_grace_ms * 1e-3;
   t.controller.coverage_tolerance_mm = s.coverage_tolerance_mm;
   t.controller.e1_standstill_s = s.e1_standstill_ms * 1e-3;

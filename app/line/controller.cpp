@@ -347,6 +347,7 @@ std::string ControllerConfig::validate() const {
     s << "controller.mt_standoff_m must exceed the face's width; ";
   }
   if (!(max_late_start_m >= 0.0)) s << "controller.max_late_start_m must be >= 0; ";
+  if (!(fallback_margin_m >= 0.0)) s << "controller.fallback_margin_m must be >= 0; ";
   if (!(stroke_gap_m >= 0.0)) s << "controller.stroke_gap_m must be >= 0; ";
   if (!(move_speed_m_s > 0.0)) s << "controller.move_speed_m_s must be > 0; ";
   if (!(tick_s > 0.0 && tick_s <= 0.1)) s << "controller.tick_s must be in (0, 0.1]; ";
@@ -1416,7 +1417,7 @@ struct LineController::Impl {
       if (past && (w.stage == Stage::kWaitCapture || w.stage == Stage::kCapturing ||
                    w.stage == Stage::kRelocalizing)) {
         const double press_at = pressAt(r);
-        if (*past + cfg.pen_lead_s * lineSpeed(*b) + 0.05 >= press_at) {
+        if (*past + cfg.pen_lead_s * lineSpeed(*b) + cfg.fallback_margin_m >= press_at) {
           if (w.stage == Stage::kCapturing && camera3d_owner == wi) camera3d_busy = false;
           w.fallback_none = true;
           r.late = true;

@@ -117,6 +117,9 @@ struct ControllerConfig {
                               ///< compression the chalk holder last read (not led without a reading)
   double max_late_start_m = 0.05;  ///< a flaw whose start is further past the chalk when the pen
                                    ///< could go down is left unmarked (never chalked from mid-flaw)
+  /// A flaw whose relocalized point is not there when its start is this far short of where the
+  /// pen must start down is marked from the static calibration (the arm's time to its target), m.
+  double fallback_margin_m = 0.05;
   double stroke_gap_m = 0.05;      ///< two strokes on one billet closer than this along (overdraw
                                    ///< included) share the chalk: the later one is left unmarked
   double move_speed_m_s = 0.4;     ///< manipulator speed for moves to a flaw

@@ -271,6 +271,7 @@ const std::map<std::string, Field>& schema() {
       {"marking.chalk_contact_min_mm", number(&Scenario::chalk_contact_min_mm, 0, 50)},
       {"marking.chalk_min_contact_fraction", number(&Scenario::chalk_min_contact_fraction, 0, 1)},
       {"marking.max_late_start_mm", number(&Scenario::max_late_start_mm, 0, 100000)},
+      {"marking.fallback_margin_mm", number(&Scenario::fallback_margin_mm, 0, 100000)},
       {"marking.stroke_gap_mm", number(&Scenario::stroke_gap_mm, 0, 100000)},
       {"marking.preposition", boolean(&Scenario::preposition)},
       {"sensors.acquisition_timeout_ms", number(&Scenario::acquisition_timeout_ms, 1, 60000)},

@@ -570,6 +570,20 @@ TEST(TrialAccuracy, ADelayLeftOutOfThe3dFramesTimestampsIsMeasuredByTheDescripto
   }
 }
 
+// marking.fallback_margin_mm: with a margin as long as the way from the 3D camera to the chalk
+// no 3D result can come in time, and the flaw is marked from the static calibration, saying so.
+TEST(TrialAccuracy, AFallbackMarginLongerThanTheWayToTheChalkMarksFromTheStaticCalibration) {
+  const app::TrialResult r = calibrateAndRun(shortLine("fused", {"marking.fallback_margin_mm=1900"}));
+  ASSERT_EQ(r.error, "");
+  ASSERT_EQ(r.flaws.size(), 1u);
+  const app::FlawResult& f = r.flaws[0];
+  ASSERT_TRUE(f.record.has_value());
+  EXPECT_EQ(f.outcome, "marked_fallback");
+  EXPECT_EQ(f.reason, "relocalization not ready when the flaw reached the chalk");
+  EXPECT_TRUE(f.record->late);
+  EXPECT_GT(f.chalk_points, 0) << "the flaw is still chalked";
+}
+
 TEST(TrialAccuracy, A3dCameraThatNeverDeliversFallsBackToTheStaticCalibration) {
   const app::TrialResult r = calibrateAndRun(shortLine("fused", {"sensors.camera3d_fail_probability=1"}));
   ASSERT_EQ(r.error, "");
@@ -975,6 +989,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_TRUE(defaults.line.latch_eyes);
   EXPECT_DOUBLE_EQ(defaults.controller.latch_retry_s, base.latch_retry_s);
   EXPECT_DOUBLE_EQ(defaults.controller.busy_capture_max_m, base.busy_capture_max_m);
+  EXPECT_DOUBLE_EQ(defaults.controller.fallback_margin_m, base.fallback_margin_m);
   EXPECT_DOUBLE_EQ(defaults.line.camera3d_exposure_delay_s, 0.0);
   EXPECT_FALSE(defaults.controller.e1_scale_from_e2);
   EXPECT_DOUBLE_EQ(defaults.controller.e1_scale_min_travel_m, base.e1_scale_min_travel_m);
@@ -985,7 +1000,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
       nominal, {"marking.overdraw_mm=8", "marking.pen_lead_ms=220", "marking.lift_lead_ms=35", "marking.move_speed_m_s=0.6",
                 "marking.press_depth_mm=3", "marking.chalk_contact_min_mm=1.5", "marking.chalk_min_contact_fraction=0.6",
                 "marking.max_late_start_mm=20", "sensors.acquisition_timeout_ms=1500", "sensors.latch_retry_s=7",
-                "sensors.busy_camera_max_mm=30", "sensors.camera3d_exposure_delay_ms=12", "relocalization.line_frames=5",
+                "sensors.busy_camera_max_mm=30", "marking.fallback_margin_mm=80", "sensors.camera3d_exposure_delay_ms=12", "relocalization.line_frames=5",
                 "refresh.lead_s=3", "refresh.min_s=1.5", "refresh.guard_s=0.5", "refresh.max_shift_mm=6",
                 "refresh.crop_half_mm=200", "refresh.pixel_step=3", "refresh.quantum_ms=50", "detection.edge_search_mm=30", "detection.edge_pair_tolerance_mm=2",
                 "detection.edge_step_balance=0.7",
@@ -1005,6 +1020,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(set.controller.acquisition_timeout_s, 1.5);
   EXPECT_DOUBLE_EQ(set.controller.latch_retry_s, 7.0);
   EXPECT_DOUBLE_EQ(set.controller.busy_capture_max_m, 0.03);
+  EXPECT_DOUBLE_EQ(set.controller.fallback_margin_m, 0.08);
   EXPECT_DOUBLE_EQ(set.line.camera3d_exposure_delay_s, 0.012);
   EXPECT_EQ(set.controller.line_samples, 5);
   EXPECT_DOUBLE_EQ(set.controller.refresh_lead_s, 3.0);

@@ -142,6 +142,7 @@ struct Scenario {
   double chalk_contact_min_mm = 0.1;  ///< the holder pushed in this far: the chalk is on the surface
   double chalk_min_contact_fraction = 0.8;  ///< a stroke on the surface less than this is unmarked
   double max_late_start_mm = 50.0;    ///< a flaw whose start is further past the chalk is left unmarked
+  double fallback_margin_mm = 50.0;   ///< no 3D result this far before the pen must go down: the static target
   bool preposition = true;            ///< hover over the next flaw's static target while it is relocalized
   double stroke_gap_mm = 50.0;        ///< strokes closer than this along share the chalk (the later is unmarked)
   double acquisition_timeout_ms = 3000.0;  ///< a 3D acquisition that takes longer is a failure
