@@ -385,6 +385,7 @@ struct LineController::Impl {
     bool failing = false;        ///< the last grab was a fault (not just no frame yet)
     bool said_no_count = false;  ///< a frame came without its latched encoder count
   } watch_a, watch_b;
+  bool said_3d_timestamp = false;  ///< a 3D frame's timestamp was not within its acquisition
   bool eye_detection = false, eye_camera3d = false;
   double detection_clear_s = 0.0;  ///< the detection eye's last reading without a billet
   /// Each eye's last reading, at its tick's time (-inf before the first).
@@ -1727,15 +1728,27 @@ struct LineController::Impl {
 
   /// When a 3D frame triggered at trigger_s was exposed (its timestamp: a real camera exposes
   /// some time after a software trigger), and how far the head of r's billet was past the 3D
-  /// camera then: past_at_trigger carried on at the line's speed. A timestamp before the trigger
-  /// or after the fetch (now) cannot be the exposure: the trigger's is taken.
+  /// camera then: past_at_trigger carried on at the line's speed. A timestamp after the fetch
+  /// (now), or well before the trigger, cannot be the exposure: the trigger's is taken, and that
+  /// is a frame problem, said once.
   struct Exposure {
     double t_s = 0.0, past_m = 0.0;
   };
-  Exposure exposure(const FlawRecord& r, const hal::Frame3D& f, double past_at_trigger, double trigger_s, double now) const {
+  Exposure exposure(const FlawRecord& r, const hal::Frame3D& f, double past_at_trigger, double trigger_s, double now) {
     const BilletTrack* b = billetByIndex(r.billet);
     const double dt = f.timestamp_s - trigger_s;
-    if (!b || !(dt > 0.0) || f.timestamp_s > now + 1e-9) return {trigger_s, past_at_trigger};
+    const bool after_fetch = f.timestamp_s > now + 1e-9, before_trigger = dt < -cfg.tick_s;
+    if ((after_fetch || before_trigger || !std::isfinite(dt)) && !said_3d_timestamp) {
+      std::ostringstream m;
+      m << std::fixed << std::setprecision(1) << "camera " << dev.camera3d->name() << ": a frame stamped "
+        << (after_fetch ? (f.timestamp_s - now) * 1e3 : -dt * 1e3) << " ms "
+        << (after_fetch ? "after it was fetched (is its exposure_delay_ms longer than its acquisition?)"
+                        : "before its trigger (is it on the line's clock?)")
+        << ": its flaws are placed as exposed at the trigger (said once)";
+      frame_problems.push_back(m.str());
+      said_3d_timestamp = true;
+    }
+    if (!b || !(dt > 0.0) || after_fetch) return {trigger_s, past_at_trigger};
     return {f.timestamp_s, past_at_trigger + lineSpeed(*b) * dt};
   }
 

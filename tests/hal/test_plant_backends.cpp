@@ -1048,6 +1048,84 @@ TEST_F(PlantBackends, ATailSeenWhileE1DoesNotAnswerIsPlacedByTheSpeedE1Measured)
   EXPECT_NEAR(r.detection.length_mm, f.length_m * 1e3, 6.0);
 }
 
+namespace {
+/// The twin's 3D camera, its frames stamped shift_s later than they were exposed.
+struct ShiftedCamera3D : hal::Camera3D {
+  hal::Camera3D* in = nullptr;
+  double shift_s = 0.0;
+  ShiftedCamera3D(hal::Camera3D& c, double shift) : in(&c), shift_s(shift) {}
+  const std::string& name() const override { return in->name(); }
+  std::string lastError() const override { return in->lastError(); }
+  Status open() override { return in->open(); }
+  Status close() override { return in->close(); }
+  Status start() override { return in->start(); }
+  Status stop() override { return in->stop(); }
+  Status trigger() override { return in->trigger(); }
+  hal::Result<hal::Frame3D> fetch(double timeout_s) override {
+    hal::Result<hal::Frame3D> f = in->fetch(timeout_s);
+    if (f.ok()) f.value->timestamp_s += shift_s;
+    return f;
+  }
+};
+}  // namespace
+
+// A 3D frame stamped after it was fetched (a site's exposure_delay_ms longer than the
+// acquisition), or well before its trigger (a camera off the line's clock), cannot say when it
+// was exposed: the flaw is placed as exposed at the trigger and relocalized, and the frame
+// problem is said once.
+TEST_F(PlantBackends, A3dFrameStampedOutsideItsAcquisitionIsPlacedAtItsTriggerAndSaidOnce) {
+  const struct { double shift_s; const char* said; } cases[] = {
+      {5.0, "after it was fetched (is its exposure_delay_ms longer than its acquisition?)"},
+      {-1.0, "before its trigger (is it on the line's clock?)"}};
+  for (const auto& k : cases) {
+    SCOPED_TRACE(k.said);
+    hal::SimLineConfig c;
+    c.twin.line.roller_surface_speed_m_s = 1.0;
+    hal::SimLine twin{c, 7};
+    sim::BilletGeometry g;
+    g.length_m = 6.0;
+    std::vector<sim::FlawLine> flaws;
+    for (int i = 0; i < 2; ++i) {
+      sim::FlawLine f;
+      f.id = i + 1;
+      f.face = sim::BilletFace::kA;
+      f.across_m = 0.05;
+      f.start_m = 0.6 + 1.5 * i;
+      f.length_m = 0.2;
+      f.width_m = 0.0015;
+      flaws.push_back(f);
+    }
+    twin.twin().addBillet(g, flaws, -0.05);
+    ShiftedCamera3D cam(twin.camera3d(), k.shift_s);
+    app::TrialSpec spec = app::scenarioTrialSpec(
+        scenarios::loadScenario(std::string(BILLETMARK_SCENARIO_DIR) + "/nominal.yaml", {"line.speed_m_s=1"}));
+    app::CalibrationOutcome cal;
+    cal.static_calibrated = false;
+    line::LineController ctl(app::trialControllerConfig(spec, cal),
+                             line::LineDevices{&twin.clock(), &twin.cameraA(), &twin.cameraB(), &cam, &twin.e1(),
+                                               &twin.e2(), &twin.manipulator(), &twin.io()});
+    ASSERT_EQ(ctl.run(16.0), "");
+    int said = 0;
+    for (const std::string& p : ctl.frameProblems()) {
+      if (p.find("a frame stamped") == std::string::npos) continue;
+      ++said;
+      EXPECT_NE(p.find(k.said), std::string::npos) << p;
+      EXPECT_NE(p.find("placed as exposed at the trigger (said once)"), std::string::npos) << p;
+    }
+    EXPECT_EQ(said, 1);
+    ASSERT_EQ(ctl.flaws().size(), 2u);
+    for (const line::FlawRecord& r : ctl.flaws()) {
+      SCOPED_TRACE("flaw " + std::to_string(r.id));
+      ASSERT_TRUE(r.start_past_plane_m.has_value());
+      EXPECT_GE(*r.start_past_plane_m, 0.0);
+      EXPECT_LE(*r.start_past_plane_m, 1.0 * spec.controller.tick_s + 1e-3) << "at the trigger: a tick's travel at most";
+      EXPECT_DOUBLE_EQ(r.t_exposure_s, r.t_capture_s);
+      EXPECT_TRUE(r.p_cam.has_value()) << "relocalized: " << r.reason;
+      EXPECT_NE(r.outcome, line::Outcome::kPending) << "every flaw ends with an outcome";
+    }
+  }
+}
+
 // E2 does not answer when the 3D camera's eye sees a 12 m billet's head: none of its flaws can be
 // placed under the 3D camera or the chalk. The flaw detected before (1 m behind the head) is left
 // unmarked then, the one detected after (10.8 m behind it) when it is detected; each with the

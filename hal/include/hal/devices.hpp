@@ -115,7 +115,8 @@ struct Frame3D {
   double depth_scale_m = 0.0;        ///< metres per depth unit
   DepthIntrinsics intrinsics;
   cv::Mat intensity;                 ///< Mono8, aligned with depth
-  double timestamp_s = 0.0;          ///< exposure (the start of acquisition), line clock
+  double timestamp_s = 0.0;          ///< exposure (the instant the frame shows; at or after its
+                                     ///< trigger), line clock
   std::optional<std::int64_t> encoder_count;  ///< latched at exposure (unwrapped)
 };
 

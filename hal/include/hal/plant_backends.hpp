@@ -72,8 +72,8 @@
 //   exposure_us      as above
 //   buffers          stream buffers (4)
 //   exposure_delay_ms  the camera's latency from the software trigger to the instant its
-//                    frame shows the line, ms (0): measured at commissioning on a moving
-//                    billet (README, "Site files")
+//                    frame shows the line, ms (0): the maker's figure, checked on commissioning
+//                    by what `billetmark line` prints at its end (README, `line`)
 //   A frame's timestamp is the line clock's time at its trigger plus exposure_delay_ms: the
 //   controller places the flaw's start by the billet's travel to then.
 //
