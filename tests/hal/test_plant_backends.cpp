@@ -891,21 +891,27 @@ std::unique_ptr<line::LineController> controllerOnTwin(hal::SimLine& twin, hal::
 }  // namespace
 
 namespace {
-/// One of the twin's encoders, whose reads time out from `fail_from_s` to `fail_to_s` of the
-/// line's clock, and whose latch answers `latch_answer` when it is set.
-struct TwinEncoder : hal::Encoder {
-  hal::Encoder* in = nullptr;
-  hal::Clock* clock = nullptr;
-  double fail_from_s = 0.0, fail_to_s = 0.0;
-  std::optional<hal::Result<hal::EncoderLatch>> latch_answer;
-  int failed = 0, latch_reads = 0;
-  TwinEncoder(hal::Encoder& e, hal::Clock& c) : in(&e), clock(&c) {}
+/// A device of the twin's behind a wrapper that changes one of its calls: the rest goes to `in`.
+template <class Device>
+struct Forwarding : Device {
+  Device* in = nullptr;
+  explicit Forwarding(Device& d) : in(&d) {}
   const std::string& name() const override { return in->name(); }
   std::string lastError() const override { return in->lastError(); }
   Status open() override { return in->open(); }
   Status close() override { return in->close(); }
   Status start() override { return in->start(); }
   Status stop() override { return in->stop(); }
+};
+
+/// One of the twin's encoders, whose reads time out from `fail_from_s` to `fail_to_s` of the
+/// line's clock, and whose latch answers `latch_answer` when it is set.
+struct TwinEncoder : Forwarding<hal::Encoder> {
+  hal::Clock* clock = nullptr;
+  double fail_from_s = 0.0, fail_to_s = 0.0;
+  std::optional<hal::Result<hal::EncoderLatch>> latch_answer;
+  int failed = 0, latch_reads = 0;
+  TwinEncoder(hal::Encoder& e, hal::Clock& c) : Forwarding(e), clock(&c) {}
   hal::Result<hal::EncoderSample> read() override {
     const double t = clock->nowS();
     if (t >= fail_from_s && t < fail_to_s) {
@@ -1050,16 +1056,9 @@ TEST_F(PlantBackends, ATailSeenWhileE1DoesNotAnswerIsPlacedByTheSpeedE1Measured)
 
 namespace {
 /// The twin's 3D camera, its frames stamped shift_s later than they were exposed.
-struct ShiftedCamera3D : hal::Camera3D {
-  hal::Camera3D* in = nullptr;
+struct ShiftedCamera3D : Forwarding<hal::Camera3D> {
   double shift_s = 0.0;
-  ShiftedCamera3D(hal::Camera3D& c, double shift) : in(&c), shift_s(shift) {}
-  const std::string& name() const override { return in->name(); }
-  std::string lastError() const override { return in->lastError(); }
-  Status open() override { return in->open(); }
-  Status close() override { return in->close(); }
-  Status start() override { return in->start(); }
-  Status stop() override { return in->stop(); }
+  ShiftedCamera3D(hal::Camera3D& c, double shift) : Forwarding(c), shift_s(shift) {}
   Status trigger() override { return in->trigger(); }
   hal::Result<hal::Frame3D> fetch(double timeout_s) override {
     hal::Result<hal::Frame3D> f = in->fetch(timeout_s);
