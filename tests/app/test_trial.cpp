@@ -532,7 +532,7 @@ TEST(TrialAccuracy, AFrameExposedAfterItsTriggerIsJudgedByTheTravelToItsExposure
     EXPECT_GE(*rec.start_past_plane_m, speed * delay_s - 1e-3) << "the travel from the trigger to the exposure";
     EXPECT_LE(*rec.start_past_plane_m, speed * (delay_s + spec.controller.tick_s) + 1e-3);
     EXPECT_TRUE(f.deviation.fully_covered) << f.deviation.covered_fraction;
-    EXPECT_LT(f.deviation.mean_dev_m, 0.001);
+    EXPECT_LT(f.deviation.mean_abs_dev_m, 0.001);
     ASSERT_TRUE(rec.p_proj_cam && rec.p_cam);
     if (!rec.p_sif_cam) continue;
     ++matched;
@@ -991,6 +991,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(defaults.controller.busy_capture_max_m, base.busy_capture_max_m);
   EXPECT_DOUBLE_EQ(defaults.controller.fallback_margin_m, base.fallback_margin_m);
   EXPECT_DOUBLE_EQ(defaults.line.camera3d_exposure_delay_s, 0.0);
+  EXPECT_TRUE(defaults.line.camera3d_stamps_exposure);
   EXPECT_FALSE(defaults.controller.e1_scale_from_e2);
   EXPECT_DOUBLE_EQ(defaults.controller.e1_scale_min_travel_m, base.e1_scale_min_travel_m);
   EXPECT_DOUBLE_EQ(defaults.controller.e1_scale_max_deviation, base.e1_scale_max_deviation);
@@ -1000,7 +1001,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
       nominal, {"marking.overdraw_mm=8", "marking.pen_lead_ms=220", "marking.lift_lead_ms=35", "marking.move_speed_m_s=0.6",
                 "marking.press_depth_mm=3", "marking.chalk_contact_min_mm=1.5", "marking.chalk_min_contact_fraction=0.6",
                 "marking.max_late_start_mm=20", "sensors.acquisition_timeout_ms=1500", "sensors.latch_retry_s=7",
-                "sensors.busy_camera_max_mm=30", "marking.fallback_margin_mm=80", "sensors.camera3d_exposure_delay_ms=12", "relocalization.line_frames=5",
+                "sensors.busy_camera_max_mm=30", "marking.fallback_margin_mm=80", "sensors.camera3d_exposure_delay_ms=12", "sensors.camera3d_stamps_exposure=false", "relocalization.line_frames=5",
                 "refresh.lead_s=3", "refresh.min_s=1.5", "refresh.guard_s=0.5", "refresh.max_shift_mm=6",
                 "refresh.crop_half_mm=200", "refresh.pixel_step=3", "refresh.quantum_ms=50", "detection.edge_search_mm=30", "detection.edge_pair_tolerance_mm=2",
                 "detection.edge_step_balance=0.7",
@@ -1022,6 +1023,7 @@ TEST(TrialSpecFromScenario, MarkingAndRefreshKeysReachTheController) {
   EXPECT_DOUBLE_EQ(set.controller.busy_capture_max_m, 0.03);
   EXPECT_DOUBLE_EQ(set.controller.fallback_margin_m, 0.08);
   EXPECT_DOUBLE_EQ(set.line.camera3d_exposure_delay_s, 0.012);
+  EXPECT_FALSE(set.line.camera3d_stamps_exposure);
   EXPECT_EQ(set.controller.line_samples, 5);
   EXPECT_DOUBLE_EQ(set.controller.refresh_lead_s, 3.0);
   EXPECT_DOUBLE_EQ(set.controller.refresh_min_s, 1.5);
